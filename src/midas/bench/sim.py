@@ -1,0 +1,132 @@
+"""``midas bench sim``: simulator throughput, with highway-env measured in the same run.
+
+Every world is filled with 25 agents plus the ego, and every vehicle (the ego included) plans with
+the Oracle each step, so the figure includes prediction, the TTC tables, planning, stepping and
+the ego's observation. A world whose episode ends takes the next episode of a pre-drawn pool
+(the reload is timed too). Agent-steps count the vehicles present at each step.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from midas.bench.highway import measure_highway_intersection
+from midas.planners.oracle import Oracle
+from midas.roads.neighborhood import builtin_map
+from midas.scenarios.generic import GenericEpisodes
+from midas.sim.config import SimConfig
+from midas.sim.spec import EpisodeSpec
+from midas.sim.world import World
+
+
+def _episode_pool(size: int, seed: int) -> list[EpisodeSpec]:
+    net = builtin_map()
+    gen = GenericEpisodes(net)
+    rng = np.random.default_rng(seed)
+    return [gen.draw(rng, num_agents=25) for _ in range(size)]
+
+
+def measure_world(
+    num_worlds: int, pool: list[EpisodeSpec], seconds: float, observe: bool = True
+) -> dict[str, float]:
+    """Step ``num_worlds`` worlds with Oracle traffic and an Oracle ego for ``seconds``."""
+    net = builtin_map()
+    config = SimConfig()
+    world = World(net, config, num_worlds=num_worlds)
+    cursor = 0
+
+    def next_spec() -> EpisodeSpec:
+        nonlocal cursor
+        spec = pool[cursor % len(pool)]
+        cursor += 1
+        return spec
+
+    world.reset([next_spec() for _ in range(num_worlds)])
+    oracle = Oracle()
+    st = world.state
+    for _ in range(3):  # warm-up: first calls compile or load the kernels
+        world.step(oracle.act(world), observe=observe)
+    agent_steps = 0
+    world_steps = 0
+    steps = 0
+    start = time.perf_counter()
+    elapsed = 0.0
+    while elapsed < seconds or steps < 10:
+        running = st.outcome == 0
+        agent_steps += int(st.active[running].sum())
+        world_steps += int(running.sum())
+        world.step(oracle.act(world), observe=observe)
+        steps += 1
+        for b in np.flatnonzero(st.outcome != 0):
+            world.load(int(b), next_spec(), validate=False)
+        elapsed = time.perf_counter() - start
+    return {
+        "worlds": num_worlds,
+        "agents": config.max_agents,
+        "steps": steps,
+        "wall_s": elapsed,
+        "agent_steps_per_s": agent_steps / elapsed,
+        "world_steps_per_s": world_steps / elapsed,
+        "vehicle_seconds_per_s": agent_steps * config.dt / elapsed,
+    }
+
+
+def measure_gym_env(pool: list[EpisodeSpec], seconds: float) -> dict[str, float]:
+    """Steps per second of one ``NeighborhoodEnv`` with the Oracle choosing the ego's action.
+
+    Resets start episodes of the pool (``options={"episode": ...}``) and are timed too.
+    """
+    from midas.envs.gym import NeighborhoodEnv
+
+    env = NeighborhoodEnv()
+    oracle = Oracle()
+    cursor = 0
+    env.reset(seed=0, options={"episode": pool[0]})
+    for _ in range(3):
+        env.step(int(oracle.act(env.world)[0]))
+    steps = 0
+    vehicles = 0
+    start = time.perf_counter()
+    elapsed = 0.0
+    done = True
+    while elapsed < seconds or steps < 10:
+        if done:
+            cursor += 1
+            env.reset(options={"episode": pool[cursor % len(pool)]})
+        vehicles += int(env.world.state.active[0].sum())
+        _, _, terminated, truncated, _ = env.step(int(oracle.act(env.world)[0]))
+        done = terminated or truncated
+        steps += 1
+        elapsed = time.perf_counter() - start
+    env.close()
+    return {
+        "env_steps_per_s": steps / elapsed,
+        "steps": steps,
+        "wall_s": elapsed,
+        "vehicle_seconds_per_s": vehicles * 0.1 / elapsed,
+    }
+
+
+def run_sim_benchmark(
+    worlds: tuple[int, ...] = (1, 64, 256),
+    seconds: float = 3.0,
+    pool_size: int = 64,
+    seed: int = 0,
+    peer_seconds: float = 10.0,
+) -> dict[str, Any]:
+    """The full benchmark as one JSON-ready dict (see the module docstring)."""
+    pool = _episode_pool(pool_size, seed)
+    results = [measure_world(b, pool, seconds) for b in worlds]
+    gym_env = measure_gym_env(pool, seconds)
+    peer = measure_highway_intersection(seconds=peer_seconds, seed=seed)
+    out: dict[str, Any] = {"results": results, "gym_env": gym_env, "highway_env": peer}
+    if peer is not None:
+        best = max(r["vehicle_seconds_per_s"] for r in results)
+        out["speedup_vs_highway_env"] = {
+            "batched": best / peer["vehicle_seconds_per_s"],
+            "gym_env": gym_env["vehicle_seconds_per_s"] / peer["vehicle_seconds_per_s"],
+        }
+    return out

@@ -1,0 +1,298 @@
+"""The ``midas`` command line: thin wrappers over library functions.
+
+Subcommands:
+    simulate   Run generic episodes with a rule-based ego; print outcome rates.
+    render     Write a GIF of one generic episode.
+    bench sim  Simulator throughput (JSON with --json), highway-env measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from midas.errors import MidasError
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {value}")
+    return value
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a probability in [0, 1], got {text!r}"
+        ) from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
+    return value
+
+
+def _world_counts(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated positive integers, got {text!r}"
+        ) from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated positive integers, got {text!r}"
+        )
+    return values
+
+
+def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file renamed into place."""
+    p = Path(path)
+    if p.parent and not p.parent.exists():
+        raise MidasError(f"{p}: directory {p.parent} does not exist")
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _check_output(path: str | None) -> None:
+    """Fail before any work when an output file's directory does not exist."""
+    if path is not None and not Path(path).resolve().parent.is_dir():
+        raise MidasError(f"{path}: directory {Path(path).parent} does not exist")
+
+
+def _network(map_path: str | None) -> Any:
+    from midas.roads.mapfile import load_map
+    from midas.roads.neighborhood import builtin_map
+
+    return load_map(map_path) if map_path else builtin_map()
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from midas.evaluate.runner import rollout, summarize
+    from midas.planners.base import make_planner
+    from midas.scenarios.generic import GenericConfig, GenericEpisodes
+    from midas.sim.config import SimConfig
+
+    _check_output(args.json)
+    network = _network(args.map)
+    sim = SimConfig(action_noise=args.action_noise)
+    generic = GenericConfig(intersection_kind=args.intersection_kind)
+    gen = GenericEpisodes(network, sim, generic)
+    rng = np.random.default_rng(args.seed)
+    episodes = [gen.draw(rng, args.agents) for _ in range(args.episodes)]
+    planner = make_planner(args.ego)
+    summary = summarize(rollout(network, sim, planner, episodes, num_worlds=args.worlds))
+    summary = {"ego": args.ego, "seed": args.seed, "action_noise": args.action_noise, **summary}
+    print(
+        f"{args.episodes} generic episodes, ego = {args.ego}, seed = {args.seed}, "
+        f"action noise = {args.action_noise}, mean agents = {summary['mean_agents']:.2f}"
+    )
+    print(
+        f"success {summary['success']:.2f}%  collision {summary['collision']:.2f}%  "
+        f"timeout {summary['timeout']:.2f}%  time-to-finish {summary['time_to_finish']:.2f} steps"
+    )
+    print(
+        f"background collisions: {summary['background_collisions_per_episode']:.3f} agents per "
+        f"episode ({summary['background_collision_agent_pct']:.3f}% of agents)"
+    )
+    if args.json:
+        write_atomic(args.json, (json.dumps(summary, indent=2) + "\n").encode())
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from midas.planners.base import make_planner
+    from midas.scenarios.generic import GenericEpisodes
+    from midas.sim.config import SimConfig
+    from midas.sim.world import OUTCOMES, World
+    from midas.viz.render import Renderer, save_gif
+
+    _check_output(args.out)
+    network = _network(args.map)
+    sim = SimConfig(action_noise=args.action_noise)
+    spec = GenericEpisodes(network, sim).draw(np.random.default_rng(args.seed), args.agents)
+    world = World(network, sim, num_worlds=1)
+    world.load(0, spec)
+    planner = make_planner(args.ego)
+    renderer = Renderer(network, sim)
+    frames = [renderer.frame(world, 0, view=args.view)]
+    while not world.done[0]:
+        world.step(planner.act(world), observe=False)
+        frames.append(renderer.frame(world, 0, view=args.view))
+    save_gif(frames, args.out, fps=args.fps)
+    print(
+        f"wrote {args.out}: {len(frames)} frames, outcome {OUTCOMES[int(world.state.outcome[0])]}"
+    )
+    return 0
+
+
+def _cmd_bench_sim(args: argparse.Namespace) -> int:
+    from midas.bench.sim import run_sim_benchmark
+
+    result = run_sim_benchmark(
+        worlds=args.worlds, seconds=args.seconds, seed=args.seed, peer_seconds=args.peer_seconds
+    )
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    for r in result["results"]:
+        print(
+            f"B = {r['worlds']:4d} × {r['agents']} agents: {r['agent_steps_per_s']:>12,.0f} "
+            f"agent-steps/s  ({r['world_steps_per_s']:,.0f} world-steps/s)"
+        )
+    g = result["gym_env"]
+    print(f"Gymnasium env (1 world): {g['env_steps_per_s']:,.0f} steps/s")
+    peer = result["highway_env"]
+    if peer is None:
+        print("highway-env not installed (pip install 'midas[peers]') — no peer comparison")
+    else:
+        print(
+            f"highway-env intersection-v0: {peer['env_steps_per_s']:.1f} steps/s, "
+            f"{peer['vehicle_seconds_per_s']:.1f} vehicle-s/s; ours "
+            f"{result['speedup_vs_highway_env']['batched']:,.0f}× (batched), "
+            f"{result['speedup_vs_highway_env']['gym_env']:,.0f}× (one Gymnasium env)"
+        )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``midas`` argument parser."""
+    parser = argparse.ArgumentParser(prog="midas", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def rules(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--ego",
+            choices=("oracle", "car-follower"),
+            default="oracle",
+            help="planner driving the ego (default: oracle)",
+        )
+        p.add_argument("--seed", type=_non_negative_int, default=0, help="root seed (default: 0)")
+        p.add_argument(
+            "--agents",
+            type=_non_negative_int,
+            default=None,
+            help="agents per episode, 0–25 (default: uniform in 0–25)",
+        )
+        p.add_argument(
+            "--action-noise",
+            type=_probability,
+            default=0.0,
+            help="probability that an agent's action is flipped each step (default: 0)",
+        )
+        p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+
+    p = sub.add_parser("simulate", help="run generic episodes with a rule-based ego")
+    rules(p)
+    p.add_argument(
+        "--episodes", type=_positive_int, default=1000, help="episodes to run (default: 1000)"
+    )
+    p.add_argument(
+        "--worlds",
+        type=_positive_int,
+        default=256,
+        help="worlds stepped at once (default: 256); results do not depend on it",
+    )
+    p.add_argument(
+        "--intersection-kind",
+        choices=("t-intersection", "roundabout", "corner"),
+        default=None,
+        help="only episodes whose ego crosses this kind of intersection",
+    )
+    p.add_argument("--json", default=None, metavar="PATH", help="also write the summary as JSON")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("render", help="write a GIF of one generic episode")
+    rules(p)
+    p.add_argument("--out", default="episode.gif", help="GIF to write (default: episode.gif)")
+    p.add_argument("--fps", type=_positive_float, default=10.0, help="frames per second (10)")
+    p.add_argument(
+        "--view",
+        choices=("map", "ego"),
+        default="map",
+        help="whole map or a window around the ego (default: map)",
+    )
+    p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("bench", help="throughput benchmarks")
+    bench = p.add_subparsers(dest="bench", required=True)
+    b = bench.add_parser("sim", help="simulator throughput against highway-env")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument(
+        "--worlds",
+        type=_world_counts,
+        default=(1, 64, 256),
+        help="comma-separated batch sizes (default: 1,64,256)",
+    )
+    b.add_argument(
+        "--seconds",
+        type=_positive_float,
+        default=3.0,
+        help="seconds measured per configuration (default: 3)",
+    )
+    b.add_argument(
+        "--peer-seconds",
+        type=_positive_float,
+        default=10.0,
+        help="seconds of highway-env measurement (default: 10)",
+    )
+    b.add_argument("--seed", type=_non_negative_int, default=0, help="seed of the episode pool")
+    b.set_defaults(func=_cmd_bench_sim)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``midas`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.func(args)
+    except MidasError as exc:
+        print(f"midas {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,348 @@
+"""Gymnasium adapters over the batched world: ``midas/Neighborhood-v0`` and its native vector env.
+
+Both are thin: one :class:`~midas.sim.world.World` (B = 1 or B = ``num_envs``) does the work.
+"""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from midas.errors import ConfigError
+from midas.roads.mapfile import load_map
+from midas.roads.neighborhood import builtin_map
+from midas.roads.network import RoadNetwork
+from midas.scenarios.generic import GenericConfig, GenericEpisodes
+from midas.sim.config import REWARD_TERMS, SimConfig
+from midas.sim.spec import EpisodeSpec
+from midas.sim.world import OUTCOMES, World
+
+Observation = dict[str, NDArray[Any]]
+
+_RESET_OPTIONS = ("episode", "num_agents")
+
+
+def _resolve(
+    road_map: str | RoadNetwork,
+    sim_config: SimConfig | dict[str, Any] | None,
+    generic_config: GenericConfig | dict[str, Any] | None,
+) -> tuple[RoadNetwork, SimConfig, GenericConfig]:
+    if isinstance(road_map, RoadNetwork):
+        network = road_map
+    elif isinstance(road_map, str) and road_map.endswith(".json"):
+        network = load_map(road_map)
+    elif isinstance(road_map, str):
+        network = builtin_map(road_map)
+    else:
+        raise ConfigError("road_map must be a built-in map name, a .json map file or a RoadNetwork")
+    if sim_config is None:
+        sim = SimConfig()
+    elif isinstance(sim_config, SimConfig):
+        sim = sim_config
+    elif isinstance(sim_config, dict):
+        sim = SimConfig.from_dict(sim_config)
+    else:
+        raise ConfigError("sim_config must be a SimConfig, a dict of its fields, or None")
+    if generic_config is None:
+        generic = GenericConfig(max_agents=min(25, sim.max_agents - 1))
+    elif isinstance(generic_config, GenericConfig):
+        generic = generic_config
+    elif isinstance(generic_config, dict):
+        try:
+            generic = GenericConfig(**generic_config)
+        except TypeError as exc:
+            raise ConfigError(f"generic_config: {exc}") from None
+    else:
+        raise ConfigError("generic_config must be a GenericConfig, a dict of its fields, or None")
+    return network, sim, generic
+
+
+def _observation_space(sim: SimConfig) -> spaces.Dict:
+    n, f = sim.max_agents, sim.num_features
+    return spaces.Dict(
+        {
+            "agents": spaces.Box(-1.0, 1.0, (n, f), np.float32),
+            "mask": spaces.MultiBinary(n),
+            "beta": spaces.Box(-1.0, 1.0, (1,), np.float32),
+        }
+    )
+
+
+def _spec_from_options(options: dict[str, Any] | None) -> tuple[EpisodeSpec | None, int | None]:
+    if options is None:
+        return None, None
+    if not isinstance(options, dict):
+        raise ConfigError("reset options must be a dict")
+    unknown = sorted(set(options) - set(_RESET_OPTIONS))
+    if unknown:
+        raise ConfigError(
+            f"unknown reset option(s) {', '.join(unknown)}; known: {', '.join(_RESET_OPTIONS)}"
+        )
+    episode = options.get("episode")
+    if isinstance(episode, dict):
+        episode = EpisodeSpec.from_dict(episode)
+    if episode is not None and not isinstance(episode, EpisodeSpec):
+        raise ConfigError("reset option 'episode' must be an EpisodeSpec or its dict form")
+    num_agents = options.get("num_agents")
+    if num_agents is not None and (not isinstance(num_agents, int) or isinstance(num_agents, bool)):
+        raise ConfigError("reset option 'num_agents' must be an integer")
+    return episode, num_agents
+
+
+class NeighborhoodEnv(gym.Env[Observation, np.int64]):
+    """The ego drives through the neighbourhood map; every other vehicle runs the TTC Oracle.
+
+    **Action** ``Discrete(2)``: 0 = stop, 1 = go (drive v = 2.7β + 8.3 m/s along the route for
+    one 0.1 s step).
+
+    **Observation** ``Dict``:
+
+    - ``agents``: (N, F) float32 in [−1, 1], N = 26 rows: row 0 is the ego, then the agents whose
+      footprint gap to the ego is within 10 m, nearest first; unused rows are zero. Each row, in
+      the ego's frame (x forward, y left), with the groups of ``SimConfig.features`` in this order:
+      position (2: x, y / 25 m), velocity (2: the agent's velocity minus the ego's / 22 m/s; the
+      ego's row holds its own velocity), heading (2: cos, sin of the heading relative to the
+      ego's), waypoints (2K: K = 10 points of the agent's route ahead, 1 m apart, / 25 m), ttc
+      (4: tanh(τ/2) of the TTC with the ego for (current, current), (ego stops, agent goes), (ego
+      goes, agent stops), (both go); 1 = no collision within 2 s), gap (1: tanh(d/2) of the
+      footprint gap d to the ego; 0 in the ego's row). Positions and velocities are clipped to
+      [−1, 1]. F = 31 with every group on.
+    - ``mask``: (N,) int8, 1 where a row holds a vehicle (row 0 always).
+    - ``beta``: (1,) float32, the ego's driver type β ∈ [−1, 1]. Other agents' β are never
+      observed.
+
+    **Reward**: the sum of the terms in ``info["reward_<term>"]`` (see
+    :class:`~midas.sim.config.RewardConfig`): time −0.05β − 0.15 every step; speed 0.5β + 1.5 when
+    the ego moved; stalemate −0.5β − 1.5 while it and its neighbours stand still; collision
+    −5β − 45; timeout −5β − 20 at the time limit; follow tanh(d/2) − 1 while the car ahead on its
+    route is within 10 m.
+
+    **Termination**: ``terminated`` when the ego reaches the end of its route (success) or
+    collides; ``truncated`` at 200 steps (timeout). ``info`` holds ``outcome`` (0 running,
+    1 success, 2 collision, 3 timeout), ``t``, ``num_agents``, ``background_collisions`` (agents
+    removed by collisions among themselves) and the reward terms.
+
+    **Reset** ``options``: ``{"episode": EpisodeSpec | dict}`` starts that episode; otherwise a
+    generic episode is drawn from ``self.np_random`` (``{"num_agents": n}`` fixes its agent count).
+
+    Args:
+        render_mode: None or ``"rgb_array"``.
+        road_map: Built-in map name, path of a ``.json`` map file, or a RoadNetwork.
+        sim_config: Simulator settings (SimConfig or a dict of its fields).
+        generic_config: Settings of the generic episodes drawn at reset.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012 (Gymnasium API)
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        road_map: str | RoadNetwork = "neighborhood",
+        sim_config: SimConfig | dict[str, Any] | None = None,
+        generic_config: GenericConfig | dict[str, Any] | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.network, self.sim_config, self.generic_config = _resolve(
+            road_map, sim_config, generic_config
+        )
+        self.world = World(self.network, self.sim_config, num_worlds=1)
+        self.generator = GenericEpisodes(self.network, self.sim_config, self.generic_config)
+        self.observation_space = _observation_space(self.sim_config)  # type: ignore[assignment]
+        self.action_space = spaces.Discrete(2)
+        self.episode: EpisodeSpec | None = None
+        self._renderer: Any = None
+        self._action = np.zeros(1, np.int64)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Observation, dict[str, Any]]:
+        super().reset(seed=seed)
+        episode, num_agents = _spec_from_options(options)
+        if episode is None:
+            episode = self.generator.draw(self.np_random, num_agents)
+        self.world.load(0, episode)
+        self.episode = episode
+        return self._observation(), self._info()
+
+    def step(
+        self, action: np.int64 | int
+    ) -> tuple[Observation, SupportsFloat, bool, bool, dict[str, Any]]:
+        if self.episode is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        if not self.action_space.contains(action):
+            raise ConfigError(f"action must be 0 (stop) or 1 (go), got {action!r}")
+        self._action[0] = int(action)
+        self.world.step(self._action)
+        w = self.world
+        return (
+            self._observation(),
+            float(w.reward_terms[0].sum()),
+            bool(w.terminated[0]),
+            bool(w.truncated[0]),
+            self._info(),
+        )
+
+    def _observation(self) -> Observation:
+        w = self.world
+        return {
+            "agents": w.obs[0].copy(),
+            "mask": w.mask[0].astype(np.int8),
+            "beta": np.array([w.ego_beta[0]], np.float32),
+        }
+
+    def _info(self) -> dict[str, Any]:
+        return _info_at(self.world, 0)
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            from midas.viz.render import Renderer
+
+            self._renderer = Renderer(self.network, self.sim_config)
+        frame: NDArray[np.uint8] = self._renderer.frame(self.world, 0)
+        return frame
+
+    def close(self) -> None:
+        self._renderer = None
+
+
+def _info_at(world: World, b: int) -> dict[str, Any]:
+    st = world.state
+    info: dict[str, Any] = {
+        "outcome": int(st.outcome[b]),
+        "t": int(st.t[b]),
+        "num_agents": int(st.num_agents[b]),
+        "background_collisions": int(st.bg_collisions[b]),
+    }
+    for k, name in enumerate(REWARD_TERMS):
+        info[f"reward_{name}"] = float(world.reward_terms[b, k])
+    return info
+
+
+class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[Any]]):
+    """``num_envs`` copies of :class:`NeighborhoodEnv` stepped as one batched world.
+
+    Spaces, reward and termination are those of the single env, batched on a leading axis.
+    Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after a sub-env's episode
+    ends returns the first observation of a new generic episode (reward 0, not terminated), and the
+    action given for that sub-env is ignored. ``info`` holds the single env's keys as (num_envs,)
+    arrays. Sub-env i draws its episodes from its own generator, seeded from ``seed`` and i.
+    """
+
+    metadata = {  # noqa: RUF012 (Gymnasium API)
+        "render_modes": ["rgb_array"],
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        render_mode: str | None = None,
+        road_map: str | RoadNetwork = "neighborhood",
+        sim_config: SimConfig | dict[str, Any] | None = None,
+        generic_config: GenericConfig | dict[str, Any] | None = None,
+    ) -> None:
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None and render_mode != "rgb_array":
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self.network, self.sim_config, self.generic_config = _resolve(
+            road_map, sim_config, generic_config
+        )
+        self.world = World(self.network, self.sim_config, num_worlds=num_envs)
+        self.generator = GenericEpisodes(self.network, self.sim_config, self.generic_config)
+        self.single_observation_space = _observation_space(self.sim_config)
+        self.single_action_space = spaces.Discrete(2)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(num_envs)]
+        self._needs_reset = np.zeros(num_envs, np.bool_)
+        self._started = False
+        self._renderer: Any = None
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Observation, dict[str, Any]]:
+        if options:
+            raise ConfigError("the vector env takes no reset options (episodes are generic)")
+        if isinstance(seed, list):
+            if len(seed) != self.num_envs:
+                raise ConfigError(f"seed list must have {self.num_envs} entries")
+            self._rngs = [np.random.default_rng(s) for s in seed]
+        else:
+            children = np.random.SeedSequence(seed).spawn(self.num_envs)
+            self._rngs = [np.random.default_rng(c) for c in children]
+        specs = [self.generator.draw(rng) for rng in self._rngs]
+        self.world.reset(specs)
+        self._needs_reset[:] = False
+        self._started = True
+        return self._observation(), self._infos()
+
+    def step(
+        self, actions: NDArray[np.int64]
+    ) -> tuple[
+        Observation, NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+    ]:
+        if not self._started:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        a = np.asarray(actions, dtype=np.int64).reshape(-1)
+        if a.shape != (self.num_envs,) or not np.all((a == 0) | (a == 1)):
+            raise ConfigError(f"actions must be {self.num_envs} values, each 0 or 1")
+        restart = np.flatnonzero(self._needs_reset)
+        self.world.step(a)
+        for b in restart:
+            self.world.load(int(b), self.generator.draw(self._rngs[b]), validate=False)
+        w = self.world
+        reward = w.reward_terms.sum(axis=1)
+        terminated = w.terminated.copy()
+        truncated = w.truncated.copy()
+        reward[restart] = 0.0
+        terminated[restart] = False
+        truncated[restart] = False
+        self._needs_reset = terminated | truncated
+        return self._observation(), reward, terminated, truncated, self._infos()
+
+    def _observation(self) -> Observation:
+        w = self.world
+        return {
+            "agents": w.obs.copy(),
+            "mask": w.mask.astype(np.int8),
+            "beta": w.ego_beta.astype(np.float32)[:, None],
+        }
+
+    def _infos(self) -> dict[str, Any]:
+        st, w = self.world.state, self.world
+        info: dict[str, Any] = {
+            "outcome": st.outcome.astype(np.int64),
+            "t": st.t.copy(),
+            "num_agents": st.num_agents.astype(np.int64),
+            "background_collisions": st.bg_collisions.copy(),
+        }
+        for k, name in enumerate(REWARD_TERMS):
+            info[f"reward_{name}"] = w.reward_terms[:, k].copy()
+        everyone = np.ones(self.num_envs, np.bool_)
+        info.update({f"_{key}": everyone for key in list(info)})
+        return info
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            from midas.viz.render import Renderer
+
+            self._renderer = Renderer(self.network, self.sim_config)
+        return tuple(self._renderer.frame(self.world, b) for b in range(self.num_envs))
+
+
+__all__ = ["OUTCOMES", "NeighborhoodEnv", "NeighborhoodVectorEnv"]

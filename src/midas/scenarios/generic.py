@@ -1,0 +1,271 @@
+"""Generic episodes: an ego crossing one intersection, with 0–25 agents placed around its route.
+
+Recipe (the original's, with its bugs fixed; see the README's "Choices" section):
+
+1. The ego: pick one of the map's intersections uniformly (optionally of one kind), then one of
+   its lanes uniformly; the route is [a predecessor, the lane, a successor, a successor of that],
+   each choice uniform. The ego starts 2.5 m before the end of the first lane; its goal is the end
+   of the route. β ~ U[−1, 1].
+2. The lane set: the ego's route, every lane of an intersection on it, and their direct
+   predecessors and successors.
+3. Each agent: a lane of the set and a position on it, uniform in arc length; a random walk
+   through successors while inside the set, then ``extra_lanes`` more lanes; β ~ U[−1, 1].
+   A placement is rejected if it collides with a vehicle already placed, is within the follow
+   distance of one on the same lane or a directly joined lane, or would collide with one within
+   ``spawn_horizon_s`` under any of the hypotheses (stop, go), (go, stop), (go, go) sooner than
+   either vehicle's TTC threshold. After ``max_tries`` rejections the lane set grows by one
+   degree (up to ``max_lane_set_depth``); an agent that still does not fit is dropped.
+4. Agent ids are a random permutation of 1..n; the ego's tie-break rank is uniform among them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from midas.errors import ConfigError
+from midas.roads.network import INTERSECTION_KINDS, RoadNetwork
+from midas.sim.config import SimConfig
+from midas.sim.spec import AgentSpec, EpisodeSpec
+
+
+@dataclass(frozen=True)
+class GenericConfig:
+    """Settings of the generic episode generator.
+
+    Attributes:
+        min_agents: Fewest agents requested (inclusive).
+        max_agents: Most agents requested (inclusive); at most ``SimConfig.max_agents − 1``.
+        intersection_kind: Restrict the ego's intersection to one kind (None: any).
+        ego_start_before_end: The ego starts this far before the end of its first lane, metres.
+        extra_lanes: Lanes an agent's route continues after leaving the lane set.
+        max_tries: Placement attempts per agent before the lane set grows.
+        max_lane_set_depth: Most degrees of predecessors and successors the lane set grows to.
+        spawn_horizon_s: Look-ahead of the placement's collision check, seconds.
+    """
+
+    min_agents: int = 0
+    max_agents: int = 25
+    intersection_kind: str | None = None
+    ego_start_before_end: float = 2.5
+    extra_lanes: int = 2
+    max_tries: int = 20
+    max_lane_set_depth: int = 8
+    spawn_horizon_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.min_agents, int) and isinstance(self.max_agents, int)):
+            raise ConfigError("min_agents and max_agents must be integers")
+        if not 0 <= self.min_agents <= self.max_agents:
+            raise ConfigError(
+                f"need 0 ≤ min_agents ≤ max_agents, got {self.min_agents} and {self.max_agents}"
+            )
+        if self.intersection_kind is not None and self.intersection_kind not in INTERSECTION_KINDS:
+            raise ConfigError(
+                f"intersection_kind must be one of {', '.join(INTERSECTION_KINDS)} or None, "
+                f"got {self.intersection_kind!r}"
+            )
+        if (
+            self.ego_start_before_end < 0
+            or self.extra_lanes < 0
+            or self.max_tries < 1
+            or self.max_lane_set_depth < 1
+        ):
+            raise ConfigError(
+                "ego_start_before_end and extra_lanes must be ≥ 0, max_tries and "
+                "max_lane_set_depth ≥ 1"
+            )
+        if not self.spawn_horizon_s > 0:
+            raise ConfigError(f"spawn_horizon_s must be positive, got {self.spawn_horizon_s}")
+
+
+class GenericEpisodes:
+    """Draws generic episodes for one map and simulator configuration."""
+
+    def __init__(
+        self,
+        network: RoadNetwork,
+        sim: SimConfig | None = None,
+        config: GenericConfig | None = None,
+    ) -> None:
+        self.network = network
+        self.sim = sim if sim is not None else SimConfig()
+        self.config = config if config is not None else GenericConfig()
+        if self.config.max_agents > self.sim.max_agents - 1:
+            raise ConfigError(
+                f"generic max_agents {self.config.max_agents} exceeds the world's capacity "
+                f"({self.sim.max_agents - 1} agents besides the ego)"
+            )
+        kind = self.config.intersection_kind
+        self._intersections = [
+            it for it in network.intersections if kind is None or it.kind == kind
+        ]
+        if not self._intersections:
+            raise ConfigError(
+                f"map {network.name!r} has no intersection" + (f" of kind {kind!r}" if kind else "")
+            )
+        self._steps = max(1, round(self.config.spawn_horizon_s / self.sim.dt))
+        # joined[a, b]: lanes a and b are the same lane or one directly follows the other.
+        n = len(network.lanes)
+        self._joined = np.eye(n, dtype=np.bool_)
+        for a, nexts in enumerate(network.successor_index):
+            for b in nexts:
+                self._joined[a, b] = self._joined[b, a] = True
+
+    def draw(self, rng: np.random.Generator, num_agents: int | None = None) -> EpisodeSpec:
+        """One episode; ``num_agents`` requested agents (default: uniform in the configured range).
+
+        When an agent cannot be placed after ``max_tries`` attempts, the lane set grows by one more
+        degree of predecessors and successors (up to ``max_lane_set_depth``); an agent that still
+        cannot be placed is dropped, so crowded episodes may hold fewer agents than requested.
+        """
+        net, cfg, sim = self.network, self.config, self.sim
+        if num_agents is None:
+            num_agents = int(rng.integers(cfg.min_agents, cfg.max_agents + 1))
+        elif not 0 <= num_agents <= sim.max_agents - 1:
+            raise ConfigError(f"num_agents must lie in [0, {sim.max_agents - 1}], got {num_agents}")
+        inter = self._intersections[int(rng.integers(len(self._intersections)))]
+        lane = inter.lanes[int(rng.integers(len(inter.lanes)))]
+        pred = _choice(rng, net.predecessors(lane))
+        succ1 = _choice(rng, net.successors(lane))
+        succ2 = _choice(rng, net.successors(succ1))
+        ego_route = (pred, lane, succ1, succ2)
+        ego_s = max(0.0, net.lane(pred).length - cfg.ego_start_before_end)
+        ego = AgentSpec(ego_route, ego_s, float(rng.uniform(-1.0, 1.0)), 0)
+
+        depth = 1
+        lane_set = self._lane_set(ego_route, depth)
+        lane_list = sorted(lane_set)
+        placed = _Placement(sim, self._steps)
+        placed.add(self._horizon(ego), net.index[pred], sim.ttc_travel / sim.speed(ego.beta))
+        agents: list[AgentSpec] = []
+        for _ in range(num_agents):
+            while True:
+                agent = self._place(rng, lane_list, lane_set, placed)
+                if agent is not None:
+                    agents.append(agent)
+                    break
+                if depth >= cfg.max_lane_set_depth:
+                    break
+                depth += 1
+                lane_set = self._lane_set(ego_route, depth)
+                lane_list = sorted(lane_set)
+        ids = rng.permutation(len(agents)) + 1
+        agents = [
+            AgentSpec(a.route, a.start_s, a.beta, int(i)) for a, i in zip(agents, ids, strict=True)
+        ]
+        ego_priority = float(rng.integers(0, len(agents) + 1)) + 0.5
+        seed = int(rng.integers(0, 2**63 - 1))
+        return EpisodeSpec(ego, tuple(agents), ego_priority, seed)
+
+    # ------------------------------------------------------------------ helpers
+    def _lane_set(self, route: tuple[str, ...], depth: int) -> set[int]:
+        net = self.network
+        grown = {net.index[lane_id] for lane_id in route}
+        for lane_id in route:
+            inter = net.intersection_of_lane.get(lane_id)
+            if inter is not None:
+                grown.update(net.index[i] for i in net.intersection(inter).lanes)
+        for _ in range(depth):
+            ring = set(grown)
+            for i in grown:
+                ring.update(net.predecessor_index[i])
+                ring.update(net.successor_index[i])
+            grown = ring
+        return grown
+
+    def _place(
+        self,
+        rng: np.random.Generator,
+        lane_list: list[int],
+        lane_set: set[int],
+        placed: _Placement,
+    ) -> AgentSpec | None:
+        net, sim = self.network, self.sim
+        for _try in range(self.config.max_tries):
+            lane = lane_list[int(rng.integers(len(lane_list)))]
+            s0 = float(rng.uniform(0.0, net.lanes[lane].length))
+            beta = float(rng.uniform(-1.0, 1.0))
+            x0, y0, _ = net.lanes[lane].pose_at(s0)
+            if not placed.clear_of(float(x0), float(y0), lane, self._joined):
+                continue
+            route = self._walk(rng, lane, lane_set)
+            agent = AgentSpec(tuple(net.lanes[i].id for i in route), s0, beta, -1)
+            go = self._horizon(agent)
+            threshold = sim.ttc_travel / sim.speed(beta)
+            if placed.conflict_free(go, threshold):
+                placed.add(go, lane, threshold)
+                return agent
+        return None
+
+    def _walk(self, rng: np.random.Generator, start: int, lane_set: set[int]) -> list[int]:
+        succ = self.network.successor_index
+        limit = self.sim.max_route_lanes
+        route = [start]
+        while route[-1] in lane_set and len(route) < limit:
+            options = succ[route[-1]]
+            route.append(options[int(rng.integers(len(options)))])
+        for _ in range(self.config.extra_lanes):
+            if len(route) >= limit:
+                break
+            options = succ[route[-1]]
+            route.append(options[int(rng.integers(len(options)))])
+        return route
+
+    def _horizon(self, vehicle: AgentSpec) -> NDArray[np.float64]:
+        """(steps + 1, 2) positions under the go hypothesis."""
+        v = self.sim.speed(vehicle.beta)
+        s = vehicle.start_s + np.arange(self._steps + 1) * v * self.sim.dt
+        x, y, _ = self.network.route_poses(vehicle.route, s)
+        return np.stack([x, y], axis=1)
+
+
+class _Placement:
+    """The vehicles placed so far, as arrays for vectorised checks."""
+
+    def __init__(self, sim: SimConfig, steps: int) -> None:
+        self.collision_distance = sim.collision_distance
+        self.follow_centre = sim.follow_distance + 2.0 * sim.footprint_radius
+        self.dt = sim.dt
+        capacity = sim.max_agents
+        self.go = np.zeros((capacity, steps + 1, 2))
+        self.lane = np.zeros(capacity, np.int64)
+        self.threshold = np.zeros(capacity)
+        self.count = 0
+
+    def add(self, go: NDArray[np.float64], lane: int, threshold: float) -> None:
+        self.go[self.count] = go
+        self.lane[self.count] = lane
+        self.threshold[self.count] = threshold
+        self.count += 1
+
+    def clear_of(self, x: float, y: float, lane: int, joined: NDArray[np.bool_]) -> bool:
+        """No collision with a placed vehicle, nor within the follow distance on a joined lane."""
+        m = self.count
+        d0 = np.hypot(self.go[:m, 0, 0] - x, self.go[:m, 0, 1] - y)
+        if np.any(d0 < self.collision_distance):
+            return False
+        return not np.any(joined[lane, self.lane[:m]] & (d0 < self.follow_centre))
+
+    def conflict_free(self, go: NDArray[np.float64], threshold: float) -> bool:
+        """No collision under (stop, go), (go, stop) or (go, go) sooner than a TTC threshold."""
+        m = self.count
+        others = self.go[:m]
+        limit = np.maximum(self.threshold[:m], threshold)
+        for mine, theirs in (
+            (go[None, :1], others[:, 1:]),  # the new vehicle stops, the other goes
+            (go[None, 1:], others[:, :1]),  # the new vehicle goes, the other stops
+            (go[None, 1:], others[:, 1:]),  # both go
+        ):
+            d = np.hypot(mine[..., 0] - theirs[..., 0], mine[..., 1] - theirs[..., 1])
+            hit = d < self.collision_distance
+            first = np.where(hit.any(axis=1), hit.argmax(axis=1) + 1, np.inf) * self.dt
+            if np.any(first < limit):
+                return False
+        return True
+
+
+def _choice(rng: np.random.Generator, options: tuple[str, ...]) -> str:
+    return options[int(rng.integers(len(options)))]

@@ -1,0 +1,136 @@
+"""Episode specifications: who drives where, how fast, with what priority."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from midas.errors import MapError, SpecError
+from midas.roads.network import RoadNetwork
+from midas.sim.config import SimConfig
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One vehicle of an episode.
+
+    Attributes:
+        route: Lane ids from the vehicle's start lane to its goal lane; the goal is the route's end.
+        start_s: Start position, metres of arc length from the start of ``route[0]``.
+        beta: Driver type β ∈ [−1, 1] (speed 2.7β + 8.3 m/s by default).
+        agent_id: Identifier; the ego has id 0, other agents ids ≥ 1. Among agents, the smaller id
+            has priority in a tie.
+    """
+
+    route: tuple[str, ...]
+    start_s: float
+    beta: float
+    agent_id: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (for files)."""
+        return {
+            "route": list(self.route),
+            "start_s": self.start_s,
+            "beta": self.beta,
+            "agent_id": self.agent_id,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> AgentSpec:
+        """Inverse of :meth:`to_dict` (types checked by :meth:`EpisodeSpec.validate`)."""
+        return cls(
+            tuple(data["route"]), float(data["start_s"]), float(data["beta"]), int(data["agent_id"])
+        )
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """The initial state of one episode: the ego first, then up to ``max_agents − 1`` agents.
+
+    Attributes:
+        ego: The ego vehicle (``agent_id`` 0).
+        agents: The other vehicles, driven by the Oracle.
+        ego_priority: The ego's tie-break rank among the agents: in a tie between the ego and agent
+            k, the ego has priority iff ``ego_priority < k.agent_id``. Drawn per episode; never
+            observed by the ego.
+        seed: Seed of the episode's own random draws (the agents' action noise).
+    """
+
+    ego: AgentSpec
+    agents: tuple[AgentSpec, ...]
+    ego_priority: float
+    seed: int = 0
+
+    @property
+    def vehicles(self) -> tuple[AgentSpec, ...]:
+        """Ego first, then the agents."""
+        return (self.ego, *self.agents)
+
+    def validate(self, network: RoadNetwork, config: SimConfig) -> None:
+        """Check the spec against a map and the simulator's limits.
+
+        Raises:
+            SpecError: naming the vehicle and the field that is wrong.
+        """
+        if len(self.agents) > config.max_agents - 1:
+            raise SpecError(
+                f"{len(self.agents)} agents given; a world holds at most {config.max_agents - 1} "
+                "besides the ego"
+            )
+        if self.ego.agent_id != 0:
+            raise SpecError(f"the ego must have agent_id 0, got {self.ego.agent_id}")
+        ids = [a.agent_id for a in self.agents]
+        if any(i < 1 for i in ids) or len(set(ids)) != len(ids):
+            raise SpecError(f"agent ids must be distinct integers ≥ 1, got {ids}")
+        if not math.isfinite(self.ego_priority) or self.ego_priority in ids:
+            raise SpecError(
+                f"ego_priority must be a finite number different from every agent id, got "
+                f"{self.ego_priority}"
+            )
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise SpecError(f"seed must be a non-negative integer, got {self.seed!r}")
+        for k, vehicle in enumerate(self.vehicles):
+            who = "ego" if k == 0 else f"agent {vehicle.agent_id}"
+            if len(vehicle.route) > config.max_route_lanes:
+                raise SpecError(
+                    f"{who}: route has {len(vehicle.route)} lanes; at most "
+                    f"{config.max_route_lanes} (SimConfig.max_route_lanes)"
+                )
+            try:
+                network.check_route(vehicle.route)
+            except MapError as exc:
+                raise SpecError(f"{who}: field 'route': {exc}") from None
+            length = network.route_length(vehicle.route)
+            if not (math.isfinite(vehicle.start_s) and 0.0 <= vehicle.start_s < length):
+                raise SpecError(
+                    f"{who}: field 'start_s' = {vehicle.start_s} must lie in [0, {length:.3f}) "
+                    "(the route's length)"
+                )
+            if not (math.isfinite(vehicle.beta) and -1.0 <= vehicle.beta <= 1.0):
+                raise SpecError(f"{who}: field 'beta' = {vehicle.beta} must lie in [−1, 1]")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (for files)."""
+        return {
+            "ego": self.ego.to_dict(),
+            "agents": [a.to_dict() for a in self.agents],
+            "ego_priority": self.ego_priority,
+            "seed": self.seed,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EpisodeSpec:
+        """Inverse of :meth:`to_dict`; raises SpecError naming a missing or mistyped field."""
+        try:
+            return cls(
+                AgentSpec.from_dict(data["ego"]),
+                tuple(AgentSpec.from_dict(a) for a in data["agents"]),
+                float(data["ego_priority"]),
+                int(data.get("seed", 0)),
+            )
+        except KeyError as exc:
+            raise SpecError(f"episode record: missing field {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise SpecError(f"episode record: malformed field ({exc})") from None

@@ -1,0 +1,598 @@
+"""Top-down rendering of a world to RGB frames, and GIF export.
+
+The :class:`Renderer` draws the road network once (lanes as thin grey centrelines over a light road
+surface, intersections shaded, their lanes darker) and on each :meth:`Renderer.frame` only updates
+the vehicle artists, blitting them over the cached static background. Vehicles are oriented
+rectangles: the ego (slot 0) filled cyan, agents blue; the edge colour shows the action each
+vehicle executed in the last step (green go, red stop, dark grey before the first step); a pale
+wedge marks each vehicle's front; a faint cyan disc sits behind the ego. The ego's remaining route
+is a faint cyan line ending in a ring at its goal. :meth:`Renderer.world_to_pixel` maps map
+coordinates to pixels of the last frame.
+
+Everything is drawn on a private :class:`matplotlib.figure.Figure` with the Agg canvas; pyplot is
+never imported, so no global matplotlib state changes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import secrets
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection, PathCollection, PolyCollection
+from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties
+from matplotlib.lines import Line2D
+from matplotlib.patches import Polygon
+from matplotlib.textpath import TextPath
+from matplotlib.transforms import IdentityTransform
+from numpy.typing import ArrayLike, NDArray
+from PIL import Image
+
+from midas.errors import ConfigError
+from midas.roads.geometry import Lane
+from midas.roads.network import RoadNetwork
+from midas.sim.config import SimConfig
+from midas.sim.world import OUTCOMES, World
+
+View = Literal["map", "ego"]
+VIEWS: tuple[str, ...] = ("map", "ego")
+
+#: Side of the square window of the ``"ego"`` view, metres.
+EGO_VIEW_M = 60.0
+#: Smallest accepted ``size_px``.
+MIN_SIZE_PX = 64
+
+#: Colours, 8-bit RGB.
+BACKGROUND_RGB = (247, 247, 244)
+ROAD_RGB = (226, 226, 224)
+INTERSECTION_RGB = (212, 212, 218)
+LANE_RGB = (150, 150, 150)
+INTERSECTION_LANE_RGB = (100, 100, 106)
+EGO_RGB = (0, 210, 235)
+AGENT_RGB = (52, 101, 214)
+GO_RGB = (24, 170, 60)
+STOP_RGB = (224, 40, 40)
+NO_ACTION_RGB = (60, 60, 60)
+ROUTE_RGB = EGO_RGB
+TEXT_RGB = (30, 30, 30)
+OUTCOME_RGB: dict[str, tuple[int, int, int]] = {
+    "running": TEXT_RGB,
+    "success": GO_RGB,
+    "collision": STOP_RGB,
+    "timeout": (220, 130, 0),
+}
+
+#: Dots per inch of the figure: a power of two, so size_px / DPI · DPI is exactly size_px.
+_DPI = 64.0
+#: Sizes below are in pixels of a 600 px frame and scale with ``size_px``.
+_REF_SIZE_PX = 600.0
+_TITLE_PX = 26.0
+_LANE_PX = 1.3
+_EDGE_PX = 2.2
+_ROUTE_PX = 3.5
+_LABEL_PX = 11.0
+_TITLE_FONT_PX = 14.0
+#: Road surface width drawn under each centreline, metres.
+_ROAD_WIDTH_M = 4.4
+#: Margin around the map's lanes in the ``"map"`` view, metres.
+_MAP_MARGIN_M = 4.0
+#: Arc-length spacing of the samples of curved lanes, metres.
+_ARC_STEP_M = 0.25
+
+
+def _rgb(colour: tuple[int, int, int]) -> tuple[float, float, float]:
+    return (colour[0] / 255.0, colour[1] / 255.0, colour[2] / 255.0)
+
+
+def lane_polyline(lane: Lane, s_from: float = 0.0) -> NDArray[np.float64]:
+    """Points of ``lane``'s centreline from arc length ``s_from`` to its end, (P, 2) metres.
+
+    Straights are sampled at their two ends; arcs every ``_ARC_STEP_M`` metres (at least 8 points).
+    """
+    s0 = min(max(s_from, 0.0), lane.length)
+    span = lane.length - s0
+    n = 2 if lane.is_straight else max(8, math.ceil(span / _ARC_STEP_M) + 1)
+    x, y, _ = lane.pose_at(np.linspace(s0, lane.length, n))
+    return np.stack([x, y], axis=-1)
+
+
+def _convex_hull(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Convex hull of (P, 2) points, counter-clockwise, (Q, 2) (Andrew's monotone chain)."""
+    pts = np.unique(points, axis=0)
+    if len(pts) < 3:
+        return pts
+
+    def cross(o: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    lower: list[NDArray[np.float64]] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[NDArray[np.float64]] = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def vehicle_corners(poses: NDArray[np.float64], length: float, width: float) -> NDArray[np.float64]:
+    """Corners of oriented vehicle rectangles, counter-clockwise from the rear right.
+
+    Args:
+        poses: (M, 3) x, y (metres) and heading (radians) of the vehicle centres.
+        length: Footprint length, metres.
+        width: Footprint width, metres.
+
+    Returns:
+        (M, 4, 2) corner coordinates, metres.
+    """
+    return _oriented(
+        poses, np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]), length, width
+    )
+
+
+def _oriented(
+    poses: NDArray[np.float64], local: NDArray[np.float64], length: float, width: float
+) -> NDArray[np.float64]:
+    """Body-frame points ``local`` (K, 2), in units of (length, width), placed at ``poses`` (M, 3)."""
+    c = np.cos(poses[:, 2])[:, None]
+    s = np.sin(poses[:, 2])[:, None]
+    lx = local[None, :, 0] * length
+    ly = local[None, :, 1] * width
+    x = poses[:, 0:1] + c * lx - s * ly
+    y = poses[:, 1:2] + s * lx + c * ly
+    return np.stack([x, y], axis=-1)
+
+
+#: Front wedge of a vehicle, in units of (length, width) of the body frame.
+_FRONT_WEDGE = np.array([[0.44, 0.0], [0.12, 0.28], [0.12, -0.28]])
+
+
+class Renderer:
+    """Draws worlds on one road network as top-down RGB images.
+
+    Args:
+        network: The road network the worlds run on.
+        config: Simulator settings; ``vehicle_length`` and ``vehicle_width`` size the vehicles.
+        size_px: Width of the frame and height of its map area, pixels (≥ 64). A title band of
+            about 4 % of ``size_px`` sits above the map, so frames are (H, W) = (size_px +
+            title, size_px).
+        view: Default view of :meth:`frame`: ``"map"`` (the whole map) or ``"ego"`` (a 60 m
+            window centred on the ego).
+
+    Raises:
+        ConfigError: if ``size_px`` is too small or ``view`` unknown.
+
+    The renderer keeps one figure; :meth:`frame` is not thread-safe.
+    """
+
+    def __init__(
+        self,
+        network: RoadNetwork,
+        config: SimConfig,
+        size_px: int = 600,
+        view: View = "map",
+    ) -> None:
+        if not isinstance(size_px, int) or isinstance(size_px, bool) or size_px < MIN_SIZE_PX:
+            raise ConfigError(f"size_px must be an integer ≥ {MIN_SIZE_PX}, got {size_px!r}")
+        self._check_view(view)
+        self.network = network
+        self.config = config
+        self.view: View = view
+        self._map_hash: str | None = None
+        scale = size_px / _REF_SIZE_PX
+        self._scale = scale
+        title_px = max(14, round(_TITLE_PX * scale))
+        self.width_px = size_px
+        self.height_px = size_px + title_px
+
+        self._lane_lines = [lane_polyline(lane) for lane in network.lanes]
+        pts = np.concatenate(self._lane_lines)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        centre = (lo + hi) / 2.0
+        half = float((hi - lo).max()) / 2.0 + _MAP_MARGIN_M
+        self._map_limits = (
+            (float(centre[0]) - half, float(centre[0]) + half),
+            (float(centre[1]) - half, float(centre[1]) + half),
+        )
+
+        self._figure = Figure(
+            figsize=(self.width_px / _DPI, self.height_px / _DPI),
+            dpi=_DPI,
+            facecolor=_rgb(BACKGROUND_RGB),
+        )
+        # The Agg canvas has no type annotations; Any keeps mypy's strict untyped-call check quiet.
+        self._canvas: Any = FigureCanvasAgg(self._figure)
+        ax = self._figure.add_axes((0.0, 0.0, 1.0, size_px / self.height_px))
+        ax.set_axis_off()
+        ax.set_facecolor(_rgb(BACKGROUND_RGB))
+        ax.set_autoscale_on(False)
+        self._ax = ax
+        self._draw_static()
+        self._make_dynamic()
+        self._background: Any = None
+        self._background_key: tuple[float, float, float, float] | None = None
+
+    # ------------------------------------------------------------------ set-up
+    @staticmethod
+    def _check_view(view: str) -> None:
+        if view not in VIEWS:
+            raise ConfigError(f"view must be one of {', '.join(VIEWS)}; got {view!r}")
+
+    def _px(self, pixels_at_600: float) -> float:
+        """Matplotlib points of a size given in pixels of a 600 px frame."""
+        return pixels_at_600 * self._scale * 72.0 / _DPI
+
+    def _draw_static(self) -> None:
+        ax, net = self._ax, self.network
+        in_intersection = [lane.id in net.intersection_of_lane for lane in net.lanes]
+        self._road = LineCollection(
+            self._lane_lines,
+            colors=[_rgb(ROAD_RGB)],
+            linewidths=1.0,
+            capstyle="round",
+            joinstyle="round",
+            zorder=1,
+        )
+        ax.add_collection(self._road, autolim=False)
+        for inter in net.intersections:
+            pts = np.concatenate([self._lane_lines[net.index[lid]] for lid in inter.lanes])
+            hull = _convex_hull(pts)
+            if len(hull) >= 3:
+                ax.add_patch(
+                    Polygon(
+                        hull,
+                        closed=True,
+                        facecolor=_rgb(INTERSECTION_RGB),
+                        edgecolor=_rgb(INTERSECTION_RGB),
+                        linewidth=self._px(6.0),
+                        joinstyle="round",
+                        zorder=2,
+                    )
+                )
+        plain = [
+            ln for ln, inside in zip(self._lane_lines, in_intersection, strict=True) if not inside
+        ]
+        inner = [ln for ln, inside in zip(self._lane_lines, in_intersection, strict=True) if inside]
+        for lines, colour in ((plain, LANE_RGB), (inner, INTERSECTION_LANE_RGB)):
+            ax.add_collection(
+                LineCollection(
+                    lines, colors=[_rgb(colour)], linewidths=self._px(_LANE_PX), zorder=3
+                )
+            )
+        map_top = self.width_px / self.height_px
+        self._figure.add_artist(
+            Line2D(
+                [0.0, 1.0],
+                [map_top, map_top],
+                transform=self._figure.transFigure,
+                color=_rgb(ROAD_RGB),
+                linewidth=self._px(1.0),
+            )
+        )
+        title_y = 1.0 - 0.5 * (self.height_px - self.width_px) / self.height_px
+        font = self._px(_TITLE_FONT_PX)
+        self._title = self._figure.text(
+            0.015, title_y, "", fontsize=font, va="center", ha="left", color=_rgb(TEXT_RGB)
+        )
+        self._outcome_text = self._figure.text(
+            0.0, title_y, "", fontsize=font, va="center", ha="left", fontweight="bold"
+        )
+        legend = [("go", GO_RGB), ("stop", STOP_RGB), ("agent", AGENT_RGB), ("ego", EGO_RGB)]
+        x = 0.985
+        renderer = self._canvas.get_renderer()
+        for word, colour in legend:
+            t = self._figure.text(
+                x,
+                title_y,
+                word,
+                fontsize=font,
+                va="center",
+                ha="right",
+                color=_rgb(colour),
+                fontweight="bold",
+            )
+            x -= (t.get_window_extent(renderer).width + 10.0 * self._scale) / self.width_px
+
+    def _make_dynamic(self) -> None:
+        ax = self._ax
+        self._route = Line2D(
+            [],
+            [],
+            color=_rgb(ROUTE_RGB),
+            alpha=0.45,
+            linewidth=self._px(_ROUTE_PX),
+            solid_capstyle="round",
+            zorder=4,
+        )
+        self._goal = Line2D(
+            [],
+            [],
+            linestyle="none",
+            marker="o",
+            markersize=self._px(9.0),
+            markerfacecolor="none",
+            markeredgecolor=_rgb(ROUTE_RGB),
+            markeredgewidth=self._px(2.0),
+            zorder=4,
+        )
+        self._ego_halo = Line2D(
+            [],
+            [],
+            linestyle="none",
+            marker="o",
+            markerfacecolor=_rgb(EGO_RGB),
+            markeredgewidth=0.0,
+            alpha=0.28,
+            zorder=4,
+        )
+        self._bodies = PolyCollection(
+            [], closed=True, linewidths=self._px(_EDGE_PX), joinstyle="miter", zorder=5
+        )
+        self._fronts = PolyCollection(
+            [], closed=True, facecolors=[(1.0, 1.0, 1.0, 0.7)], linewidths=0.0, zorder=6
+        )
+        # Labels are glyph outlines in pixels (cached per string) placed at data offsets: one
+        # collection draw per frame instead of a text layout per label, which cost ~1 ms each.
+        self._label_paths: dict[str, TextPath] = {}
+        self._label_font = FontProperties(size=_LABEL_PX)
+        label_kw: dict[str, Any] = {
+            "offsets": np.zeros((0, 2)),
+            "offset_transform": ax.transData,
+            "transform": IdentityTransform(),
+            "zorder": 7,
+        }
+        self._label_halo = PathCollection(
+            [],
+            facecolors=[(1.0, 1.0, 1.0, 0.85)],
+            edgecolors=[(1.0, 1.0, 1.0, 0.85)],
+            linewidths=self._px(2.5),
+            **label_kw,
+        )
+        self._label_ink = PathCollection(
+            [], facecolors=[_rgb(TEXT_RGB)], linewidths=0.0, **label_kw
+        )
+        ax.add_line(self._route)
+        ax.add_line(self._goal)
+        ax.add_line(self._ego_halo)
+        for collection in (self._bodies, self._fronts, self._label_halo, self._label_ink):
+            ax.add_collection(collection, autolim=False)
+        #: Drawn on every frame over the cached background, in this order.
+        self._dynamic = (
+            self._route,
+            self._goal,
+            self._ego_halo,
+            self._bodies,
+            self._fronts,
+            self._label_halo,
+            self._label_ink,
+            self._title,
+            self._outcome_text,
+        )
+        for artist in self._dynamic:
+            artist.set_animated(True)
+
+    def _label_path(self, text: str) -> TextPath:
+        """Outline of ``text`` in pixels, its lower left corner at the origin."""
+        path = self._label_paths.get(text)
+        if path is None:
+            path = TextPath((0.0, 0.0), text, size=_LABEL_PX * self._scale, prop=self._label_font)
+            self._label_paths[text] = path
+        return path
+
+    # ------------------------------------------------------------------ frames
+    def _set_limits(self, limits: tuple[tuple[float, float], tuple[float, float]]) -> None:
+        (x0, x1), (y0, y1) = limits
+        key = (x0, x1, y0, y1)
+        if key == self._background_key:
+            return
+        self._ax.set_xlim(x0, x1)
+        self._ax.set_ylim(y0, y1)
+        px_per_m = self.width_px / (x1 - x0)
+        self._road.set_linewidth(_ROAD_WIDTH_M * px_per_m * 72.0 / _DPI)
+        diagonal_px = math.hypot(self.config.vehicle_length, self.config.vehicle_width) * px_per_m
+        self._ego_halo.set_markersize(max(26.0 * self._scale, 1.6 * diagonal_px) * 72.0 / _DPI)
+        self._canvas.draw()
+        self._background = self._canvas.copy_from_bbox(self._figure.bbox)
+        self._background_key = key
+
+    def _check_world(self, world: World, index: int) -> None:
+        if not isinstance(index, int | np.integer) or not 0 <= index < world.num_worlds:
+            raise ConfigError(f"world index must be in [0, {world.num_worlds}), got {index!r}")
+        if world.network is not self.network:
+            if self._map_hash is None:
+                self._map_hash = self.network.content_hash()
+            if world.network.content_hash() != self._map_hash:
+                raise ConfigError(
+                    f"the world runs on map {world.network.name!r}, not on the renderer's map "
+                    f"{self.network.name!r}; build a Renderer for the world's network"
+                )
+
+    def frame(self, world: World, index: int = 0, view: View | None = None) -> NDArray[np.uint8]:
+        """Render world ``index`` of ``world`` as it is now.
+
+        Args:
+            world: The batched world (on this renderer's map).
+            index: Which of its B worlds to draw.
+            view: ``"map"`` or ``"ego"``; default: the renderer's ``view``. The ego view falls
+                back to the whole map while the ego's slot is empty.
+
+        Returns:
+            (H, W, 3) uint8 RGB image, H = :attr:`height_px`, W = :attr:`width_px`.
+
+        Raises:
+            ConfigError: if ``index`` is out of range, the world runs on another map or ``view``
+                is unknown.
+        """
+        view = self.view if view is None else view
+        self._check_view(view)
+        self._check_world(world, index)
+        st, cfg = world.state, self.config
+        b = int(index)
+        active = st.active[b]
+        poses = world.poses()[b]
+        ego_active = bool(active[0])
+        if view == "ego" and ego_active:
+            ex, ey = float(poses[0, 0]), float(poses[0, 1])
+            h = EGO_VIEW_M / 2.0
+            self._set_limits(((ex - h, ex + h), (ey - h, ey + h)))
+        else:
+            self._set_limits(self._map_limits)
+
+        # Agents first so the ego is drawn on top.
+        slots = np.flatnonzero(active)
+        slots = np.concatenate([slots[slots != 0], slots[slots == 0]])
+        p = poses[slots]
+        length, width = cfg.vehicle_length, cfg.vehicle_width
+        is_ego = slots == 0
+        fill = np.where(is_ego[:, None], _rgb(EGO_RGB), _rgb(AGENT_RGB))
+        t = int(st.t[b])
+        if t == 0:
+            edge = np.tile(_rgb(NO_ACTION_RGB), (len(slots), 1))
+        else:
+            went = world.action_taken[b, slots]
+            edge = np.where(went[:, None], _rgb(GO_RGB), _rgb(STOP_RGB))
+        self._bodies.set_verts(list(vehicle_corners(p, length, width)))
+        self._bodies.set_facecolor(fill.tolist())
+        self._bodies.set_edgecolor(edge.tolist())
+        self._fronts.set_verts(list(_oriented(p, _FRONT_WEDGE, length, width)))
+
+        if ego_active:
+            route = self._ego_route(world, b)
+            self._route.set_data(route[:, 0], route[:, 1])
+            self._goal.set_data(route[-1:, 0], route[-1:, 1])
+            self._ego_halo.set_data(poses[:1, 0], poses[:1, 1])
+        else:
+            self._route.set_data([], [])
+            self._goal.set_data([], [])
+            self._ego_halo.set_data([], [])
+
+        dx, dy = 0.55 * length + 0.3, 0.45 * width
+        names = ["ego" if slot == 0 else str(int(st.agent_id[b, slot])) for slot in slots]
+        label_paths = [self._label_path(name) for name in names]
+        label_at = p[:, :2] + np.array([dx, dy])
+        for labels in (self._label_halo, self._label_ink):
+            labels.set_paths(label_paths)
+            labels.set_offsets(label_at)
+
+        code = int(st.outcome[b])
+        outcome = OUTCOMES[code] if 0 <= code < len(OUTCOMES) else f"outcome {code}"
+        suffix = "  · ego view" if view == "ego" and ego_active else ""
+        self._title.set_text(f"step {t}  ({t * world.config.dt:.1f} s){suffix}  ·")
+        self._outcome_text.set_text(outcome)
+        self._outcome_text.set_color(_rgb(OUTCOME_RGB.get(outcome, TEXT_RGB)))
+        renderer = self._canvas.get_renderer()
+        title_box = self._title.get_window_extent(renderer)
+        self._outcome_text.set_x((title_box.x1 + 6.0 * self._scale) / self.width_px)
+
+        self._canvas.restore_region(self._background)
+        for artist in self._dynamic:
+            self._figure.draw_artist(artist)
+        rgba = np.asarray(self._canvas.buffer_rgba())
+        return np.ascontiguousarray(rgba[:, :, :3])
+
+    def _ego_route(self, world: World, b: int) -> NDArray[np.float64]:
+        """The ego's route ahead of it, (P, 2) metres."""
+        st = world.state
+        n = int(st.route_n[b, 0])
+        slot = int(st.lane_slot[b, 0])
+        lanes = self.network.lanes
+        first = int(st.route_lane[b, 0, slot])
+        s_on_lane = float(st.s[b, 0] - st.route_start[b, 0, slot])
+        parts = [lane_polyline(lanes[first], s_on_lane)]
+        parts += [self._lane_lines[int(i)] for i in st.route_lane[b, 0, slot + 1 : n]]
+        return np.concatenate(parts)
+
+    def world_to_pixel(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Pixel coordinates of map points in the view of the last rendered frame.
+
+        Args:
+            points: (..., 2) x, y, metres.
+
+        Returns:
+            (..., 2) float64 (column, row) of the frame array: ``frame[int(row), int(col)]`` is
+            the pixel that shows the point (rows count down from the top).
+        """
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.shape[-1:] != (2,):
+            raise ConfigError(f"points must have shape (..., 2), got {pts.shape}")
+        if self._background_key is None:
+            self._set_limits(self._map_limits)
+        disp = np.asarray(self._ax.transData.transform(pts.reshape(-1, 2)), dtype=np.float64)
+        out = np.stack([disp[:, 0], self.height_px - disp[:, 1]], axis=-1)
+        return out.reshape(pts.shape)
+
+
+def save_gif(
+    frames: Sequence[NDArray[np.uint8]], path: str | os.PathLike[str], fps: float = 10.0
+) -> None:
+    """Write frames as a looping GIF, atomically (a temporary file beside ``path``, then a rename).
+
+    Args:
+        frames: (H, W, 3) uint8 RGB images, all of one shape.
+        path: Output file; its directory must exist.
+        fps: Frames per second (> 0). GIF stores frame durations in hundredths of a second, so the
+            played rate is rounded to that; consecutive identical frames are merged into one longer
+            frame by Pillow.
+
+    Raises:
+        ConfigError: if ``frames`` is empty, a frame is not (H, W, 3) uint8 or differs in shape
+            from the first, ``fps`` is not a positive finite number, or the directory is missing.
+    """
+    if (
+        isinstance(fps, bool)
+        or not isinstance(fps, int | float)
+        or not (math.isfinite(fps) and fps > 0)
+    ):
+        raise ConfigError(f"fps must be a positive number, got {fps!r}")
+    if len(frames) == 0:
+        raise ConfigError("save_gif needs at least one frame, got none")
+    first = np.asarray(frames[0])
+    for k, f in enumerate(frames):
+        arr = np.asarray(f)
+        if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
+            raise ConfigError(
+                f"frame {k} must be an (H, W, 3) uint8 RGB image, got {arr.dtype} {arr.shape}"
+            )
+        if arr.shape != first.shape:
+            raise ConfigError(f"frame {k} has shape {arr.shape}, the first frame {first.shape}")
+    target = Path(path)
+    directory = target.parent
+    if not directory.is_dir():
+        raise ConfigError(
+            f"cannot write {str(target)!r}: directory {str(directory)!r} does not exist"
+        )
+    # Fast octree quantisation: ~10x faster than Pillow's default median cut, and indistinguishable
+    # on frames made of a few flat colours.
+    images = [
+        Image.fromarray(np.ascontiguousarray(f)).quantize(
+            256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE
+        )
+        for f in frames
+    ]
+    duration_ms = max(10, round(1000.0 / fps))
+    # Exclusive create rather than mkstemp, so the file gets the usual umask permissions, not 0600.
+    tmp = directory / f".{target.name}.{secrets.token_hex(6)}.tmp"
+    try:
+        with open(tmp, "xb") as fh:
+            images[0].save(
+                fh,
+                format="GIF",
+                save_all=True,
+                append_images=images[1:],
+                duration=duration_ms,
+                loop=0,
+            )
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise

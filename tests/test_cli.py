@@ -1,0 +1,96 @@
+"""Smoke runs of every `midas` subcommand with tiny budgets, and flag validation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+from midas.cli import main
+
+
+def test_simulate_prints_rates_and_writes_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "summary.json"
+    args = ["simulate", "--episodes", "6", "--worlds", "4", "--seed", "1", "--json", str(out)]
+    assert main([*args, "--ego", "car-follower"]) == 0
+    text = capsys.readouterr().out
+    assert "success" in text and "collision" in text and "background collisions" in text
+    summary = json.loads(out.read_text())
+    assert summary["episodes"] == 6
+    assert summary["success"] + summary["collision"] + summary["timeout"] == pytest.approx(100.0)
+    # Results do not depend on how many worlds run at once.
+    again = tmp_path / "again.json"
+    main(
+        [
+            "simulate",
+            "--episodes",
+            "6",
+            "--worlds",
+            "1",
+            "--seed",
+            "1",
+            "--json",
+            str(again),
+            "--ego",
+            "car-follower",
+        ]
+    )
+    assert json.loads(again.read_text()) == summary
+
+
+def test_render_writes_a_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    gif = tmp_path / "ep.gif"
+    assert main(["render", "--seed", "2", "--agents", "3", "--out", str(gif), "--view", "ego"]) == 0
+    assert "frames" in capsys.readouterr().out
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames > 1
+
+
+def test_bench_sim_prints_one_json_object(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(
+        ["bench", "sim", "--json", "--worlds", "1,2", "--seconds", "0.05", "--peer-seconds", "0.2"]
+    )
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert [r["worlds"] for r in result["results"]] == [1, 2]
+    for r in result["results"]:
+        assert r["agents"] == 26 and r["agent_steps_per_s"] > 0
+    assert result["gym_env"]["env_steps_per_s"] > 0
+    if result["highway_env"] is not None:
+        assert result["speedup_vs_highway_env"]["batched"] > 1
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["simulate", "--episodes", "0"], "positive integer"),
+        (["simulate", "--action-noise", "1.5"], "probability"),
+        (["simulate", "--ego", "autopilot"], "invalid choice"),
+        (["bench", "sim", "--worlds", "4,x"], "comma-separated"),
+        (["render", "--fps", "-1"], "positive number"),
+    ],
+)
+def test_bad_flags_are_rejected(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_library_errors_become_clear_messages(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "map.json"
+    bad.write_text("{not json")
+    assert main(["simulate", "--episodes", "1", "--map", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "map.json" in err and "not valid JSON" in err
+    out = tmp_path / "missing-dir" / "x.json"
+    assert main(["simulate", "--episodes", "1", "--json", str(out), "--agents", "0"]) == 2
+    assert "does not exist" in capsys.readouterr().err
