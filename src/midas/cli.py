@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from midas.errors import MidasError
+from midas.io import write_atomic
 
 
 def _positive_int(text: str) -> int:
@@ -74,21 +73,6 @@ def _world_counts(text: str) -> tuple[int, ...]:
             f"expected comma-separated positive integers, got {text!r}"
         )
     return values
-
-
-def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file renamed into place."""
-    p = Path(path)
-    if p.parent and not p.parent.exists():
-        raise MidasError(f"{p}: directory {p.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _check_output(path: str | None) -> None:

@@ -66,7 +66,8 @@ class Lane:
         length = float(math.hypot(d[0], d[1]))
         if length <= 1e-9:
             raise MapError(f"lane {lane_id!r}: a straight lane needs distinct start and end points")
-        return cls(lane_id, (float(p0[0]), float(p0[1])), math.atan2(d[1], d[0]), 0.0, length)
+        heading = float(wrap_angle(math.atan2(d[1], d[0])))
+        return cls(lane_id, (float(p0[0]), float(p0[1])), heading, 0.0, length)
 
     @classmethod
     def arc(

@@ -29,12 +29,13 @@ the successors. Each lane's end must meet each successor's start within 1 mm wit
 from __future__ import annotations
 
 import json
+import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
-from midas.errors import MapError
+from midas.errors import MapError, MidasError
+from midas.io import write_atomic
 from midas.roads.geometry import Lane
 from midas.roads.network import INTERSECTION_KINDS, Intersection, RoadNetwork
 
@@ -82,8 +83,9 @@ def _point(value: Any, where: str) -> tuple[float, float]:
         not isinstance(value, list | tuple)
         or len(value) != 2
         or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        or not all(math.isfinite(v) for v in value)
     ):
-        raise MapError(f"{where}: expected a point [x, y] of two numbers, got {value!r}")
+        raise MapError(f"{where}: expected a point [x, y] of two finite numbers, got {value!r}")
     return (float(value[0]), float(value[1]))
 
 
@@ -181,6 +183,8 @@ def load_map(path: str | os.PathLike[str]) -> RoadNetwork:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise MapError(f"{p}: cannot read the map file ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise MapError(f"{p}: not a text file (the map format is UTF-8 JSON)") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -190,13 +194,7 @@ def load_map(path: str | os.PathLike[str]) -> RoadNetwork:
 
 def save_map(network: RoadNetwork, path: str | os.PathLike[str]) -> None:
     """Write ``network`` as a map file, atomically (a temporary file renamed into place)."""
-    p = Path(path)
-    text = json.dumps(map_to_dict(network), indent=1)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        write_atomic(path, json.dumps(map_to_dict(network), indent=1).encode("utf-8"))
+    except MidasError as exc:
+        raise MapError(str(exc)) from None

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from functools import cache
 
+from midas.errors import MapError
 from midas.roads.geometry import Lane, Turn
 from midas.roads.network import Intersection, IntersectionKind, RoadNetwork
 
@@ -330,7 +331,6 @@ def build_neighborhood() -> RoadNetwork:
 @cache
 def builtin_map(name: str = "neighborhood") -> RoadNetwork:
     """A built-in map by name (only ``"neighborhood"`` ships)."""
-    from midas.errors import MapError
 
     if name != "neighborhood":
         raise MapError(f"unknown built-in map {name!r}; the built-in maps are: neighborhood")

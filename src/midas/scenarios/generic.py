@@ -26,7 +26,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from midas.errors import ConfigError
+from midas.roads.geometry import LANE_LENGTH
 from midas.roads.network import INTERSECTION_KINDS, RoadNetwork
+from midas.scenarios.placement import conflict_free, go_horizon, start_is_clear
 from midas.sim.config import SimConfig
 from midas.sim.spec import AgentSpec, EpisodeSpec
 
@@ -107,6 +109,7 @@ class GenericEpisodes:
                 f"map {network.name!r} has no intersection" + (f" of kind {kind!r}" if kind else "")
             )
         self._steps = max(1, round(self.config.spawn_horizon_s / self.sim.dt))
+        self._lane_params = np.ascontiguousarray(network.lane_params)
         # joined[a, b]: lanes a and b are the same lane or one directly follows the other.
         n = len(network.lanes)
         self._joined = np.eye(n, dtype=np.bool_)
@@ -139,7 +142,12 @@ class GenericEpisodes:
         lane_set = self._lane_set(ego_route, depth)
         lane_list = sorted(lane_set)
         placed = _Placement(sim, self._steps)
-        placed.add(self._horizon(ego), net.index[pred], sim.ttc_travel / sim.speed(ego.beta))
+        ego_lanes = [net.index[lane_id] for lane_id in ego_route]
+        placed.add(
+            self._horizon(ego_lanes, ego_s, ego.beta),
+            ego_lanes[0],
+            sim.ttc_travel / sim.speed(ego.beta),
+        )
         agents: list[AgentSpec] = []
         for _ in range(num_agents):
             while True:
@@ -188,16 +196,32 @@ class GenericEpisodes:
             lane = lane_list[int(rng.integers(len(lane_list)))]
             s0 = float(rng.uniform(0.0, net.lanes[lane].length))
             beta = float(rng.uniform(-1.0, 1.0))
-            x0, y0, _ = net.lanes[lane].pose_at(s0)
-            if not placed.clear_of(float(x0), float(y0), lane, self._joined):
+            if not start_is_clear(
+                self._lane_params,
+                lane,
+                s0,
+                placed.go,
+                placed.lane,
+                placed.count,
+                self._joined,
+                placed.collision_distance,
+                placed.follow_centre,
+            ):
                 continue
             route = self._walk(rng, lane, lane_set)
-            agent = AgentSpec(tuple(net.lanes[i].id for i in route), s0, beta, -1)
-            go = self._horizon(agent)
+            go = self._horizon(route, s0, beta)
             threshold = sim.ttc_travel / sim.speed(beta)
-            if placed.conflict_free(go, threshold):
+            if conflict_free(
+                go,
+                threshold,
+                placed.go,
+                placed.threshold,
+                placed.count,
+                placed.collision_distance,
+                sim.dt,
+            ):
                 placed.add(go, lane, threshold)
-                return agent
+                return AgentSpec(tuple(net.lanes[i].id for i in route), s0, beta, -1)
         return None
 
     def _walk(self, rng: np.random.Generator, start: int, lane_set: set[int]) -> list[int]:
@@ -214,16 +238,18 @@ class GenericEpisodes:
             route.append(options[int(rng.integers(len(options)))])
         return route
 
-    def _horizon(self, vehicle: AgentSpec) -> NDArray[np.float64]:
+    def _horizon(self, route: list[int], s0: float, beta: float) -> NDArray[np.float64]:
         """(steps + 1, 2) positions under the go hypothesis."""
-        v = self.sim.speed(vehicle.beta)
-        s = vehicle.start_s + np.arange(self._steps + 1) * v * self.sim.dt
-        x, y, _ = self.network.route_poses(vehicle.route, s)
-        return np.stack([x, y], axis=1)
+        lanes = np.asarray(route, np.int64)
+        starts = np.zeros(len(route) + 1)
+        np.cumsum(self._lane_params[lanes, LANE_LENGTH], out=starts[1:])
+        out = np.empty((self._steps + 1, 2))
+        go_horizon(self._lane_params, lanes, starts, s0, self.sim.speed(beta) * self.sim.dt, out)
+        return out
 
 
 class _Placement:
-    """The vehicles placed so far, as arrays for vectorised checks."""
+    """The vehicles placed so far, as arrays for the compiled checks."""
 
     def __init__(self, sim: SimConfig, steps: int) -> None:
         self.collision_distance = sim.collision_distance
@@ -240,31 +266,6 @@ class _Placement:
         self.lane[self.count] = lane
         self.threshold[self.count] = threshold
         self.count += 1
-
-    def clear_of(self, x: float, y: float, lane: int, joined: NDArray[np.bool_]) -> bool:
-        """No collision with a placed vehicle, nor within the follow distance on a joined lane."""
-        m = self.count
-        d0 = np.hypot(self.go[:m, 0, 0] - x, self.go[:m, 0, 1] - y)
-        if np.any(d0 < self.collision_distance):
-            return False
-        return not np.any(joined[lane, self.lane[:m]] & (d0 < self.follow_centre))
-
-    def conflict_free(self, go: NDArray[np.float64], threshold: float) -> bool:
-        """No collision under (stop, go), (go, stop) or (go, go) sooner than a TTC threshold."""
-        m = self.count
-        others = self.go[:m]
-        limit = np.maximum(self.threshold[:m], threshold)
-        for mine, theirs in (
-            (go[None, :1], others[:, 1:]),  # the new vehicle stops, the other goes
-            (go[None, 1:], others[:, :1]),  # the new vehicle goes, the other stops
-            (go[None, 1:], others[:, 1:]),  # both go
-        ):
-            d = np.hypot(mine[..., 0] - theirs[..., 0], mine[..., 1] - theirs[..., 1])
-            hit = d < self.collision_distance
-            first = np.where(hit.any(axis=1), hit.argmax(axis=1) + 1, np.inf) * self.dt
-            if np.any(first < limit):
-                return False
-        return True
 
 
 def _choice(rng: np.random.Generator, options: tuple[str, ...]) -> str:

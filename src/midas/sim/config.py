@@ -16,6 +16,12 @@ REWARD_TERMS: tuple[str, ...] = ("time", "speed", "timeout", "stalemate", "colli
 CollisionShape = Literal["circle", "rectangle"]
 
 
+def _require_number(name: str, value: object) -> None:
+    """ConfigError unless ``value`` is a finite real number (not a bool or a string)."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{name} must be a finite number, got {value!r}")
+
+
 @dataclass(frozen=True)
 class RewardConfig:
     """Coefficients (w, b) of the reward terms, each worth w·β + b (paper appendix, eq. 8).
@@ -45,12 +51,16 @@ class RewardConfig:
             if (
                 not isinstance(value, tuple)
                 or len(value) != 2
-                or not all(isinstance(v, int | float) and math.isfinite(v) for v in value)
+                or not all(
+                    isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in value
+                )
             ):
                 raise ConfigError(
                     f"reward.{f} must be a pair (w, b) of finite numbers, got {value!r}"
                 )
-        if not math.isfinite(self.follow_weight) or self.follow_weight < 0:
+        _require_number("reward.follow_weight", self.follow_weight)
+        if self.follow_weight < 0:
             raise ConfigError(f"reward.follow_weight must be ≥ 0, got {self.follow_weight}")
 
 
@@ -152,16 +162,24 @@ class SimConfig:
             raise ConfigError(
                 f"collision_shape must be 'circle' or 'rectangle', got {self.collision_shape!r}"
             )
-        if not (math.isfinite(self.collision_margin) and self.collision_margin >= 0):
+        for name in (
+            "collision_margin",
+            "goal_tolerance",
+            "action_noise",
+            "speed_slope",
+            "speed_offset",
+        ):
+            _require_number(name, getattr(self, name))
+        if self.collision_margin < 0:
             raise ConfigError(f"collision_margin must be ≥ 0, got {self.collision_margin}")
-        if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance >= 0):
+        if self.goal_tolerance < 0:
             raise ConfigError(f"goal_tolerance must be ≥ 0, got {self.goal_tolerance}")
         if not (0.0 <= self.action_noise <= 1.0):
             raise ConfigError(
                 f"action_noise must be a probability in [0, 1], got {self.action_noise}"
             )
         low = self.speed_offset - abs(self.speed_slope)
-        if not (math.isfinite(self.speed_slope) and math.isfinite(self.speed_offset) and low > 0):
+        if low <= 0:
             raise ConfigError(
                 "speed_slope and speed_offset must give a positive speed for every β in [−1, 1] "
                 f"(got v(β) = {self.speed_slope}·β + {self.speed_offset})"

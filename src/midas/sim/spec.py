@@ -39,7 +39,10 @@ class AgentSpec:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> AgentSpec:
-        """Inverse of :meth:`to_dict` (types checked by :meth:`EpisodeSpec.validate`)."""
+        """Inverse of :meth:`to_dict` (values checked by :meth:`EpisodeSpec.validate`)."""
+        route = data["route"]
+        if not isinstance(route, list | tuple) or not all(isinstance(r, str) for r in route):
+            raise TypeError(f"'route' must be a list of lane ids, got {route!r}")
         return cls(
             tuple(data["route"]), float(data["start_s"]), float(data["beta"]), int(data["agent_id"])
         )

@@ -96,7 +96,8 @@ class WorldState:
 
     @classmethod
     def empty(cls, num_worlds: int, config: SimConfig) -> WorldState:
-        """Zeroed state with every slot empty and every world finished (nothing loaded)."""
+        """Zeroed state with every slot empty; worlds read as finished until an episode is loaded,
+        so stepping them does nothing."""
         B, N, R, H = num_worlds, config.max_agents, config.max_route_lanes, config.horizon_steps
         return cls(
             route_lane=np.zeros((B, N, R), np.int32),
@@ -443,5 +444,6 @@ class World:
         return np.asarray(self.state.outcome != K.RUNNING)
 
     def poses(self) -> NDArray[np.float64]:
-        """(B, N, 3) current x, y (metres) and heading (radians) of every slot."""
-        return self.state.horizon[:, :, 0, :]
+        """(B, N, 3) copy of the current x, y (metres) and heading (radians, unwrapped) of every
+        slot; only slots with ``state.active`` hold a vehicle."""
+        return self.state.horizon[:, :, 0, :].copy()

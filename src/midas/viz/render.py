@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import os
-import secrets
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -35,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from PIL import Image
 
 from midas.errors import ConfigError
+from midas.io import atomic_writer
 from midas.roads.geometry import Lane
 from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
@@ -566,10 +566,9 @@ def save_gif(
         if arr.shape != first.shape:
             raise ConfigError(f"frame {k} has shape {arr.shape}, the first frame {first.shape}")
     target = Path(path)
-    directory = target.parent
-    if not directory.is_dir():
+    if not target.parent.is_dir():
         raise ConfigError(
-            f"cannot write {str(target)!r}: directory {str(directory)!r} does not exist"
+            f"cannot write {str(target)!r}: directory {str(target.parent)!r} does not exist"
         )
     # Fast octree quantisation: ~10x faster than Pillow's default median cut, and indistinguishable
     # on frames made of a few flat colours.
@@ -580,19 +579,7 @@ def save_gif(
         for f in frames
     ]
     duration_ms = max(10, round(1000.0 / fps))
-    # Exclusive create rather than mkstemp, so the file gets the usual umask permissions, not 0600.
-    tmp = directory / f".{target.name}.{secrets.token_hex(6)}.tmp"
-    try:
-        with open(tmp, "xb") as fh:
-            images[0].save(
-                fh,
-                format="GIF",
-                save_all=True,
-                append_images=images[1:],
-                duration=duration_ms,
-                loop=0,
-            )
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_writer(target) as fh:
+        images[0].save(
+            fh, format="GIF", save_all=True, append_images=images[1:], duration=duration_ms, loop=0
+        )
