@@ -94,3 +94,56 @@ def test_library_errors_become_clear_messages(
     out = tmp_path / "missing-dir" / "x.json"
     assert main(["simulate", "--episodes", "1", "--json", str(out), "--agents", "0"]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_eval_on_a_suite_by_name(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from midas.roads import builtin_map
+    from midas.scenarios.suite import SuiteSizes, build_suite
+
+    sizes = SuiteSizes(
+        collision_per_count=1,
+        interaction_test=4,
+        generic_test=4,
+        interaction_in_test=4,
+        generic_validation=2,
+        interaction_counts={(1, "essential"): 4, (2, "essential"): 4},
+        validation_counts={(1, "essential"): 2},
+    )
+    suite = tmp_path / "suite"
+    build_suite(suite, seed=2, network=builtin_map(), sizes=sizes)
+    out, records = tmp_path / "r.json", tmp_path / "r.csv"
+    argv = [
+        "eval",
+        "--planner",
+        "oracle",
+        "--dataset",
+        "test",
+        "--datasets-dir",
+        str(suite),
+        "--trials",
+        "2",
+        "--action-noise",
+        "0.1",
+        "--json",
+        str(out),
+        "--records",
+        str(records),
+    ]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "time-to-finish" in text and "oracle on test" in text
+    result = json.loads(out.read_text())
+    assert result["dataset"] == "test" and result["trials"] == 2 and result["episodes"] == 8
+    assert {"mean", "std"} == set(result["collision"])
+    assert len(records.read_text().splitlines()) == 1 + 16
+    # A data-set file can be given by path too.
+    path = suite / "test-interaction.json.gz"
+    assert main(["eval", "--planner", "car-follower", "--dataset", str(path), "--trials", "1"]) == 0
+
+
+def test_eval_without_a_suite_says_how_to_build_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["eval", "--planner", "oracle", "--dataset", "test", "--datasets-dir", str(tmp_path)]
+    assert main(argv) == 2
+    assert "midas datasets build" in capsys.readouterr().err

@@ -1,9 +1,11 @@
 """The ``midas`` command line: thin wrappers over library functions.
 
 Subcommands:
-    simulate   Run generic episodes with a rule-based ego; print outcome rates.
-    render     Write a GIF of one generic episode.
-    bench sim  Simulator throughput (JSON with --json), highway-env measured in the same run.
+    simulate        Run generic episodes with a rule-based ego; print outcome rates.
+    render          Write a GIF of one generic episode.
+    datasets build  Build the standard suite of episode data sets from a seed.
+    eval            Evaluate a planner on a data set: Table-1 rows, JSON, per-episode records.
+    bench sim       Simulator throughput (JSON with --json), highway-env measured in the same run.
 """
 
 from __future__ import annotations
@@ -61,6 +63,18 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _beta(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a driver type in [-1, 1], got {text!r}"
+        ) from None
+    if not -1.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a driver type in [-1, 1], got {value}")
+    return value
+
+
 def _world_counts(text: str) -> tuple[int, ...]:
     try:
         values = tuple(int(v) for v in text.split(","))
@@ -91,7 +105,8 @@ def _network(map_path: str | None) -> Any:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from midas.evaluate.runner import rollout, summarize
+    from midas.evaluate.metrics import summarize
+    from midas.evaluate.runner import rollout
     from midas.planners.base import make_planner
     from midas.scenarios.generic import GenericConfig, GenericEpisodes
     from midas.sim.config import SimConfig
@@ -104,7 +119,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(args.seed)
     episodes = [gen.draw(rng, args.agents) for _ in range(args.episodes)]
     planner = make_planner(args.ego)
-    summary = summarize(rollout(network, sim, planner, episodes, num_worlds=args.worlds))
+    rec = rollout(network, sim, planner, episodes, num_worlds=args.worlds)
+    summary = summarize(rec.outcome, rec.steps, rec.num_agents, rec.bg_collisions)
     summary = {"ego": args.ego, "seed": args.seed, "action_noise": args.action_noise, **summary}
     print(
         f"{args.episodes} generic episodes, ego = {args.ego}, seed = {args.seed}, "
@@ -148,6 +164,64 @@ def _cmd_render(args: argparse.Namespace) -> int:
     print(
         f"wrote {args.out}: {len(frames)} frames, outcome {OUTCOMES[int(world.state.outcome[0])]}"
     )
+    return 0
+
+
+def _cmd_datasets_build(args: argparse.Namespace) -> int:
+    from midas.scenarios.suite import build_suite
+
+    manifest = build_suite(args.out, seed=args.seed, network=_network(args.map))
+    print(f"wrote the suite (seed {args.seed}) to {args.out}:")
+    for name, entry in manifest["datasets"].items():
+        kinds = ", ".join(f"{n} {k}" for k, n in entry["kinds"].items())
+        print(
+            f"  {name:18s} {entry['episodes']:5d} episodes ({kinds})  {entry['content_hash'][:12]}"
+        )
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from midas.evaluate.evaluation import EvalOptions, evaluate
+    from midas.planners.base import make_planner
+    from midas.scenarios.suite import load_suite_dataset
+    from midas.sim.config import SimConfig
+
+    _check_output(args.json)
+    _check_output(args.records)
+    network = _network(args.map)
+    sim = SimConfig()
+    dataset = load_suite_dataset(args.dataset, network, args.datasets_dir, sim)
+    options = EvalOptions(
+        trials=args.trials,
+        action_noise=args.action_noise,
+        ego_beta=args.ego_beta,
+        epsilon=args.epsilon,
+        num_worlds=args.worlds,
+    )
+    evaluation = evaluate(network, sim, make_planner(args.planner), dataset, options)
+    result = evaluation.result()
+    print(
+        f"{result['planner']} on {result['dataset']} ({result['episodes']} episodes, "
+        f"{result['trials']} trials, action noise {result['action_noise']}, "
+        f"hash {result['dataset_hash'][:12]})"
+    )
+    header = f"{'':16s} {'time-to-finish':>16s} {'collision %':>14s} {'timeout %':>14s} {'success %':>14s}"
+    print(header)
+
+    def row(label: str, m: dict[str, Any]) -> str:
+        cells = [
+            f"{m[k]['mean']:7.2f} ± {m[k]['std']:5.2f}"
+            for k in ("time_to_finish", "collision", "timeout", "success")
+        ]
+        return f"{label:16s} " + " ".join(f"{c:>14s}" for c in cells)
+
+    print(row("all", result))
+    for kind, m in result["by_intersection"].items():
+        print(row(kind, m))
+    if args.json:
+        write_atomic(args.json, (json.dumps(result, indent=2) + "\n").encode())
+    if args.records:
+        evaluation.save_records(args.records)
     return 0
 
 
@@ -238,6 +312,51 @@ def build_parser() -> argparse.ArgumentParser:
         help="whole map or a window around the ego (default: map)",
     )
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("datasets", help="the standard suite of episode data sets")
+    ds = p.add_subparsers(dest="datasets", required=True)
+    b = ds.add_parser("build", help="build the suite reproducibly from a seed")
+    b.add_argument("--seed", type=_non_negative_int, default=0, help="root seed (default: 0)")
+    b.add_argument("--out", default="datasets", help="output directory (default: datasets)")
+    b.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+    b.set_defaults(func=_cmd_datasets_build)
+
+    p = sub.add_parser("eval", help="evaluate a planner on a data set (Table-1 rows)")
+    p.add_argument("--planner", choices=("oracle", "car-follower"), required=True)
+    p.add_argument(
+        "--dataset",
+        required=True,
+        help="suite name (test, test-interaction, validation, train-collision, "
+        "train-interaction) or a data-set file",
+    )
+    p.add_argument(
+        "--datasets-dir",
+        default="datasets",
+        help="where `midas datasets build` wrote the suite (default: datasets)",
+    )
+    p.add_argument("--trials", type=_positive_int, default=4, help="trials (default: 4)")
+    p.add_argument(
+        "--action-noise",
+        type=_probability,
+        default=0.0,
+        help="probability that an agent's action is flipped each step (default: 0)",
+    )
+    p.add_argument(
+        "--ego-beta", type=_beta, default=None, help="override the ego's driver type β in [−1, 1]"
+    )
+    p.add_argument(
+        "--epsilon",
+        type=_probability,
+        default=0.0,
+        help="the ego's exploration probability (default: 0)",
+    )
+    p.add_argument("--worlds", type=_positive_int, default=256, help="worlds stepped at once")
+    p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+    p.add_argument("--json", default=None, metavar="PATH", help="write the result as JSON")
+    p.add_argument(
+        "--records", default=None, metavar="PATH", help="write the per-episode records as CSV"
+    )
+    p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("bench", help="throughput benchmarks")
     bench = p.add_subparsers(dest="bench", required=True)

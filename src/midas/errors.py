@@ -15,3 +15,7 @@ class MapError(MidasError, ValueError):
 
 class SpecError(MidasError, ValueError):
     """An episode specification is inconsistent with the map or the simulator's limits."""
+
+
+class DatasetError(MidasError, ValueError):
+    """A data-set file is corrupt, truncated, of the wrong version, or inconsistent with the map."""

@@ -1,10 +1,9 @@
-"""Roll a planner out over a list of episodes, many worlds at a time."""
+"""Roll a planner out over a list of episodes, many worlds at a time, recording each episode."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,22 +16,34 @@ from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
 from midas.sim.world import World
 
+#: Hash slots of the ego's exploration draws (beyond any vehicle slot).
+_EXPLORE_SLOT, _EXPLORE_ACTION_SLOT = 1001, 1002
+
 
 @dataclass(frozen=True)
 class EpisodeRecords:
-    """Per-episode results, in the order of the episodes given.
+    """Per-episode results, in the order of the episodes given (E episodes, T = max_steps).
 
     Attributes:
         outcome: (E,) int8: 1 success, 2 collision, 3 timeout.
         steps: (E,) int64: episode length, steps.
         num_agents: (E,) int32: agents besides the ego.
         bg_collisions: (E,) int64: agents removed by collisions among themselves.
+        ego_actions: (E, T) int8: the ego's action at each step (0 stop, 1 go), −1 after the end.
+        min_ttc: (E,) float64, seconds: the smallest TTC between the ego and any agent under
+            their current actions over the episode (inf: never within the 2 s horizon).
+        agents_in_range_mean: (E,) float64: agents in the ego's observation range, mean over steps.
+        agents_in_range_max: (E,) int64: the same, largest.
     """
 
     outcome: NDArray[np.int8]
     steps: NDArray[np.int64]
     num_agents: NDArray[np.int32]
     bg_collisions: NDArray[np.int64]
+    ego_actions: NDArray[np.int8]
+    min_ttc: NDArray[np.float64]
+    agents_in_range_mean: NDArray[np.float64]
+    agents_in_range_max: NDArray[np.int64]
 
 
 def rollout(
@@ -41,14 +52,19 @@ def rollout(
     planner: Planner,
     episodes: Sequence[EpisodeSpec],
     num_worlds: int = 256,
+    epsilon: float = 0.0,
 ) -> EpisodeRecords:
     """Run ``planner`` as the ego of every episode; up to ``num_worlds`` run at once.
 
-    A world that finishes takes the next episode, so the results do not depend on
-    ``num_worlds``: each episode evolves exactly as it would alone.
+    With ``epsilon`` > 0 the ego takes a uniformly random action with that probability each step
+    (ε-greedy exploration), drawn from the episode's seed. A world that finishes takes the next
+    episode, so the results do not depend on ``num_worlds``: each episode evolves exactly as it
+    would alone.
     """
     if not episodes:
         raise ConfigError("no episodes to run")
+    if not 0.0 <= epsilon <= 1.0:
+        raise ConfigError(f"epsilon must be a probability in [0, 1], got {epsilon}")
     E = len(episodes)
     for spec in episodes:
         spec.validate(network, config)
@@ -57,15 +73,38 @@ def rollout(
     slot_episode = np.arange(B)
     world.reset(list(episodes[:B]), validate=False)
     next_episode = B
+    T = config.max_steps
     outcome = np.zeros(E, np.int8)
     steps = np.zeros(E, np.int64)
     num_agents = np.zeros(E, np.int32)
     bg = np.zeros(E, np.int64)
+    ego_actions = np.full((E, T), -1, np.int8)
+    min_ttc = np.full(E, np.inf)
+    in_range_sum = np.zeros(E)
+    in_range_max = np.zeros(E, np.int64)
     live = np.ones(B, np.bool_)
     observe = bool(getattr(planner, "needs_observation", False))
     st = world.state
+    reach = config.observation_range + 2.0 * config.footprint_radius
+    explore = np.zeros(B)
+    explore_action = np.zeros(B)
     while live.any():
-        world.step(planner.act(world), observe=observe)
+        running = np.flatnonzero(live & (st.outcome == K.RUNNING))
+        e_run = slot_episode[running]
+        poses = st.horizon[running, :, 0, :2]
+        d = np.hypot(*(poses[:, 1:] - poses[:, :1]).transpose(2, 0, 1))
+        count = ((d <= reach) & st.active[running, 1:]).sum(axis=1)
+        in_range_sum[e_run] += count
+        np.maximum.at(in_range_max, e_run, count)
+        ttc_now = st.ttc[running, K.HYP_CURRENT, 0, 1:].min(axis=1, initial=np.inf)
+        np.minimum.at(min_ttc, e_run, ttc_now)
+        actions = np.asarray(planner.act(world), dtype=np.int64)
+        if epsilon > 0.0:
+            K.uniform_hash_batch(st.seed, st.t, _EXPLORE_SLOT, explore)
+            K.uniform_hash_batch(st.seed, st.t, _EXPLORE_ACTION_SLOT, explore_action)
+            actions = np.where(explore < epsilon, (explore_action < 0.5).astype(np.int64), actions)
+        ego_actions[e_run, st.t[running]] = actions[running]
+        world.step(actions, observe=observe)
         finished = np.flatnonzero(live & (st.outcome != K.RUNNING))
         for b in finished:
             e = slot_episode[b]
@@ -79,22 +118,13 @@ def rollout(
                 next_episode += 1
             else:
                 live[b] = False
-    return EpisodeRecords(outcome, steps, num_agents, bg)
-
-
-def summarize(records: EpisodeRecords) -> dict[str, Any]:
-    """Outcome rates (%), mean time-to-finish (steps, over all episodes) and background collisions."""
-    n = len(records.outcome)
-    agents = int(records.num_agents.sum())
-    return {
-        "episodes": n,
-        "success": 100.0 * float(np.mean(records.outcome == K.SUCCESS)),
-        "collision": 100.0 * float(np.mean(records.outcome == K.COLLISION)),
-        "timeout": 100.0 * float(np.mean(records.outcome == K.TIMEOUT)),
-        "time_to_finish": float(np.mean(records.steps)),
-        "mean_agents": float(np.mean(records.num_agents)),
-        "background_collisions_per_episode": float(np.mean(records.bg_collisions)),
-        "background_collision_agent_pct": (
-            100.0 * float(records.bg_collisions.sum()) / agents if agents else 0.0
-        ),
-    }
+    return EpisodeRecords(
+        outcome,
+        steps,
+        num_agents,
+        bg,
+        ego_actions,
+        min_ttc,
+        in_range_sum / np.maximum(steps, 1),
+        in_range_max,
+    )

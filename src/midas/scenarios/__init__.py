@@ -1,5 +1,32 @@
-"""Scenario generators: episodes to start worlds from."""
+"""Scenario generators (generic, collision, interaction), data-set files and the standard suite."""
 
+from midas.scenarios.collision import collision_episodes
+from midas.scenarios.datasets import Dataset, EpisodeRecord, load_dataset, save_dataset
 from midas.scenarios.generic import GenericConfig, GenericEpisodes
+from midas.scenarios.interaction import (
+    PAPER_COUNTS,
+    ConflictSite,
+    InteractionEpisode,
+    InteractionEpisodes,
+    conflict_sites,
+)
+from midas.scenarios.suite import SUITE_NAMES, TrainingMix, build_suite, load_suite_dataset
 
-__all__ = ["GenericConfig", "GenericEpisodes"]
+__all__ = [
+    "PAPER_COUNTS",
+    "SUITE_NAMES",
+    "ConflictSite",
+    "Dataset",
+    "EpisodeRecord",
+    "GenericConfig",
+    "GenericEpisodes",
+    "InteractionEpisode",
+    "InteractionEpisodes",
+    "TrainingMix",
+    "build_suite",
+    "collision_episodes",
+    "conflict_sites",
+    "load_dataset",
+    "load_suite_dataset",
+    "save_dataset",
+]

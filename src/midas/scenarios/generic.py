@@ -20,6 +20,7 @@ Recipe (the original's, with its bugs fixed; see the README's "Choices" section)
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,18 +138,44 @@ class GenericEpisodes:
         ego_route = (pred, lane, succ1, succ2)
         ego_s = max(0.0, net.lane(pred).length - cfg.ego_start_before_end)
         ego = AgentSpec(ego_route, ego_s, float(rng.uniform(-1.0, 1.0)), 0)
+        return self.populate(rng, ego, (), num_agents)
 
+    def populate(
+        self,
+        rng: np.random.Generator,
+        ego: AgentSpec,
+        vehicles: Sequence[AgentSpec],
+        num_agents: int,
+    ) -> EpisodeSpec:
+        """An episode of ``ego``, the given agents and ``num_agents`` more placed around its route.
+
+        The new agents avoid every vehicle already there (the checks of step 3). The episode's
+        agents are the given ones, in order, then the new ones; their ids are drawn as a random
+        permutation of 1..n over all of them, then the ego's tie-break rank and the seed.
+        """
+        net, cfg, sim = self.network, self.config, self.sim
+        if len(vehicles) + num_agents > sim.max_agents - 1:
+            raise ConfigError(
+                f"{len(vehicles)} + {num_agents} agents exceed the world's capacity "
+                f"({sim.max_agents - 1} besides the ego)"
+            )
         depth = 1
-        lane_set = self._lane_set(ego_route, depth)
+        lane_set = self._lane_set(ego.route, depth)
         lane_list = sorted(lane_set)
         placed = _Placement(sim, self._steps)
-        ego_lanes = [net.index[lane_id] for lane_id in ego_route]
-        placed.add(
-            self._horizon(ego_lanes, ego_s, ego.beta),
-            ego_lanes[0],
-            sim.ttc_travel / sim.speed(ego.beta),
-        )
-        agents: list[AgentSpec] = []
+        for vehicle in (ego, *vehicles):
+            lanes = [net.index[lane_id] for lane_id in vehicle.route]
+            slot = int(
+                np.searchsorted(
+                    np.cumsum([net.lanes[i].length for i in lanes]), vehicle.start_s, "right"
+                )
+            )
+            placed.add(
+                self._horizon(lanes, vehicle.start_s, vehicle.beta),
+                lanes[min(slot, len(lanes) - 1)],
+                sim.ttc_travel / sim.speed(vehicle.beta),
+            )
+        agents: list[AgentSpec] = list(vehicles)
         for _ in range(num_agents):
             while True:
                 agent = self._place(rng, lane_list, lane_set, placed)
@@ -158,7 +185,7 @@ class GenericEpisodes:
                 if depth >= cfg.max_lane_set_depth:
                     break
                 depth += 1
-                lane_set = self._lane_set(ego_route, depth)
+                lane_set = self._lane_set(ego.route, depth)
                 lane_list = sorted(lane_set)
         ids = rng.permutation(len(agents)) + 1
         agents = [

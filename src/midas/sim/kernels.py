@@ -134,6 +134,13 @@ def uniform_hash(seed: np.uint64, step: int, slot: int) -> float:
     return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
+@njit(cache=True)
+def uniform_hash_batch(seed: np.ndarray, step: np.ndarray, slot: int, out: np.ndarray) -> None:
+    """``out[b] = uniform_hash(seed[b], step[b], slot)`` for every world b."""
+    for b in range(seed.shape[0]):
+        out[b] = uniform_hash(seed[b], step[b], slot)
+
+
 # --------------------------------------------------------------------------- horizon
 @njit(cache=True)
 def fill_horizon_world(

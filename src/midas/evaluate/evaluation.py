@@ -1,0 +1,190 @@
+"""Evaluate a planner on a data set: K trials, per-episode records, the paper's metrics."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from midas.errors import ConfigError
+from midas.evaluate.metrics import episode_metrics, mean_std
+from midas.evaluate.runner import rollout
+from midas.io import write_atomic
+from midas.planners.base import Planner
+from midas.roads.network import INTERSECTION_KINDS, RoadNetwork
+from midas.scenarios.datasets import Dataset
+from midas.sim.config import SimConfig
+from midas.sim.spec import EpisodeSpec
+from midas.sim.world import OUTCOMES
+
+RECORD_FIELDS: tuple[str, ...] = (
+    "trial",
+    "episode",
+    "kind",
+    "intersection",
+    "intersection_kind",
+    "outcome",
+    "length",
+    "num_agents",
+    "min_ttc",
+    "agents_in_range_mean",
+    "agents_in_range_max",
+    "background_collisions",
+    "ego_actions",
+)
+
+
+@dataclass(frozen=True)
+class EvalOptions:
+    """How a data set is evaluated.
+
+    Attributes:
+        trials: K, runs of every episode; trials differ in the seeds of the agents' action noise
+            and the ego's exploration.
+        action_noise: Probability p that an agent's action is flipped each step.
+        ego_beta: Overrides the ego's driver type in every episode (None: the episode's).
+        epsilon: The ego's exploration: a random action with this probability each step.
+        num_worlds: Worlds stepped at once (results do not depend on it).
+    """
+
+    trials: int = 4
+    action_noise: float = 0.0
+    ego_beta: float | None = None
+    epsilon: float = 0.0
+    num_worlds: int = 256
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.trials, int) or self.trials < 1:
+            raise ConfigError(f"trials must be a positive integer, got {self.trials!r}")
+        if not 0.0 <= self.action_noise <= 1.0:
+            raise ConfigError(f"action_noise must be in [0, 1], got {self.action_noise}")
+        if self.ego_beta is not None and not (
+            math.isfinite(self.ego_beta) and -1.0 <= self.ego_beta <= 1.0
+        ):
+            raise ConfigError(f"ego_beta must be in [−1, 1], got {self.ego_beta}")
+        if not 0.0 <= self.epsilon <= 1.0:
+            raise ConfigError(f"epsilon must be in [0, 1], got {self.epsilon}")
+        if not isinstance(self.num_worlds, int) or self.num_worlds < 1:
+            raise ConfigError(f"num_worlds must be a positive integer, got {self.num_worlds!r}")
+
+
+def trial_seed(seed: int, trial: int) -> int:
+    """The seed of an episode's in-episode draws in trial ``trial`` (mixed from both)."""
+    state = np.random.SeedSequence([seed, trial]).generate_state(1, np.uint64)[0]
+    return int(state >> np.uint64(1))
+
+
+def _trial_spec(spec: EpisodeSpec, trial: int, ego_beta: float | None) -> EpisodeSpec:
+    ego = spec.ego if ego_beta is None else dataclasses.replace(spec.ego, beta=ego_beta)
+    return dataclasses.replace(spec, ego=ego, seed=trial_seed(spec.seed, trial))
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The result of evaluating one planner on one data set."""
+
+    planner: str
+    dataset: Dataset
+    options: EvalOptions
+    records: list[dict[str, Any]]
+
+    def result(self) -> dict[str, Any]:
+        """Table-1 metrics as a JSON-ready dict (rates in percent, time in steps)."""
+        trials = range(self.options.trials)
+        per_trial = [self._metrics(lambda r, t=t: r["trial"] == t) for t in trials]
+        out: dict[str, Any] = {
+            "planner": self.planner,
+            "dataset": self.dataset.name,
+            "dataset_hash": self.dataset.content_hash(),
+            "episodes": len(self.dataset),
+            "trials": self.options.trials,
+            "action_noise": self.options.action_noise,
+            "ego_beta": self.options.ego_beta,
+            "epsilon": self.options.epsilon,
+            **mean_std(per_trial),
+        }
+        by_kind: dict[str, Any] = {}
+        for kind in INTERSECTION_KINDS:
+            if not any(r["intersection_kind"] == kind for r in self.records):
+                continue
+            per = [
+                self._metrics(
+                    lambda r, t=t, k=kind: r["trial"] == t and r["intersection_kind"] == k
+                )
+                for t in trials
+            ]
+            by_kind[kind] = {
+                "episodes": sum(1 for r in self.records if r["intersection_kind"] == kind)
+                // self.options.trials,
+                **mean_std(per),
+            }
+        out["by_intersection"] = by_kind
+        return out
+
+    def _metrics(self, keep: Any) -> dict[str, float]:
+        rows = [r for r in self.records if keep(r)]
+        outcome = np.array([OUTCOMES.index(r["outcome"]) for r in rows], np.int64)
+        steps = np.array([r["length"] for r in rows], np.int64)
+        return episode_metrics(outcome, steps)
+
+    def records_csv(self) -> bytes:
+        """The per-episode records as CSV (one row per trial and episode)."""
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=RECORD_FIELDS, lineterminator="\n")
+        writer.writeheader()
+        for row in self.records:
+            writer.writerow(row)
+        return buffer.getvalue().encode()
+
+    def save_records(self, path: str | os.PathLike[str]) -> None:
+        """Write the records as CSV, atomically."""
+        write_atomic(path, self.records_csv())
+
+
+def evaluate(
+    network: RoadNetwork,
+    sim: SimConfig,
+    planner: Planner,
+    dataset: Dataset,
+    options: EvalOptions | None = None,
+) -> Evaluation:
+    """Run ``planner`` as the ego of every episode of ``dataset``, ``options.trials`` times."""
+    options = options if options is not None else EvalOptions()
+    if len(dataset) == 0:
+        raise ConfigError(f"data set {dataset.name!r} has no episodes")
+    config = dataclasses.replace(sim, action_noise=options.action_noise)
+    specs = [
+        _trial_spec(ep.spec, t, options.ego_beta)
+        for t in range(options.trials)
+        for ep in dataset.episodes
+    ]
+    res = rollout(network, config, planner, specs, options.num_worlds, options.epsilon)
+    records: list[dict[str, Any]] = []
+    n = len(dataset)
+    for k, spec_index in enumerate(range(len(specs))):
+        ep = dataset.episodes[spec_index % n]
+        length = int(res.steps[k])
+        records.append(
+            {
+                "trial": spec_index // n,
+                "episode": ep.id,
+                "kind": ep.kind,
+                "intersection": ep.intersection,
+                "intersection_kind": ep.intersection_kind,
+                "outcome": OUTCOMES[int(res.outcome[k])],
+                "length": length,
+                "num_agents": int(res.num_agents[k]),
+                "min_ttc": float(res.min_ttc[k]),
+                "agents_in_range_mean": round(float(res.agents_in_range_mean[k]), 4),
+                "agents_in_range_max": int(res.agents_in_range_max[k]),
+                "background_collisions": int(res.bg_collisions[k]),
+                "ego_actions": "".join(str(int(a)) for a in res.ego_actions[k, :length]),
+            }
+        )
+    return Evaluation(planner.name, dataset, options, records)

@@ -1,0 +1,323 @@
+"""The standard suite of data sets, built reproducibly from one seed, and the training mix.
+
+``build_suite(seed, out_dir)`` writes (paper section 4.1 and appendix B):
+
+- ``train-collision``: collision episodes, 200 each with 5, 10, 15, 20 and 25 agents;
+- ``train-interaction``: 1536 interaction episodes;
+- ``test-interaction``: the other 381 of the 1917 interaction episodes (split stratified by
+  setting and variant);
+- ``test``: 250 generic episodes and 250 of the test-interaction episodes;
+- ``validation``: 100 generic and 100 interaction episodes, both drawn from streams of their own,
+  so validation shares no episode with test (the original's validation set was a subset of its
+  test set);
+- ``manifest.json``: counts, content hashes and file hashes, the seed, the map's hash and the
+  versions of the package and its numeric libraries.
+
+Every stream is derived from the seed with ``numpy.random.SeedSequence``, so the same seed gives
+the same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from midas.errors import ConfigError, DatasetError
+from midas.io import write_atomic
+from midas.roads.network import RoadNetwork
+from midas.scenarios.collision import collision_episodes
+from midas.scenarios.datasets import (
+    Dataset,
+    EpisodeRecord,
+    dataset_to_bytes,
+    load_dataset,
+)
+from midas.scenarios.generic import GenericEpisodes
+from midas.scenarios.interaction import Block, InteractionEpisodes
+from midas.sim.config import SimConfig
+from midas.sim.spec import EpisodeSpec
+
+SUITE_FORMAT = "midas-suite"
+SUITE_VERSION = 1
+SUITE_NAMES: tuple[str, ...] = (
+    "train-collision",
+    "train-interaction",
+    "validation",
+    "test",
+    "test-interaction",
+)
+#: Default directory of `midas datasets build` and of suite look-ups.
+DEFAULT_DATASETS_DIR = "datasets"
+COLLISION_AGENT_COUNTS: tuple[int, ...] = (5, 10, 15, 20, 25)
+#: The validation set's 100 interaction episodes, in the proportions of the paper's 1917 (basic
+#: blocks rounded to whole sign patterns).
+VALIDATION_COUNTS: Mapping[Block, int] = {
+    (1, "essential"): 6,
+    (1, "basic"): 14,
+    (2, "essential"): 20,
+    (2, "basic"): 40,
+    (3, "essential"): 4,
+    (3, "basic"): 16,
+}
+
+
+@dataclass(frozen=True)
+class SuiteSizes:
+    """Sizes of the suite (the paper's by default; smaller ones for tests)."""
+
+    collision_per_count: int = 200
+    interaction_test: int = 381
+    generic_test: int = 250
+    interaction_in_test: int = 250
+    generic_validation: int = 100
+    #: Interaction episodes per (setting, variant) block (None: the paper's 1917).
+    interaction_counts: Mapping[Block, int] | None = None
+    #: The validation set's interaction episodes per block (None: :data:`VALIDATION_COUNTS`).
+    validation_counts: Mapping[Block, int] | None = None
+
+    def __post_init__(self) -> None:
+        for name in (
+            "collision_per_count",
+            "interaction_test",
+            "generic_test",
+            "interaction_in_test",
+            "generic_validation",
+        ):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 0:
+                raise ConfigError(f"{name} must be a non-negative integer, got {v!r}")
+        if self.interaction_in_test > self.interaction_test:
+            raise ConfigError("interaction_in_test cannot exceed interaction_test")
+
+
+def _generic_record(
+    network: RoadNetwork, spec: EpisodeSpec, ep_id: str, kind: str
+) -> EpisodeRecord:
+    inter = network.intersection_of_lane[spec.ego.route[1]]
+    return EpisodeRecord(ep_id, kind, spec, inter, network.intersection(inter).kind)
+
+
+def _stratified_split(
+    keys: Sequence[Any], n_test: int, rng: np.random.Generator
+) -> tuple[list[int], list[int]]:
+    """Split indices into (train, test) with ``n_test`` test items, proportionally per key."""
+    blocks: dict[Any, list[int]] = {}
+    for i, key in enumerate(keys):
+        blocks.setdefault(key, []).append(i)
+    total = len(keys)
+    if n_test > total:
+        raise ConfigError(f"cannot take {n_test} test episodes out of {total}")
+    exact = {k: n_test * len(v) / total for k, v in blocks.items()}
+    quota = {k: int(np.floor(x)) for k, x in exact.items()}
+    short = n_test - sum(quota.values())
+    for k in sorted(blocks, key=lambda k: (-(exact[k] - quota[k]), str(k)))[:short]:
+        quota[k] += 1
+    train: list[int] = []
+    test: list[int] = []
+    for key in sorted(blocks, key=str):
+        members = [blocks[key][j] for j in rng.permutation(len(blocks[key]))]
+        test.extend(members[: quota[key]])
+        train.extend(members[quota[key] :])
+    return sorted(train), sorted(test)
+
+
+def _interaction_records(episodes: Sequence[Any], prefix: str) -> list[EpisodeRecord]:
+    return [
+        EpisodeRecord(
+            f"{prefix}-{k:04d}",
+            "interaction",
+            ep.spec,
+            ep.intersection,
+            ep.intersection_kind,
+            ep.setting,
+            ep.variant,
+            ep.addon,
+        )
+        for k, ep in enumerate(episodes)
+    ]
+
+
+def build_suite_datasets(
+    network: RoadNetwork,
+    seed: int = 0,
+    sim: SimConfig | None = None,
+    sizes: SuiteSizes | None = None,
+) -> dict[str, Dataset]:
+    """The suite's data sets, in memory (see the module docstring)."""
+    sim = sim if sim is not None else SimConfig()
+    sizes = sizes if sizes is not None else SuiteSizes()
+    if not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
+    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(10)]
+    generic = GenericEpisodes(network, sim)
+    interactions = InteractionEpisodes(network, sim, generic)
+    map_hash = network.content_hash()
+
+    def dataset(name: str, records: list[EpisodeRecord]) -> Dataset:
+        return Dataset(name, network.name, map_hash, seed, tuple(records))
+
+    collision: list[EpisodeRecord] = []
+    for stream, n in zip(streams[:5], COLLISION_AGENT_COUNTS, strict=True):
+        specs = collision_episodes(generic, stream, n, sizes.collision_per_count)
+        collision.extend(
+            _generic_record(network, s, f"collision-{n:02d}-{k:03d}", "collision")
+            for k, s in enumerate(specs)
+        )
+    inter = interactions.build(streams[5], sizes.interaction_counts)
+    inter_records = _interaction_records(inter, "interaction")
+    train_idx, test_idx = _stratified_split(
+        [(r.setting, r.variant) for r in inter_records], sizes.interaction_test, streams[6]
+    )
+    test_interaction = [inter_records[i] for i in test_idx]
+    in_test = sorted(streams[6].permutation(len(test_interaction))[: sizes.interaction_in_test])
+    generic_test = [
+        _generic_record(network, generic.draw(streams[7]), f"generic-test-{k:03d}", "generic")
+        for k in range(sizes.generic_test)
+    ]
+    generic_val = [
+        _generic_record(network, generic.draw(streams[8]), f"generic-val-{k:03d}", "generic")
+        for k in range(sizes.generic_validation)
+    ]
+    val_counts = VALIDATION_COUNTS if sizes.validation_counts is None else sizes.validation_counts
+    inter_val = _interaction_records(interactions.build(streams[9], val_counts), "interaction-val")
+    return {
+        "train-collision": dataset("train-collision", collision),
+        "train-interaction": dataset("train-interaction", [inter_records[i] for i in train_idx]),
+        "validation": dataset("validation", generic_val + inter_val),
+        "test": dataset("test", generic_test + [test_interaction[i] for i in in_test]),
+        "test-interaction": dataset("test-interaction", test_interaction),
+    }
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for pkg in ("midas", "numpy", "numba"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def build_suite(
+    out_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
+    seed: int = 0,
+    network: RoadNetwork | None = None,
+    sizes: SuiteSizes | None = None,
+) -> dict[str, Any]:
+    """Build the suite and write it to ``out_dir``; returns the manifest.
+
+    Files are written atomically, the manifest last, so a suite whose manifest exists is whole.
+    """
+    from midas.roads.neighborhood import builtin_map
+
+    network = network if network is not None else builtin_map()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    datasets = build_suite_datasets(network, seed, sizes=sizes)
+    files: dict[str, Any] = {}
+    for name, ds in datasets.items():
+        data = dataset_to_bytes(ds, compress=True)
+        filename = f"{name}.json.gz"
+        write_atomic(out / filename, data)
+        kinds: dict[str, int] = {}
+        for e in ds.episodes:
+            kinds[e.kind] = kinds.get(e.kind, 0) + 1
+        files[name] = {
+            "file": filename,
+            "episodes": len(ds),
+            "kinds": kinds,
+            "content_hash": ds.content_hash(),
+            "file_sha256": hashlib.sha256(data).hexdigest(),
+        }
+    manifest = {
+        "format": SUITE_FORMAT,
+        "version": SUITE_VERSION,
+        "seed": seed,
+        "map": network.name,
+        "map_hash": network.content_hash(),
+        "versions": _versions(),
+        "datasets": files,
+    }
+    write_atomic(out / "manifest.json", (json.dumps(manifest, indent=1) + "\n").encode())
+    return manifest
+
+
+def load_suite_dataset(
+    name_or_path: str,
+    network: RoadNetwork,
+    datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
+    sim: SimConfig | None = None,
+) -> Dataset:
+    """A suite data set by name (looked up in ``datasets_dir``) or a data-set file by path."""
+    if name_or_path not in SUITE_NAMES:
+        return load_dataset(name_or_path, network, sim)
+    directory = Path(datasets_dir)
+    manifest_path = directory / "manifest.json"
+    if not manifest_path.is_file():
+        raise DatasetError(
+            f"no suite in {directory} (missing manifest.json): run `midas datasets build "
+            f"--out {directory}` first, or pass a data-set file"
+        )
+    try:
+        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+        entry = manifest["datasets"][name_or_path]
+        filename = entry["file"]
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+        raise DatasetError(f"{manifest_path}: malformed manifest ({exc!r})") from None
+    ds = load_dataset(directory / filename, network, sim)
+    if ds.content_hash() != entry.get("content_hash"):
+        raise DatasetError(
+            f"{directory / filename}: its content hash does not match {manifest_path}"
+        )
+    return ds
+
+
+class TrainingMix:
+    """The paper's training mix: 25% generic (drawn on the fly), 25% collision, 50% interaction.
+
+    A collision episode is drawn by first choosing one of the collision sets uniformly (the sets
+    are told apart by their ids, ``collision-NN-…`` for NN agents), then an episode of it.
+    """
+
+    def __init__(
+        self,
+        generic: GenericEpisodes,
+        collision: Dataset,
+        interaction: Dataset,
+        fractions: tuple[float, float, float] = (0.25, 0.25, 0.5),
+    ) -> None:
+        if len(fractions) != 3 or any(f < 0 for f in fractions) or abs(sum(fractions) - 1) > 1e-9:
+            raise ConfigError(
+                f"fractions (generic, collision, interaction) must be ≥ 0 and sum to 1, got {fractions}"
+            )
+        if fractions[1] > 0 and len(collision) == 0:
+            raise ConfigError("the training mix needs collision episodes")
+        if fractions[2] > 0 and len(interaction) == 0:
+            raise ConfigError("the training mix needs interaction episodes")
+        self.generic = generic
+        self.fractions = fractions
+        self.interaction = interaction.specs
+        sets: dict[str, list[EpisodeSpec]] = {}
+        for e in collision.episodes:
+            sets.setdefault(e.id.rsplit("-", 1)[0], []).append(e.spec)
+        self.collision_sets = [sets[k] for k in sorted(sets)]
+
+    def draw(self, rng: np.random.Generator) -> tuple[str, EpisodeSpec]:
+        """(kind, episode) of the next training episode."""
+        u = float(rng.random())
+        g, c, _ = self.fractions
+        if u < g:
+            return "generic", self.generic.draw(rng)
+        if u < g + c:
+            chosen = self.collision_sets[int(rng.integers(len(self.collision_sets)))]
+            return "collision", chosen[int(rng.integers(len(chosen)))]
+        return "interaction", self.interaction[int(rng.integers(len(self.interaction)))]

@@ -1,0 +1,177 @@
+"""Data-set files: round trip, determinism, and every malformed case."""
+
+from __future__ import annotations
+
+import copy
+import gzip
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from midas.errors import DatasetError
+from midas.roads import builtin_map
+from midas.scenarios.datasets import (
+    Dataset,
+    EpisodeRecord,
+    dataset_from_bytes,
+    dataset_to_bytes,
+    load_dataset,
+    save_dataset,
+)
+from midas.scenarios.generic import GenericEpisodes
+
+NET = builtin_map()
+
+
+def _dataset(n: int = 4, seed: int = 0) -> Dataset:
+    gen = GenericEpisodes(NET)
+    rng = np.random.default_rng(seed)
+    records = []
+    for k in range(n):
+        spec = gen.draw(rng, num_agents=3)
+        inter = NET.intersection_of_lane[spec.ego.route[1]]
+        records.append(
+            EpisodeRecord(f"g-{k}", "generic", spec, inter, NET.intersection(inter).kind)
+        )
+    return Dataset("tiny", NET.name, NET.content_hash(), seed, tuple(records))
+
+
+@pytest.mark.parametrize("name", ["d.json", "d.json.gz"])
+def test_round_trip(tmp_path: Path, name: str) -> None:
+    ds = _dataset()
+    path = tmp_path / name
+    save_dataset(ds, path)
+    loaded = load_dataset(path, NET)
+    assert loaded == ds
+    assert loaded.content_hash() == ds.content_hash()
+    assert [p.name for p in tmp_path.iterdir()] == [name]
+
+
+def test_same_content_same_bytes() -> None:
+    a, b = _dataset(seed=3), _dataset(seed=3)
+    assert dataset_to_bytes(a, True) == dataset_to_bytes(b, True)
+    assert dataset_to_bytes(a, False) == dataset_to_bytes(b, False)
+    assert dataset_to_bytes(a, True) != dataset_to_bytes(_dataset(seed=4), True)
+
+
+def _doc() -> dict[str, Any]:
+    doc: dict[str, Any] = json.loads(dataset_to_bytes(_dataset(), compress=False))
+    return doc
+
+
+def _rehash(doc: dict[str, Any]) -> dict[str, Any]:
+    from midas.scenarios.datasets import _episodes_hash
+
+    if "episodes" in doc:
+        doc["content_hash"] = _episodes_hash(doc["episodes"])
+    return doc
+
+
+def _edit(change: Any, rehash: bool = True) -> bytes:
+    doc = _doc()
+    change(doc)
+    if rehash:
+        _rehash(doc)
+    return json.dumps(doc).encode()
+
+
+def _set(path: list[Any], value: Any) -> Any:
+    def change(doc: dict[str, Any]) -> None:
+        target = doc
+        for key in path[:-1]:
+            target = target[key]
+        target[path[-1]] = value
+
+    return change
+
+
+def _delete(path: list[Any]) -> Any:
+    def change(doc: dict[str, Any]) -> None:
+        target = doc
+        for key in path[:-1]:
+            target = target[key]
+        del target[path[-1]]
+
+    return change
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (_set(["version"], 2), "unsupported data-set version 2"),
+        (_set(["format"], "pickle"), "field 'format'"),
+        (_delete(["episodes"]), "missing field 'episodes'"),
+        (_delete(["episodes", 1, "kind"]), r"episode 1 \('g-1'\): missing field 'kind'"),
+        (_set(["episodes", 2, "kind"], "random"), r"episode 2 \('g-2'\): field 'kind'"),
+        (_set(["episodes", 0, "setting"], 7), "field 'setting'"),
+        (_set(["episodes", 0, "addon"], "no"), "field 'addon' has the wrong type"),
+        (_delete(["episodes", 3, "spec", "ego"]), r"'g-3'.*missing field 'ego'"),
+        (_set(["episodes", 1, "spec", "ego", "route"], ["Z9"]), r"'g-1'.*route.*'Z9'"),
+        (_set(["episodes", 1, "spec", "ego", "beta"], 3.0), r"'g-1'.*ego: field 'beta'"),
+        (_set(["episodes", 1, "spec", "agents", 0, "start_s"], -1.0), r"'g-1'.*field 'start_s'"),
+        (_set(["episodes", 1, "id"], "g-0"), "ids are not unique"),
+        (_set(["map_hash"], "0" * 64), "made for map"),
+    ],
+)
+def test_malformed_files_name_file_record_and_field(
+    tmp_path: Path, change: Any, message: str
+) -> None:
+    path = tmp_path / "bad.json"
+    path.write_bytes(_edit(change))
+    with pytest.raises(DatasetError, match=message) as info:
+        load_dataset(path, NET)
+    assert "bad.json" in str(info.value)
+
+
+def test_edited_content_fails_the_hash(tmp_path: Path) -> None:
+    path = tmp_path / "edited.json"
+    path.write_bytes(_edit(_set(["episodes", 0, "spec", "ego", "beta"], 0.123), rehash=False))
+    with pytest.raises(DatasetError, match="content hash mismatch"):
+        load_dataset(path, NET)
+
+
+def test_corrupt_and_truncated_files(tmp_path: Path) -> None:
+    data = dataset_to_bytes(_dataset(), compress=True)
+    truncated = tmp_path / "t.json.gz"
+    truncated.write_bytes(data[: len(data) // 2])
+    with pytest.raises(DatasetError, match=r"t\.json\.gz: corrupt or truncated"):
+        load_dataset(truncated, NET)
+    plain = dataset_to_bytes(_dataset(), compress=False)
+    cut = tmp_path / "cut.json"
+    cut.write_bytes(plain[:-10])
+    with pytest.raises(DatasetError, match=r"cut\.json: not valid JSON"):
+        load_dataset(cut, NET)
+    garbage = tmp_path / "g.json.gz"
+    garbage.write_bytes(gzip.compress(b"\xff\x00\x01"))
+    with pytest.raises(DatasetError, match=r"g\.json\.gz: not valid JSON"):
+        load_dataset(garbage, NET)
+    with pytest.raises(DatasetError, match="cannot read"):
+        load_dataset(tmp_path / "missing.json", NET)
+
+
+def test_a_failed_save_keeps_the_old_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "d.json"
+    save_dataset(_dataset(seed=1), path)
+    before = path.read_bytes()
+    import midas.io
+
+    def broken(*args: Any, **kwargs: Any) -> None:
+        raise OSError("disk full")
+
+    with monkeypatch.context() as m:
+        m.setattr(midas.io.os, "replace", broken)
+        with pytest.raises(OSError, match="disk full"):
+            save_dataset(_dataset(seed=2), path)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["d.json"]
+    with pytest.raises(DatasetError, match="does not exist"):
+        save_dataset(_dataset(), tmp_path / "nowhere" / "d.json")
+
+
+def test_from_bytes_accepts_both_encodings() -> None:
+    ds = _dataset()
+    assert dataset_from_bytes(dataset_to_bytes(ds, True), NET) == ds
+    assert dataset_from_bytes(copy.copy(dataset_to_bytes(ds, False)), NET) == ds
