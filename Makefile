@@ -13,9 +13,19 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# The main job: the rule-based planners on 1000 generic episodes, and a GIF of one episode.
+# The main job: the data-set suite, Table-1 rows of the rule-based planners (4 trials, action
+# noise 0 and 0.1) on test and test-interaction, 1000 generic episodes, and a GIF of one episode.
 run: $(STAMP)
 	mkdir -p out
+	$(VENV)/bin/midas datasets build --seed 0 --out datasets
+	for planner in oracle car-follower; do \
+	  for dataset in test test-interaction; do \
+	    for noise in 0 0.1; do \
+	      $(VENV)/bin/midas eval --planner $$planner --dataset $$dataset --trials 4 \
+	        --action-noise $$noise --json out/eval-$$planner-$$dataset-$$noise.json || exit 1; \
+	    done; \
+	  done; \
+	done
 	$(VENV)/bin/midas simulate --episodes 1000 --ego oracle --seed 0 --json out/simulate-oracle.json
 	$(VENV)/bin/midas simulate --episodes 1000 --ego car-follower --seed 0 --json out/simulate-car-follower.json
 	$(VENV)/bin/midas render --seed 3 --agents 12 --out out/episode.gif
@@ -32,4 +42,4 @@ bench: $(STAMP)
 	$(VENV)/bin/midas bench sim --json
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) out datasets
