@@ -3,12 +3,16 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# torch is installed first: by default the CPU build (torch==2.13.0). For a GPU, pass a CUDA build's
+# requirement, e.g. `make setup TORCH=torch` (PyPI's default Linux wheel is a CUDA build).
+TORCH ?= torch==2.13.0
 
 .PHONY: setup run test lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,peers]'
+	$(PY) -m pip install --quiet --disable-pip-version-check $(TORCH)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,peers,learn]'
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -5,12 +5,14 @@ Subcommands:
     render          Write a GIF of one generic episode.
     datasets build  Build the standard suite of episode data sets from a seed.
     eval            Evaluate a planner on a data set: Table-1 rows, JSON, per-episode records.
+    train           Train a Q-network (mlp, deepset, social-attention, midas).
     bench sim       Simulator throughput (JSON with --json), highway-env measured in the same run.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Sequence
@@ -73,6 +75,14 @@ def _beta(text: str) -> float:
     if not -1.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError(f"expected a driver type in [-1, 1], got {value}")
     return value
+
+
+def _planner_name(text: str) -> str:
+    if text in ("oracle", "car-follower") or (text.startswith("checkpoint:") and len(text) > 11):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"expected oracle, car-follower or checkpoint:PATH, got {text!r}"
+    )
 
 
 def _world_counts(text: str) -> tuple[int, ...]:
@@ -182,7 +192,6 @@ def _cmd_datasets_build(args: argparse.Namespace) -> int:
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     from midas.evaluate.evaluation import EvalOptions, evaluate
-    from midas.planners.base import make_planner
     from midas.scenarios.suite import load_suite_dataset
     from midas.sim.config import SimConfig
 
@@ -198,7 +207,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         epsilon=args.epsilon,
         num_worlds=args.worlds,
     )
-    evaluation = evaluate(network, sim, make_planner(args.planner), dataset, options)
+    evaluation = evaluate(network, sim, _planner(args.planner, sim, args.device), dataset, options)
     result = evaluation.result()
     print(
         f"{result['planner']} on {result['dataset']} ({result['episodes']} episodes, "
@@ -222,6 +231,52 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         write_atomic(args.json, (json.dumps(result, indent=2) + "\n").encode())
     if args.records:
         evaluation.save_records(args.records)
+    return 0
+
+
+def _planner(name: str, sim: Any, device: str = "cpu") -> Any:
+    """A rule-based planner by name, or ``checkpoint:PATH`` for a trained Q-network."""
+    if name.startswith("checkpoint:"):
+        from midas.learn.planner import QNetworkPlanner
+
+        return QNetworkPlanner.from_checkpoint(name.split(":", 1)[1], sim, device=device)
+    from midas.planners.base import make_planner
+
+    return make_planner(name)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from midas.learn.config import preset
+    from midas.learn.trainer import Trainer
+
+    config = preset(args.preset, args.model, seed=args.seed)
+    if args.steps is not None:
+        config = dataclasses.replace(config, total_steps=args.steps)
+    if args.threads is not None:
+        config = dataclasses.replace(config, threads=args.threads)
+    name = args.name or f"{args.model}-{args.preset}-seed{args.seed}"
+    run_dir = Path(args.out) / name
+    if not args.resume and (run_dir / "last.pt").exists():
+        raise MidasError(f"{run_dir} already holds a run; pass --resume to continue it or --name")
+    trainer = Trainer(
+        config,
+        run_dir,
+        network=_network(args.map),
+        datasets_dir=args.datasets_dir,
+        device=args.device,
+        resume=args.resume,
+        progress=not args.quiet,
+    )
+    record = trainer.train()
+    best = record["best_validation"]
+    timing = record["timing"]
+    print(
+        f"{name}: {record['counters']['env_steps']} steps, {record['counters']['updates']} updates "
+        f"({timing['updates_per_s']:.1f}/s; acting {100 * timing['acting_fraction']:.0f}% / updates "
+        f"{100 * timing['updates_fraction']:.0f}% of the time); best validation: success "
+        f"{best['success']:.1f}%, collision {best['collision']:.1f}%, timeout {best['timeout']:.1f}% "
+        f"at step {int(best['env_steps'])}; checkpoints in {run_dir}"
+    )
     return 0
 
 
@@ -322,7 +377,18 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_datasets_build)
 
     p = sub.add_parser("eval", help="evaluate a planner on a data set (Table-1 rows)")
-    p.add_argument("--planner", choices=("oracle", "car-follower"), required=True)
+    p.add_argument(
+        "--planner",
+        type=_planner_name,
+        required=True,
+        help="oracle, car-follower, or checkpoint:PATH (a trained policy)",
+    )
+    p.add_argument(
+        "--device",
+        choices=("cpu", "cuda"),
+        default="cpu",
+        help="device of a checkpoint's network (default: cpu)",
+    )
     p.add_argument(
         "--dataset",
         required=True,
@@ -357,6 +423,35 @@ def build_parser() -> argparse.ArgumentParser:
         "--records", default=None, metavar="PATH", help="write the per-episode records as CSV"
     )
     p.set_defaults(func=_cmd_eval)
+
+    p = sub.add_parser("train", help="train a Q-network with the paper's twin double DQN")
+    p.add_argument(
+        "--model", choices=("mlp", "deepset", "social-attention", "midas"), required=True
+    )
+    p.add_argument("--seed", type=_non_negative_int, default=0, help="root seed (default: 0)")
+    p.add_argument(
+        "--preset",
+        choices=("smoke", "cpu", "paper"),
+        default="cpu",
+        help="budget and hyper-parameters (default: cpu)",
+    )
+    p.add_argument(
+        "--steps", type=_positive_int, default=None, help="override the preset's environment steps"
+    )
+    p.add_argument("--out", default="runs", help="parent of the run directory (default: runs)")
+    p.add_argument("--name", default=None, help="run name (default: MODEL-PRESET-seedS)")
+    p.add_argument("--resume", action="store_true", help="continue the run from its last.pt")
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device")
+    p.add_argument(
+        "--datasets-dir",
+        default="datasets",
+        help="where `midas datasets build` wrote the suite (default: datasets)",
+    )
+    p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+    p.add_argument("--threads", type=_positive_int, default=None,
+                   help="torch threads (default: the preset's)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("bench", help="throughput benchmarks")
     bench = p.add_subparsers(dest="bench", required=True)

@@ -19,3 +19,7 @@ class SpecError(MidasError, ValueError):
 
 class DatasetError(MidasError, ValueError):
     """A data-set file is corrupt, truncated, of the wrong version, or inconsistent with the map."""
+
+
+class CheckpointError(MidasError, ValueError):
+    """A checkpoint file is corrupt, of the wrong version, or does not fit the model or simulator."""

@@ -220,9 +220,18 @@ def build_suite(
     from midas.roads.neighborhood import builtin_map
 
     network = network if network is not None else builtin_map()
+    return write_suite(out_dir, build_suite_datasets(network, seed, sizes=sizes), seed, network)
+
+
+def write_suite(
+    out_dir: str | os.PathLike[str],
+    datasets: Mapping[str, Dataset],
+    seed: int,
+    network: RoadNetwork,
+) -> dict[str, Any]:
+    """Write data sets as a suite (gzipped files, then ``manifest.json``); returns the manifest."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    datasets = build_suite_datasets(network, seed, sizes=sizes)
     files: dict[str, Any] = {}
     for name, ds in datasets.items():
         data = dataset_to_bytes(ds, compress=True)

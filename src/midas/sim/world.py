@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -415,6 +416,31 @@ class World:
             self._order,
             self._dist,
         )
+
+    # ------------------------------------------------------------------ snapshots
+    def snapshot(self) -> dict[str, NDArray[Any]]:
+        """Copies of every array that determines the future of the worlds (for checkpoints)."""
+        arrays = {f.name: getattr(self.state, f.name).copy() for f in fields(WorldState)}
+        arrays.update(
+            obs=self.obs.copy(),
+            mask=self.mask.copy(),
+            reward_terms=self.reward_terms.copy(),
+            action_taken=self.action_taken.copy(),
+        )
+        return arrays
+
+    def restore(self, snapshot: dict[str, NDArray[Any]]) -> None:
+        """Put the worlds back in the state of :meth:`snapshot` (same B and config)."""
+        for f in fields(WorldState):
+            target = getattr(self.state, f.name)
+            source = np.asarray(snapshot[f.name])
+            if source.shape != target.shape:
+                raise ConfigError(
+                    f"snapshot field {f.name!r} has shape {source.shape}, the world {target.shape}"
+                )
+            target[...] = source
+        for name in ("obs", "mask", "reward_terms", "action_taken"):
+            getattr(self, name)[...] = np.asarray(snapshot[name])
 
     # ------------------------------------------------------------------ read-outs
     @property

@@ -1,0 +1,139 @@
+"""Attention blocks with key-padding masks: MAB, SAB, ISAB, PMA (Set Transformer) and EgoAttention.
+
+Definitions (Lee et al., 2019), with masks added:
+
+- MAB(Q, K) = LN₁(H + relu(fc_o(H))), H = LN₀(q + Attention(q, k, v)), where q = fc_q(Q),
+  k = fc_k(K), v = fc_v(K) are split into heads and Attention(q, k, v) = softmax(q kᵀ/√d_h) v
+  over the keys that are present (d_h = dim / heads: the usual per-head scale; the reference
+  implementation scales by √dim).
+- SAB(X) = MAB(X, X); ISAB(X) = MAB(X, MAB(I, X)) with m learned inducing points I;
+  PMA(X) = MAB(S, X) with k learned seeds S.
+
+``mask`` is (B, N) bool, True where a row holds an element; masked rows are never attended to, so
+their content cannot change any output. Callers guarantee at least one present row (the ego's).
+Learned points and seeds are projected once per batch, not once per batch element.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+
+class MAB(nn.Module):
+    """Multihead attention block of queries ``Q`` (B|1, n, dim_q) over keys ``K`` (B, m, dim_k)."""
+
+    def __init__(self, dim_q: int, dim_k: int, dim: int, heads: int, layer_norm: bool) -> None:
+        super().__init__()
+        if dim % heads:
+            raise ValueError(f"dim {dim} must be divisible by heads {heads}")
+        self.heads = heads
+        self.fc_q = nn.Linear(dim_q, dim)
+        self.fc_k = nn.Linear(dim_k, dim)
+        self.fc_v = nn.Linear(dim_k, dim)
+        self.fc_o = nn.Linear(dim, dim)
+        self.ln0: nn.Module = nn.LayerNorm(dim) if layer_norm else nn.Identity()
+        self.ln1: nn.Module = nn.LayerNorm(dim) if layer_norm else nn.Identity()
+
+    def forward(self, Q: Tensor, K: Tensor, mask: Tensor | None = None) -> Tensor:
+        B = K.shape[0]
+        q = self.fc_q(Q)
+        if q.shape[0] != B:
+            q = q.expand(B, -1, -1)
+        k, v = self.fc_k(K), self.fc_v(K)
+        h = self.heads
+        dh = q.shape[-1] // h
+
+        def split(x: Tensor) -> Tensor:
+            return x.reshape(B, x.shape[1], h, dh).transpose(1, 2)
+
+        attn_mask = None if mask is None else mask[:, None, None, :]
+        a = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=attn_mask)
+        o = q + a.transpose(1, 2).reshape(B, -1, h * dh)
+        o = self.ln0(o)
+        o = o + F.relu(self.fc_o(o))
+        out: Tensor = self.ln1(o)
+        return out
+
+
+class SAB(nn.Module):
+    """Set attention block: every element attends to every present element."""
+
+    def __init__(self, dim_in: int, dim: int, heads: int, layer_norm: bool) -> None:
+        super().__init__()
+        self.mab = MAB(dim_in, dim_in, dim, heads, layer_norm)
+
+    def forward(self, X: Tensor, mask: Tensor | None = None) -> Tensor:
+        out: Tensor = self.mab(X, X, mask)
+        return out
+
+
+class ISAB(nn.Module):
+    """Induced set attention block: ``m`` inducing points attend to the set, the set to them."""
+
+    def __init__(self, dim_in: int, dim: int, heads: int, inducing: int, layer_norm: bool) -> None:
+        super().__init__()
+        self.inducing = nn.Parameter(torch.empty(1, inducing, dim))
+        nn.init.xavier_uniform_(self.inducing)
+        self.mab0 = MAB(dim, dim_in, dim, heads, layer_norm)
+        self.mab1 = MAB(dim_in, dim, dim, heads, layer_norm)
+
+    def forward(self, X: Tensor, mask: Tensor | None = None) -> Tensor:
+        H = self.mab0(self.inducing, X, mask)
+        out: Tensor = self.mab1(X, H)
+        return out
+
+
+class PMA(nn.Module):
+    """Pooling by multihead attention: ``seeds`` learned queries attend to the present elements."""
+
+    def __init__(self, dim: int, heads: int, seeds: int, layer_norm: bool) -> None:
+        super().__init__()
+        self.seeds = nn.Parameter(torch.empty(1, seeds, dim))
+        nn.init.xavier_uniform_(self.seeds)
+        self.mab = MAB(dim, dim, dim, heads, layer_norm)
+
+    def forward(self, X: Tensor, mask: Tensor | None = None) -> Tensor:
+        out: Tensor = self.mab(self.seeds, X, mask)
+        return out
+
+
+class EgoAttention(nn.Module):
+    """The ego's embedding queries every present element (Leurent & Mercier, 2019).
+
+    Bias-free projections; per head, out = q + softmax(q kᵀ/√d_h) v; heads concatenated.
+    Input ``ego`` (B, dim), ``X`` (B, N, dim), ``mask`` (B, N); output (B, dim).
+    """
+
+    def __init__(self, dim: int, heads: int) -> None:
+        super().__init__()
+        if dim % heads:
+            raise ValueError(f"dim {dim} must be divisible by heads {heads}")
+        self.heads = heads
+        self.q = nn.Linear(dim, dim, bias=False)
+        self.k = nn.Linear(dim, dim, bias=False)
+        self.v = nn.Linear(dim, dim, bias=False)
+
+    def forward(self, ego: Tensor, X: Tensor, mask: Tensor | None = None) -> Tensor:
+        B, N, dim = X.shape
+        h = self.heads
+        dh = dim // h
+        q = self.q(ego).reshape(B, 1, h, dh).transpose(1, 2)
+        k = self.k(X).reshape(B, N, h, dh).transpose(1, 2)
+        v = self.v(X).reshape(B, N, h, dh).transpose(1, 2)
+        attn_mask = None if mask is None else mask[:, None, None, :]
+        a = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)
+        out: Tensor = (q + a).transpose(1, 2).reshape(B, dim)
+        return out
+
+
+def attention_reference(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None) -> Tensor:
+    """softmax(q kᵀ/√d) v written out, for tests: q (…, n, d), k, v (…, m, d), mask (…, m)."""
+    scores = q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1])
+    if mask is not None:
+        scores = scores.masked_fill(~mask[..., None, :], float("-inf"))
+    out: Tensor = torch.softmax(scores, dim=-1) @ v
+    return out

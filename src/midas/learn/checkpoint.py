@@ -1,0 +1,66 @@
+"""Checkpoints: versioned, complete, written atomically, validated on load."""
+
+from __future__ import annotations
+
+import io
+import os
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from midas.errors import CheckpointError, MidasError
+from midas.io import atomic_writer
+
+CHECKPOINT_FORMAT = "midas-checkpoint"
+CHECKPOINT_VERSION = 1
+#: Keys every checkpoint has.
+REQUIRED_KEYS: tuple[str, ...] = (
+    "format",
+    "version",
+    "train_config",
+    "sim_config",
+    "num_rows",
+    "num_features",
+    "network",
+    "lagged",
+    "counters",
+)
+
+
+def save_checkpoint(payload: dict[str, Any], path: str | os.PathLike[str]) -> None:
+    """Write a checkpoint atomically (``format`` and ``version`` are added)."""
+    data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **payload}
+    buffer = io.BytesIO()
+    torch.save(data, buffer)
+    try:
+        with atomic_writer(path) as fh:
+            fh.write(buffer.getvalue())
+    except MidasError as exc:
+        raise CheckpointError(str(exc)) from None
+
+
+def load_checkpoint(path: str | os.PathLike[str], device: str = "cpu") -> dict[str, Any]:
+    """Load and check a checkpoint (tensors only: no code is unpickled)."""
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"{p}: no such checkpoint file")
+    try:
+        data = torch.load(p, map_location=device, weights_only=True)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as exc:
+        raise CheckpointError(
+            f"{p}: not a readable checkpoint (corrupt or truncated: {exc})"
+        ) from None
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{p}: not a MIDAS checkpoint (field 'format')")
+    if data.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"{p}: checkpoint version {data.get('version')!r}; this release reads version "
+            f"{CHECKPOINT_VERSION}"
+        )
+    missing = [k for k in REQUIRED_KEYS if k not in data]
+    if missing:
+        raise CheckpointError(f"{p}: checkpoint lacks field(s) {', '.join(missing)}")
+    return data

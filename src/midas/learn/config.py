@@ -1,0 +1,186 @@
+"""Training configuration and the presets ``paper``, ``cpu`` and ``smoke``."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from midas.errors import ConfigError
+from midas.learn.networks import MODELS
+from midas.learn.targets import VARIANTS
+
+PRESETS: tuple[str, ...] = ("paper", "cpu", "smoke")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of one training run (defaults: the paper's appendix C.2).
+
+    Attributes:
+        model: Q-network: mlp, deepset, social-attention or midas.
+        seed: Root seed of the run (networks, exploration, replay sampling, episodes).
+        variant: TD target: twin (the paper's eq. 6), double, clipped or dqn.
+        gamma: Discount γ.
+        lr: Adam learning rate.
+        batch_size: Transitions per update.
+        buffer_size: Replay capacity, transitions.
+        total_steps: Environment steps (ego transitions) to collect.
+        num_worlds: Worlds acting in parallel.
+        updates_per_episode_step: Gradient updates per step of each finished episode (paper: 1,
+            i.e. after each episode as many updates as it had steps).
+        learning_starts: Updates begin once the buffer holds more than this many transitions.
+        target_every: Soft-update the lagged copies every this many updates.
+        tau: Soft-update rate: lagged ← τ·current + (1 − τ)·lagged.
+        eps_start: ε at step 0.
+        eps_end: ε in the limit.
+        eps_decay_steps: ε = end + (start − end)·exp(−t / decay_steps), t in environment steps.
+        mix: Fractions of generic, collision and interaction training episodes.
+        validate_every: Evaluate on the validation set every this many environment steps (0: only
+            at the end); the best checkpoint is kept.
+        validation_episodes: Episodes of the validation set used (0: all).
+        checkpoint_every: Write ``last.pt`` every this many environment steps (0: only at the end).
+        save_replay: Include the replay buffer in checkpoints (needed for an exact resume).
+        grad_clip: Clip the gradient norm to this (0: no clipping; the paper does not clip).
+        threads: torch intra-op threads (0: torch's default).
+    """
+
+    model: str = "midas"
+    seed: int = 0
+    variant: str = "twin"
+    gamma: float = 0.99
+    lr: float = 2e-5
+    batch_size: int = 128
+    buffer_size: int = 200_000
+    total_steps: int = 200_000
+    num_worlds: int = 16
+    updates_per_episode_step: float = 1.0
+    learning_starts: int = 128
+    target_every: int = 100
+    tau: float = 0.2
+    eps_start: float = 1.0
+    eps_end: float = 0.01
+    eps_decay_steps: float = 500.0
+    mix: tuple[float, float, float] = (0.25, 0.25, 0.5)
+    validate_every: int = 10_000
+    validation_episodes: int = 0
+    checkpoint_every: int = 10_000
+    save_replay: bool = True
+    grad_clip: float = 0.0
+    threads: int = 0
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise ConfigError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
+        if self.variant not in VARIANTS:
+            raise ConfigError(f"variant must be one of {', '.join(VARIANTS)}, got {self.variant!r}")
+        ints = {
+            "seed": 0,
+            "batch_size": 1,
+            "buffer_size": 1,
+            "total_steps": 1,
+            "num_worlds": 1,
+            "learning_starts": 0,
+            "target_every": 1,
+            "validate_every": 0,
+            "validation_episodes": 0,
+            "checkpoint_every": 0,
+            "threads": 0,
+        }
+        for name, low in ints.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ConfigError(f"{name} must be an integer ≥ {low}, got {v!r}")
+        bounds: tuple[tuple[str, float, float], ...] = (
+            ("gamma", 0.0, 1.0),
+            ("tau", 0.0, 1.0),
+            ("eps_start", 0.0, 1.0),
+            ("eps_end", 0.0, 1.0),
+        )
+        for name, lo, hi in bounds:
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and lo <= v <= hi):
+                raise ConfigError(f"{name} must lie in [{lo}, {hi}], got {v!r}")
+        for name in ("lr", "eps_decay_steps", "updates_per_episode_step"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be a positive number, got {v!r}")
+        if not (isinstance(self.grad_clip, int | float) and self.grad_clip >= 0):
+            raise ConfigError(f"grad_clip must be ≥ 0, got {self.grad_clip!r}")
+        if len(self.mix) != 3 or any(f < 0 for f in self.mix) or abs(sum(self.mix) - 1) > 1e-9:
+            raise ConfigError(f"mix must be three fractions ≥ 0 that sum to 1, got {self.mix}")
+
+    def epsilon(self, step: int) -> float:
+        """Exploration rate after ``step`` environment steps."""
+        return self.eps_end + (self.eps_start - self.eps_end) * math.exp(
+            -step / self.eps_decay_steps
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (for run records and checkpoints)."""
+        d = dataclasses.asdict(self)
+        d["mix"] = list(self.mix)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """Inverse of :meth:`to_dict`; unknown keys are an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f"unknown training setting(s): {', '.join(unknown)}")
+        values = dict(data)
+        if "mix" in values:
+            values["mix"] = tuple(values["mix"])
+        return cls(**values)
+
+
+def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfig:
+    """The preset ``name`` for ``model``.
+
+    - ``paper``: the appendix hyper-parameters: 200k environment steps, batch 128, Adam 2e-5,
+      buffer 200k, soft target updates τ = 0.2 every 100 updates, ε from 1 to 0.01 over the first
+      500 steps, validation every 10k steps. A GPU job.
+    - ``cpu``: a budget for 2 CPU cores, about 30 minutes per run: 12k environment steps, batch 64,
+      Adam 3e-4 (a larger step to learn in fewer updates), buffer 50k, ε decaying over 2k steps,
+      validation on 100 episodes every 4k steps.
+    - ``smoke``: seconds, for tests: 600 steps, batch 16, 4 worlds, no validation until the end.
+    """
+    if name == "paper":
+        cfg = TrainConfig(model=model, seed=seed)
+    elif name == "cpu":
+        cfg = TrainConfig(
+            model=model,
+            seed=seed,
+            lr=3e-4,
+            batch_size=64,
+            buffer_size=50_000,
+            total_steps=12_000,
+            num_worlds=16,
+            eps_decay_steps=2_000.0,
+            validate_every=4_000,
+            validation_episodes=100,
+            checkpoint_every=4_000,
+            threads=2,
+        )
+    elif name == "smoke":
+        cfg = TrainConfig(
+            model=model,
+            seed=seed,
+            lr=1e-3,
+            batch_size=16,
+            buffer_size=5_000,
+            total_steps=600,
+            num_worlds=4,
+            learning_starts=32,
+            target_every=20,
+            eps_decay_steps=200.0,
+            validate_every=0,
+            validation_episodes=16,
+            checkpoint_every=0,
+            threads=1,
+        )
+    else:
+        raise ConfigError(f"unknown preset {name!r}; choose one of: {', '.join(PRESETS)}")
+    return dataclasses.replace(cfg, **overrides) if overrides else cfg

@@ -1,0 +1,172 @@
+"""The four Q-networks of the paper (appendix C, table C.1), each with two Q-value heads.
+
+Every network maps the padded observation ``obs`` (B, N, F) float32, its presence mask ``mask``
+(B, N) bool (row 0, the ego, always present) and the ego's driver type ``beta`` (B,) float32 to
+Q-values (B, 2, 2): [head, action], action 0 = stop, 1 = go. β is encoded separately and added
+to the first row of the encoded observation (the ego's token; for the MLP, to its encoding).
+Padded rows are masked out everywhere (the MLP sees them as the zeros they are), and every model
+but the MLP is invariant to permutations of the non-ego rows.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import torch
+from torch import Tensor, nn
+
+from midas.errors import ConfigError
+from midas.learn.attention import ISAB, PMA, SAB, EgoAttention
+
+MODELS: tuple[str, ...] = ("mlp", "deepset", "social-attention", "midas")
+NUM_ACTIONS = 2
+NUM_HEADS = 2
+
+
+def _mlp(*sizes: int) -> nn.Sequential:
+    """Linear layers of the given sizes with ReLU between them (none after the last)."""
+    layers: list[nn.Module] = []
+    for k, (a, b) in enumerate(itertools.pairwise(sizes)):
+        layers.append(nn.Linear(a, b))
+        if k < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class QNetwork(nn.Module):
+    """Base class: ``forward(obs, mask, beta) -> (B, 2 heads, 2 actions)``."""
+
+    model_name: str = ""
+
+    def forward(self, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
+        raise NotImplementedError
+
+
+def _add_beta_to_ego(tokens: Tensor, beta_embedding: Tensor) -> Tensor:
+    """Add β's embedding (B, d) to row 0 of ``tokens`` (B, N, d), without touching the others."""
+    ego = tokens[:, :1] + beta_embedding[:, None, :]
+    return torch.cat([ego, tokens[:, 1:]], dim=1)
+
+
+class MLPQNet(QNetwork):
+    """[|o|, 128] ReLU [128, 128] on the flattened rows; β [1, 64] ReLU [64, 128]; heads
+    [128, 128] ReLU [128, 2]."""
+
+    model_name = "mlp"
+
+    def __init__(self, num_rows: int, num_features: int) -> None:
+        super().__init__()
+        self.num_rows = num_rows
+        self.encoder = _mlp(num_rows * num_features, 128, 128)
+        self.beta_encoder = _mlp(1, 64, 128)
+        self.heads = nn.ModuleList([_mlp(128, 128, NUM_ACTIONS) for _ in range(NUM_HEADS)])
+
+    def forward(self, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
+        B, N, F = obs.shape
+        if self.num_rows > N:  # a batch padded only to its largest row count
+            obs = torch.cat([obs, obs.new_zeros(B, self.num_rows - N, F)], dim=1)
+        z = self.encoder(obs.reshape(B, -1)) + self.beta_encoder(beta.reshape(B, 1))
+        return torch.stack([head(z) for head in self.heads], dim=1)
+
+
+class DeepSetQNet(QNetwork):
+    """Per-row [|oᵏ|, 64] ReLU [64, 64] ReLU [64, 128]; β [1, 64] ReLU [64, 128] added to the
+    ego's row; intermediate [128, 128] ReLU [128, 128]; masked mean; heads [128, 128] ReLU [128, 2].
+    (The original's two heads were one and the same; here they are two.)"""
+
+    model_name = "deepset"
+
+    def __init__(self, num_features: int) -> None:
+        super().__init__()
+        self.encoder = _mlp(num_features, 64, 64, 128)
+        self.beta_encoder = _mlp(1, 64, 128)
+        self.intermediate = _mlp(128, 128, 128)
+        self.heads = nn.ModuleList([_mlp(128, 128, NUM_ACTIONS) for _ in range(NUM_HEADS)])
+
+    def forward(self, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
+        B = obs.shape[0]
+        tokens = _add_beta_to_ego(self.encoder(obs), self.beta_encoder(beta.reshape(B, 1)))
+        tokens = self.intermediate(tokens)
+        weights = mask.to(tokens.dtype)[..., None]
+        pooled = (tokens * weights).sum(dim=1) / weights.sum(dim=1)
+        return torch.stack([head(pooled) for head in self.heads], dim=1)
+
+
+class SocialAttentionQNet(QNetwork):
+    """Per-row [|oᵏ|, 64] ReLU [64, 64] ReLU [64, 64]; β [1, 64] ReLU [64, 64] ReLU [64, 64] added
+    to the ego's row; intermediate [64, 64] ReLU [64, 64]; EgoAttention(64, 2 heads) of the ego's
+    row over all present rows; heads [64, 64] ReLU [64, 2]."""
+
+    model_name = "social-attention"
+
+    def __init__(self, num_features: int) -> None:
+        super().__init__()
+        self.encoder = _mlp(num_features, 64, 64, 64)
+        self.beta_encoder = _mlp(1, 64, 64, 64)
+        self.intermediate = _mlp(64, 64, 64)
+        self.attention = EgoAttention(64, 2)
+        self.heads = nn.ModuleList([_mlp(64, 64, NUM_ACTIONS) for _ in range(NUM_HEADS)])
+
+    def forward(self, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
+        B = obs.shape[0]
+        tokens = _add_beta_to_ego(self.encoder(obs), self.beta_encoder(beta.reshape(B, 1)))
+        tokens = self.intermediate(tokens)
+        z = self.attention(tokens[:, 0], tokens, mask)
+        return torch.stack([head(z) for head in self.heads], dim=1)
+
+
+class MidasHead(nn.Module):
+    """PMA(128, 4 heads, 2 seeds, LN) → SAB(128, 4, LN) → SAB(128, 4, LN) → [128, 1]: one seed
+    per action, so the output is the Q-value of each action (B, 2)."""
+
+    def __init__(self, dim: int = 128, heads: int = 4) -> None:
+        super().__init__()
+        self.pool = PMA(dim, heads, NUM_ACTIONS, layer_norm=True)
+        self.sab1 = SAB(dim, dim, heads, layer_norm=True)
+        self.sab2 = SAB(dim, dim, heads, layer_norm=True)
+        self.out = nn.Linear(dim, 1)
+
+    def forward(self, tokens: Tensor, mask: Tensor) -> Tensor:
+        seeds = self.sab2(self.sab1(self.pool(tokens, mask)))
+        q: Tensor = self.out(seeds)[..., 0]
+        return q
+
+
+class MidasQNet(QNetwork):
+    """ISAB(|oᵏ|, 128, 4 heads, 32 inducing points, LN) → ISAB(128, 128, 4, 32, LN); β [1, 64]
+    ReLU [64, 128] ReLU [128, 128] added to the ego's token; two :class:`MidasHead` heads."""
+
+    model_name = "midas"
+
+    def __init__(
+        self, num_features: int, dim: int = 128, heads: int = 4, inducing: int = 32
+    ) -> None:
+        super().__init__()
+        self.encoder1 = ISAB(num_features, dim, heads, inducing, layer_norm=True)
+        self.encoder2 = ISAB(dim, dim, heads, inducing, layer_norm=True)
+        self.beta_encoder = _mlp(1, 64, 128, dim)
+        self.heads = nn.ModuleList([MidasHead(dim, heads) for _ in range(NUM_HEADS)])
+
+    def forward(self, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
+        B = obs.shape[0]
+        tokens = self.encoder2(self.encoder1(obs, mask), mask)
+        tokens = _add_beta_to_ego(tokens, self.beta_encoder(beta.reshape(B, 1)))
+        return torch.stack([head(tokens, mask) for head in self.heads], dim=1)
+
+
+def make_network(model: str, num_rows: int, num_features: int) -> QNetwork:
+    """The network called ``model`` (one of :data:`MODELS`) for observations (N, F)."""
+    if model == "mlp":
+        return MLPQNet(num_rows, num_features)
+    if model == "deepset":
+        return DeepSetQNet(num_features)
+    if model == "social-attention":
+        return SocialAttentionQNet(num_features)
+    if model == "midas":
+        return MidasQNet(num_features)
+    raise ConfigError(f"unknown model {model!r}; choose one of: {', '.join(MODELS)}")
+
+
+def greedy_actions(q: Tensor) -> Tensor:
+    """Action of the average of the two heads (paper eq. 7): q (B, 2, 2) → (B,) int64."""
+    return q.mean(dim=1).argmax(dim=1)

@@ -1,0 +1,131 @@
+"""A preallocated struct-of-arrays replay buffer of ego transitions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor
+
+from midas.errors import ConfigError
+
+_FIELDS = ("obs", "mask", "beta", "action", "reward", "next_obs", "next_mask", "terminated")
+
+
+@dataclass
+class Batch:
+    """A sampled batch as tensors, padded only to its largest row count n ≤ N.
+
+    Attributes: obs, next_obs (B, n, F) float32; mask, next_mask (B, n) bool; beta (B,) float32;
+    action (B,) int64; reward (B,) float32; terminated (B,) float32.
+    """
+
+    obs: Tensor
+    mask: Tensor
+    beta: Tensor
+    action: Tensor
+    reward: Tensor
+    next_obs: Tensor
+    next_mask: Tensor
+    terminated: Tensor
+
+    def to(self, device: torch.device) -> Batch:
+        """The batch on ``device``."""
+        if device.type == "cpu":
+            return self
+        return Batch(**{f: getattr(self, f).to(device, non_blocking=True) for f in _FIELDS})
+
+
+class ReplayBuffer:
+    """Ring buffer of (o, mask, β, a, r, o′, mask′, terminated); uniform sampling.
+
+    Args:
+        capacity: Transitions kept.
+        num_rows: N, rows of an observation.
+        num_features: F, features of a row.
+    """
+
+    def __init__(self, capacity: int, num_rows: int, num_features: int) -> None:
+        if capacity < 1:
+            raise ConfigError(f"replay capacity must be positive, got {capacity}")
+        self.capacity = capacity
+        self.obs = np.zeros((capacity, num_rows, num_features), np.float32)
+        self.mask = np.zeros((capacity, num_rows), np.bool_)
+        self.beta = np.zeros(capacity, np.float32)
+        self.action = np.zeros(capacity, np.int64)
+        self.reward = np.zeros(capacity, np.float32)
+        self.next_obs = np.zeros((capacity, num_rows, num_features), np.float32)
+        self.next_mask = np.zeros((capacity, num_rows), np.bool_)
+        self.terminated = np.zeros(capacity, np.float32)
+        self.cursor = 0
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(
+        self,
+        obs: NDArray[np.float32],
+        mask: NDArray[np.bool_],
+        beta: NDArray[Any],
+        action: NDArray[Any],
+        reward: NDArray[Any],
+        next_obs: NDArray[np.float32],
+        next_mask: NDArray[np.bool_],
+        terminated: NDArray[Any],
+    ) -> None:
+        """Append k transitions (each argument has leading dimension k)."""
+        k = len(action)
+        idx = (self.cursor + np.arange(k)) % self.capacity
+        self.obs[idx] = obs
+        self.mask[idx] = mask
+        self.beta[idx] = beta
+        self.action[idx] = action
+        self.reward[idx] = reward
+        self.next_obs[idx] = next_obs
+        self.next_mask[idx] = next_mask
+        self.terminated[idx] = terminated
+        self.cursor = int((self.cursor + k) % self.capacity)
+        self.size = min(self.capacity, self.size + k)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        """``batch_size`` transitions drawn uniformly (with replacement) by ``rng``."""
+        if self.size == 0:
+            raise ConfigError("cannot sample from an empty replay buffer")
+        idx = rng.integers(0, self.size, size=batch_size)
+        mask = self.mask[idx]
+        next_mask = self.next_mask[idx]
+        # Rows are filled from row 0 on (ego first), so the largest count bounds every row used.
+        n = int(max(mask.sum(axis=1).max(), next_mask.sum(axis=1).max()))
+        return Batch(
+            obs=torch.from_numpy(self.obs[idx, :n]),
+            mask=torch.from_numpy(np.ascontiguousarray(mask[:, :n])),
+            beta=torch.from_numpy(self.beta[idx]),
+            action=torch.from_numpy(self.action[idx]),
+            reward=torch.from_numpy(self.reward[idx]),
+            next_obs=torch.from_numpy(self.next_obs[idx, :n]),
+            next_mask=torch.from_numpy(np.ascontiguousarray(next_mask[:, :n])),
+            terminated=torch.from_numpy(self.terminated[idx]),
+        )
+
+    def state_dict(self) -> dict[str, Any]:
+        """The filled part of the buffer as tensors (for checkpoints)."""
+        out: dict[str, Any] = {"cursor": self.cursor, "size": self.size, "capacity": self.capacity}
+        for f in _FIELDS:
+            out[f] = torch.from_numpy(getattr(self, f)[: self.size].copy())
+        return out
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore from :meth:`state_dict` (the capacity must match)."""
+        if int(state["capacity"]) != self.capacity:
+            raise ConfigError(
+                f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"
+            )
+        size = int(state["size"])
+        for f in _FIELDS:
+            getattr(self, f)[:size] = state[f].numpy()
+        self.size = size
+        self.cursor = int(state["cursor"])

@@ -1,0 +1,58 @@
+"""TD targets of the twin-network DQN variants (paper section 3.1, eq. 6 and the baselines).
+
+All variants see Q-values (B, 2 heads, 2 actions) of the next observation from the current
+parameters (``q_next``) and from their time-lagged copies (``q_next_lagged``), and return the
+target of each head (B, 2):
+
+- ``dqn``: each head's own lagged maximum, maxₐ Q̄ᵢ(s′, a).
+- ``double``: each head's lagged copy evaluates that head's current greedy action,
+  Q̄ᵢ(s′, argmaxₐ Qᵢ(s′, a)) (double Q-learning with a lagged evaluator).
+- ``clipped``: the minimum over heads of the lagged maxima, minᵢ maxₐ Q̄ᵢ(s′, a), for both heads.
+- ``twin`` (the paper's eq. 6): each head's current greedy action is evaluated by the *other*
+  head's lagged copy and the minimum is taken, min_{i≠j} Q̄ᵢ(s′, argmaxₐ Qⱼ(s′, a)), for both.
+
+y = r + γ (1 − terminated) · next. Truncation (the time limit) is not termination: the target
+bootstraps through it, and the timeout penalty is part of r.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from midas.errors import ConfigError
+
+VARIANTS: tuple[str, ...] = ("twin", "double", "clipped", "dqn")
+
+
+def next_values(variant: str, q_next: Tensor, q_next_lagged: Tensor) -> Tensor:
+    """The value of the next observation for each head (B, 2), by ``variant``."""
+    if variant == "dqn":
+        return q_next_lagged.max(dim=2).values
+    if variant == "double":
+        a = q_next.argmax(dim=2, keepdim=True)  # (B, 2, 1): each head's greedy action
+        return q_next_lagged.gather(2, a)[..., 0]
+    if variant == "clipped":
+        best = q_next_lagged.max(dim=2).values.min(dim=1, keepdim=True).values
+        return best.expand(-1, 2)
+    if variant == "twin":
+        a = q_next.argmax(dim=2)  # (B, 2)
+        # Head 0's lagged copy evaluates head 1's action and vice versa.
+        cross = q_next_lagged.gather(2, a.flip(1)[..., None])[..., 0]
+        return cross.min(dim=1, keepdim=True).values.expand(-1, 2)
+    raise ConfigError(f"unknown TD variant {variant!r}; choose one of: {', '.join(VARIANTS)}")
+
+
+def td_targets(
+    variant: str,
+    q_next: Tensor,
+    q_next_lagged: Tensor,
+    reward: Tensor,
+    terminated: Tensor,
+    gamma: float,
+) -> Tensor:
+    """y (B, 2) = r + γ (1 − terminated) · next value, one target per head (no gradient)."""
+    with torch.no_grad():
+        nxt = next_values(variant, q_next, q_next_lagged)
+        keep = (1.0 - terminated.to(nxt.dtype))[:, None]
+        return reward[:, None] + gamma * keep * nxt

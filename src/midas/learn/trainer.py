@@ -1,0 +1,445 @@
+"""The trainer: batched acting, replay, twin double-DQN updates, validation, checkpoints, logs.
+
+One iteration: the Q-network picks ε-greedy actions for the egos of all worlds at once (greedy in
+the average of the two heads); the worlds step; every transition goes to the replay buffer; each
+finished episode is replaced by a new one from the training mix and adds as many updates as it
+had steps (the paper's schedule); the updates run; the lagged copies follow softly every
+``target_every`` updates. Validation runs on the validation set every ``validate_every``
+environment steps and keeps the best policy in ``best.pt``.
+
+A run directory ``runs/<name>/`` holds ``run.json`` (config, git commit, versions, seeds,
+data-set hashes, time split), ``last.pt`` (everything needed to resume exactly: networks, lagged
+copies, optimizer, counters, random states, the worlds' state, the replay buffer), ``best.pt``,
+``final.pt`` and TensorBoard logs in ``tb/``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+import time
+from collections import deque
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from midas.errors import CheckpointError, ConfigError
+from midas.evaluate.metrics import episode_metrics
+from midas.evaluate.runner import rollout
+from midas.io import write_atomic
+from midas.learn.checkpoint import load_checkpoint, save_checkpoint
+from midas.learn.config import TrainConfig
+from midas.learn.networks import QNetwork, greedy_actions, make_network
+from midas.learn.planner import QNetworkPlanner, q_values
+from midas.learn.replay import ReplayBuffer
+from midas.learn.targets import td_targets
+from midas.roads.network import RoadNetwork
+from midas.scenarios.generic import GenericEpisodes
+from midas.scenarios.suite import DEFAULT_DATASETS_DIR, TrainingMix, load_suite_dataset
+from midas.sim import kernels as K
+from midas.sim.config import SimConfig
+from midas.sim.world import World
+
+_STREAMS = ("episodes", "exploration", "replay")
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": sys.version.split()[0]}
+    for pkg in ("midas", "torch", "numpy", "numba"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def _git_commit() -> str | None:
+    try:
+        done = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+            cwd=Path(__file__).resolve().parent,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return done.stdout.strip() or None
+
+
+class Trainer:
+    """One training run (see the module docstring).
+
+    Args:
+        config: Training settings.
+        run_dir: Where the run writes; with ``resume``, where it reads ``last.pt`` from.
+        network: Road network (default: the built-in map).
+        sim: Simulator settings.
+        datasets_dir: The suite written by ``midas datasets build``.
+        device: ``cpu`` or ``cuda``.
+        resume: Continue the run in ``run_dir`` from its ``last.pt`` (``total_steps`` may grow).
+        progress: Print a progress line with ETA to stderr.
+        tensorboard: Write TensorBoard logs.
+    """
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        run_dir: str | Path,
+        network: RoadNetwork | None = None,
+        sim: SimConfig | None = None,
+        datasets_dir: str | Path = DEFAULT_DATASETS_DIR,
+        device: str = "cpu",
+        resume: bool = False,
+        progress: bool = True,
+        tensorboard: bool = True,
+    ) -> None:
+        from midas.roads.neighborhood import builtin_map
+
+        if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+            raise ConfigError(f"device must be 'cpu' or 'cuda', got {device!r}")
+        if device.startswith("cuda") and not torch.cuda.is_available():
+            raise ConfigError("device 'cuda' asked for, but torch sees no CUDA device")
+        self.config = config
+        self.run_dir = Path(run_dir)
+        self.road = network if network is not None else builtin_map()
+        self.sim = sim if sim is not None else SimConfig()
+        self.device = torch.device(device)
+        self.progress = progress
+        if config.threads:
+            torch.set_num_threads(config.threads)
+        collision = load_suite_dataset("train-collision", self.road, datasets_dir, self.sim)
+        interaction = load_suite_dataset("train-interaction", self.road, datasets_dir, self.sim)
+        validation = load_suite_dataset("validation", self.road, datasets_dir, self.sim)
+        self.dataset_hashes = {
+            d.name: d.content_hash() for d in (collision, interaction, validation)
+        }
+        n_val = config.validation_episodes or len(validation)
+        self.validation = validation.subset("validation", range(min(n_val, len(validation))))
+        self.mix = TrainingMix(
+            GenericEpisodes(self.road, self.sim), collision, interaction, config.mix
+        )
+
+        seeds = np.random.SeedSequence(config.seed).spawn(len(_STREAMS) + 1)
+        self.rngs = {
+            name: np.random.default_rng(s) for name, s in zip(_STREAMS, seeds, strict=False)
+        }
+        torch.manual_seed(int(seeds[-1].generate_state(1)[0]))
+        N, Fdim = self.sim.max_agents, self.sim.num_features
+        self.net: QNetwork = make_network(config.model, N, Fdim).to(self.device)
+        self.lagged: QNetwork = make_network(config.model, N, Fdim).to(self.device)
+        self.lagged.load_state_dict(self.net.state_dict())
+        for p in self.lagged.parameters():
+            p.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+        self.buffer = ReplayBuffer(config.buffer_size, N, Fdim)
+        self.world = World(self.road, self.sim, num_worlds=config.num_worlds)
+        B = config.num_worlds
+        self.ep_len = np.zeros(B, np.int64)
+        self.ep_return = np.zeros(B)
+        self.ep_kind = [""] * B
+        self.counters = {"env_steps": 0, "updates": 0, "episodes": 0}
+        self.pending_updates = 0.0
+        self.recent: deque[tuple[int, int, str]] = deque(maxlen=100)  # (outcome, length, kind)
+        self.best: dict[str, float] | None = None
+        self.timing = {"acting_s": 0.0, "updates_s": 0.0, "validation_s": 0.0}
+        self.last_loss = math.nan
+        self.last_q = math.nan
+        if resume:
+            self._resume()
+        else:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            for b in range(B):
+                self._start_episode(b)
+        self.writer: Any = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(str(self.run_dir / "tb"))
+
+    # ------------------------------------------------------------------ episodes
+    def _start_episode(self, b: int) -> None:
+        kind, spec = self.mix.draw(self.rngs["episodes"])
+        self.world.load(b, spec, validate=False)
+        self.ep_len[b] = 0
+        self.ep_return[b] = 0.0
+        self.ep_kind[b] = kind
+
+    # ------------------------------------------------------------------ learning
+    def _update(self) -> None:
+        cfg = self.config
+        batch = self.buffer.sample(cfg.batch_size, self.rngs["replay"]).to(self.device)
+        q = self.net(batch.obs, batch.mask, batch.beta)  # (B, 2, 2)
+        q_taken = q.gather(2, batch.action[:, None, None].expand(-1, 2, 1))[..., 0]
+        with torch.no_grad():
+            q_next_lagged = self.lagged(batch.next_obs, batch.next_mask, batch.beta)
+            if cfg.variant in ("twin", "double"):
+                q_next = self.net(batch.next_obs, batch.next_mask, batch.beta)
+            else:
+                q_next = q_next_lagged
+            y = td_targets(
+                cfg.variant, q_next, q_next_lagged, batch.reward, batch.terminated, cfg.gamma
+            )
+        loss = F.mse_loss(q_taken[:, 0], y[:, 0]) + F.mse_loss(q_taken[:, 1], y[:, 1])
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.net.parameters(), cfg.grad_clip)
+        self.optimizer.step()
+        self.counters["updates"] += 1
+        if self.counters["updates"] % cfg.target_every == 0:
+            with torch.no_grad():
+                for lag, cur in zip(self.lagged.parameters(), self.net.parameters(), strict=True):
+                    lag.mul_(1.0 - cfg.tau).add_(cur, alpha=cfg.tau)
+        self.last_loss = float(loss.detach())
+        self.last_q = float(q_taken.detach().mean())
+
+    def _act(self) -> None:
+        cfg, world = self.config, self.world
+        B = cfg.num_worlds
+        self.net.eval()
+        greedy = greedy_actions(q_values(self.net, world, self.device)).cpu().numpy()
+        self.net.train()
+        eps = cfg.epsilon(self.counters["env_steps"])
+        rng = self.rngs["exploration"]
+        explore = rng.random(B) < eps
+        random_action = rng.integers(0, 2, size=B)
+        actions = np.where(explore, random_action, greedy).astype(np.int64)
+        obs, mask = world.obs.copy(), world.mask.copy()
+        beta = world.ego_beta.astype(np.float32)
+        world.step(actions)
+        reward = world.reward
+        terminated = world.terminated
+        self.buffer.add(obs, mask, beta, actions, reward, world.obs, world.mask, terminated)
+        self.counters["env_steps"] += B
+        self.ep_len += 1
+        self.ep_return += reward
+        for b in np.flatnonzero(world.done):
+            outcome = int(world.state.outcome[b])
+            self.recent.append((outcome, int(self.ep_len[b]), self.ep_kind[b]))
+            self.counters["episodes"] += 1
+            self.pending_updates += float(self.ep_len[b]) * cfg.updates_per_episode_step
+            if self.writer is not None:
+                step = self.counters["env_steps"]
+                self.writer.add_scalar("train/episode_return", self.ep_return[b], step)
+                self.writer.add_scalar("train/episode_length", self.ep_len[b], step)
+            self._start_episode(int(b))
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> dict[str, float]:
+        """Metrics of the current greedy policy on the validation episodes."""
+        planner = QNetworkPlanner(self.net, name="training", device=str(self.device))
+        rec = rollout(self.road, self.sim, planner, self.validation.specs, num_worlds=256)
+        self.net.train()
+        return episode_metrics(rec.outcome, rec.steps)
+
+    @staticmethod
+    def _better(new: dict[str, float], old: dict[str, float] | None) -> bool:
+        if old is None:
+            return True
+        key_new = (new["success"], -new["collision"], -new["time_to_finish"])
+        key_old = (old["success"], -old["collision"], -old["time_to_finish"])
+        return key_new > key_old
+
+    def _validate_and_keep_best(self) -> dict[str, float]:
+        start = time.perf_counter()
+        metrics = self.validate()
+        self.timing["validation_s"] += time.perf_counter() - start
+        step = self.counters["env_steps"]
+        if self.writer is not None:
+            for name, value in metrics.items():
+                self.writer.add_scalar(f"validation/{name}", value, step)
+        if self._better(metrics, self.best):
+            self.best = {**metrics, "env_steps": float(step)}
+            save_checkpoint(self._payload(include_replay=False), self.run_dir / "best.pt")
+        return metrics
+
+    # ------------------------------------------------------------------ checkpoints
+    def _payload(self, include_replay: bool) -> dict[str, Any]:
+        snapshot = {
+            k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in self.world.snapshot().items()
+        }
+        snapshot["seed"] = snapshot["seed"].view(torch.int64)
+        payload: dict[str, Any] = {
+            "train_config": self.config.to_dict(),
+            "sim_config": dataclasses.asdict(self.sim),
+            "num_rows": self.sim.max_agents,
+            "num_features": self.sim.num_features,
+            "network": self.net.state_dict(),
+            "lagged": self.lagged.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "counters": dict(self.counters),
+            "pending_updates": self.pending_updates,
+            "rng": {name: rng.bit_generator.state for name, rng in self.rngs.items()},
+            "torch_rng": torch.get_rng_state(),
+            "world": snapshot,
+            "episodes": {
+                "length": torch.from_numpy(self.ep_len.copy()),
+                "return": torch.from_numpy(self.ep_return.copy()),
+                "kind": list(self.ep_kind),
+            },
+            "recent": [list(r) for r in self.recent],
+            "best": self.best,
+            "timing": dict(self.timing),
+            "dataset_hashes": self.dataset_hashes,
+        }
+        if include_replay:
+            payload["replay"] = self.buffer.state_dict()
+        return payload
+
+    def save(self, name: str = "last.pt") -> None:
+        """Write a checkpoint into the run directory."""
+        save_checkpoint(self._payload(self.config.save_replay), self.run_dir / name)
+
+    def _resume(self) -> None:
+        path = self.run_dir / "last.pt"
+        data = load_checkpoint(path, str(self.device))
+        saved = TrainConfig.from_dict(data["train_config"])
+        ignore = {"total_steps", "validate_every", "checkpoint_every", "threads"}
+        diff = [
+            f.name
+            for f in dataclasses.fields(TrainConfig)
+            if f.name not in ignore and getattr(saved, f.name) != getattr(self.config, f.name)
+        ]
+        if diff:
+            raise CheckpointError(
+                f"{path}: cannot resume with different settings ({', '.join(diff)}); only "
+                "total_steps, validate_every, checkpoint_every and threads may change"
+            )
+        if data["dataset_hashes"] != self.dataset_hashes:
+            raise CheckpointError(f"{path}: the training data sets differ from the run's")
+        if "replay" not in data:
+            raise CheckpointError(
+                f"{path}: has no replay buffer (save_replay was off); cannot resume"
+            )
+        self.net.load_state_dict(data["network"])
+        self.lagged.load_state_dict(data["lagged"])
+        self.optimizer.load_state_dict(data["optimizer"])
+        self.counters = {k: int(v) for k, v in data["counters"].items()}
+        self.pending_updates = float(data["pending_updates"])
+        for name, state in data["rng"].items():
+            self.rngs[name].bit_generator.state = state
+        torch.set_rng_state(data["torch_rng"])
+        world = {k: v.numpy() for k, v in data["world"].items()}
+        world["seed"] = world["seed"].view(np.uint64)
+        self.world.restore(world)
+        self.ep_len[:] = data["episodes"]["length"].numpy()
+        self.ep_return[:] = data["episodes"]["return"].numpy()
+        self.ep_kind = list(data["episodes"]["kind"])
+        self.recent = deque(((int(o), int(n), str(k)) for o, n, k in data["recent"]), maxlen=100)
+        self.best = data["best"]
+        self.timing = dict(data["timing"])
+        self.buffer.load_state_dict(data["replay"])
+
+    # ------------------------------------------------------------------ the loop
+    def train(self) -> dict[str, Any]:
+        """Run until ``total_steps`` environment steps; returns the run record."""
+        cfg = self.config
+        start = time.perf_counter()
+        last_print = 0.0
+        steps_at_start = self.counters["env_steps"]
+        next_validation = _next_multiple(self.counters["env_steps"], cfg.validate_every)
+        next_checkpoint = _next_multiple(self.counters["env_steps"], cfg.checkpoint_every)
+        while self.counters["env_steps"] < cfg.total_steps:
+            t0 = time.perf_counter()
+            self._act()
+            t1 = time.perf_counter()
+            self.timing["acting_s"] += t1 - t0
+            while self.pending_updates >= 1.0 and len(self.buffer) > cfg.learning_starts:
+                self._update()
+                self.pending_updates -= 1.0
+            self.timing["updates_s"] += time.perf_counter() - t1
+            steps = self.counters["env_steps"]
+            if next_validation and steps >= next_validation:
+                self._validate_and_keep_best()
+                next_validation = _next_multiple(steps, cfg.validate_every)
+            if next_checkpoint and steps >= next_checkpoint:
+                self.save()
+                next_checkpoint = _next_multiple(steps, cfg.checkpoint_every)
+            self._log_scalars()
+            now = time.perf_counter()
+            if self.progress and now - last_print > 2.0:
+                last_print = now
+                self._print_progress(now - start, steps - steps_at_start)
+        final = self._validate_and_keep_best()
+        self.save()
+        save_checkpoint(self._payload(include_replay=False), self.run_dir / "final.pt")
+        record = self._record(final)
+        write_atomic(self.run_dir / "run.json", (json.dumps(record, indent=1) + "\n").encode())
+        if self.writer is not None:
+            self.writer.close()
+        if self.progress:
+            print(file=sys.stderr)
+        return record
+
+    def _log_scalars(self) -> None:
+        if self.writer is None or self.counters["updates"] == 0:
+            return
+        step = self.counters["env_steps"]
+        if step % (10 * self.config.num_worlds) >= self.config.num_worlds:
+            return
+        w = self.writer
+        w.add_scalar("train/loss", self.last_loss, step)
+        w.add_scalar("train/q_mean", self.last_q, step)
+        w.add_scalar("train/epsilon", self.config.epsilon(step), step)
+        if self.recent:
+            outcome = np.array([r[0] for r in self.recent])
+            length = np.array([r[1] for r in self.recent])
+            for name, value in episode_metrics(outcome, length).items():
+                w.add_scalar(f"train/{name}", value, step)
+
+    def _print_progress(self, elapsed: float, done: int) -> None:
+        cfg = self.config
+        steps = self.counters["env_steps"]
+        rate = done / elapsed if elapsed > 0 else 0.0
+        eta = (cfg.total_steps - steps) / rate if rate > 0 else math.inf
+        collisions = (
+            100.0 * np.mean([r[0] == K.COLLISION for r in self.recent]) if self.recent else math.nan
+        )
+        print(
+            f"\r{cfg.model} seed {cfg.seed}: {steps}/{cfg.total_steps} steps "
+            f"({100 * steps / cfg.total_steps:4.1f}%), {self.counters['updates']} updates, "
+            f"ε {cfg.epsilon(steps):.3f}, loss {self.last_loss:.3f}, train collision "
+            f"{collisions:5.1f}%, ETA {eta / 60:5.1f} min   ",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def _record(self, final: dict[str, float]) -> dict[str, Any]:
+        total = sum(self.timing.values())
+        return {
+            "config": self.config.to_dict(),
+            "sim_config": dataclasses.asdict(self.sim),
+            "git_commit": _git_commit(),
+            "versions": _versions(),
+            "seed": self.config.seed,
+            "device": str(self.device),
+            "dataset_hashes": self.dataset_hashes,
+            "counters": dict(self.counters),
+            "final_validation": final,
+            "best_validation": self.best,
+            "timing": {
+                **self.timing,
+                "acting_fraction": self.timing["acting_s"] / total if total else 0.0,
+                "updates_fraction": self.timing["updates_s"] / total if total else 0.0,
+                "updates_per_s": (
+                    self.counters["updates"] / self.timing["updates_s"]
+                    if self.timing["updates_s"]
+                    else 0.0
+                ),
+            },
+        }
+
+
+def _next_multiple(value: int, every: int) -> int:
+    """The first multiple of ``every`` above ``value`` (0 when ``every`` is 0: never)."""
+    return 0 if every == 0 else (value // every + 1) * every

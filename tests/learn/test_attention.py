@@ -1,0 +1,183 @@
+"""The attention blocks against their definitions, recomputed by hand from their parameters."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+from torch.testing import assert_close
+
+from midas.learn.attention import ISAB, MAB, PMA, SAB, EgoAttention, attention_reference
+
+B, DIM, HEADS = 3, 8, 2
+
+
+def _linear(layer: nn.Linear, x: Tensor) -> Tensor:
+    out = x @ layer.weight.T
+    return out if layer.bias is None else out + layer.bias
+
+
+def _layer_norm(ln: nn.Module, x: Tensor) -> Tensor:
+    if isinstance(ln, nn.Identity):
+        return x
+    assert isinstance(ln, nn.LayerNorm)
+    return F.layer_norm(x, ln.normalized_shape, ln.weight, ln.bias, ln.eps)
+
+
+def _split(x: Tensor, heads: int) -> Tensor:
+    """(B, n, d) → (B, heads, n, d / heads): head h takes features [h·d_h, (h+1)·d_h)."""
+    b, n, d = x.shape
+    return x.reshape(b, n, heads, d // heads).transpose(1, 2)
+
+
+def _merge(x: Tensor) -> Tensor:
+    b, h, n, dh = x.shape
+    return x.transpose(1, 2).reshape(b, n, h * dh)
+
+
+def mab_by_hand(mab: MAB, Q: Tensor, K: Tensor, mask: Tensor | None) -> Tensor:
+    """LN₁(H + relu(fc_o(H))), H = LN₀(q + softmax(q kᵀ/√d_h) v), heads split, present keys only."""
+    q = _linear(mab.fc_q, Q).expand(K.shape[0], -1, -1)
+    k, v = _linear(mab.fc_k, K), _linear(mab.fc_v, K)
+    head_mask = None if mask is None else mask[:, None, :]  # (B, 1, m): the same for every head
+    a = attention_reference(
+        _split(q, mab.heads), _split(k, mab.heads), _split(v, mab.heads), head_mask
+    )
+    h = _layer_norm(mab.ln0, q + _merge(a))
+    return _layer_norm(mab.ln1, h + torch.relu(_linear(mab.fc_o, h)))
+
+
+def _randomize_(module: nn.Module) -> None:
+    """Non-trivial LayerNorm affine parameters (they start at 1 and 0)."""
+    with torch.no_grad():
+        for p in module.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+
+
+def _mask(b: int, n: int, present: list[int]) -> Tensor:
+    """(b, n) bool: the first present[i] rows of element i (row 0 always)."""
+    return torch.arange(n)[None, :] < torch.tensor(present)[:, None]
+
+
+@pytest.fixture(autouse=True)
+def _seed() -> None:
+    torch.manual_seed(0)
+
+
+@pytest.mark.parametrize("layer_norm", [True, False])
+@pytest.mark.parametrize("masked", [True, False])
+def test_mab_matches_the_formula(layer_norm: bool, masked: bool) -> None:
+    mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=layer_norm)
+    _randomize_(mab)
+    Q, K = torch.randn(B, 4, 5), torch.randn(B, 6, 7)
+    mask = _mask(B, 6, [1, 3, 6]) if masked else None
+    assert_close(mab(Q, K, mask), mab_by_hand(mab, Q, K, mask))
+
+
+def test_mab_broadcasts_shared_queries_over_the_batch() -> None:
+    mab = MAB(dim_q=DIM, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
+    _randomize_(mab)
+    Q, K = torch.randn(1, 2, DIM), torch.randn(B, 6, 7)
+    mask = _mask(B, 6, [2, 4, 5])
+    out = mab(Q, K, mask)
+    assert out.shape == (B, 2, DIM)
+    assert_close(out, mab_by_hand(mab, Q, K, mask))
+    assert_close(out[1], mab(Q, K[1:2], mask[1:2])[0])
+
+
+def test_mab_with_every_key_present_equals_no_mask() -> None:
+    mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
+    Q, K = torch.randn(B, 4, 5), torch.randn(B, 6, 7)
+    assert_close(mab(Q, K, torch.ones(B, 6, dtype=torch.bool)), mab(Q, K))
+
+
+def test_mab_rejects_a_dim_not_divisible_by_heads() -> None:
+    with pytest.raises(ValueError, match="divisible"):
+        MAB(4, 4, 6, heads=4, layer_norm=True)
+    with pytest.raises(ValueError, match="divisible"):
+        EgoAttention(6, heads=4)
+
+
+def test_the_scale_is_per_head() -> None:
+    """softmax(q kᵀ/√d_h) with d_h = dim / heads (the reference implementation used √dim)."""
+    q, k, v = torch.randn(B, HEADS, 3, 4), torch.randn(B, HEADS, 5, 4), torch.randn(B, HEADS, 5, 4)
+    by_hand = torch.softmax(q @ k.transpose(-1, -2) / 2.0, dim=-1) @ v  # √4 = 2
+    assert_close(attention_reference(q, k, v, None), by_hand)
+    assert_close(F.scaled_dot_product_attention(q, k, v), by_hand)
+
+
+def test_attention_reference_ignores_absent_keys() -> None:
+    q, k, v = torch.randn(2, 3, 4), torch.randn(2, 5, 4), torch.randn(2, 5, 4)
+    mask = _mask(2, 5, [2, 5])
+    out = attention_reference(q, k, v, mask)
+    assert_close(out[0], attention_reference(q[:1], k[:1, :2], v[:1, :2], None)[0])
+    assert_close(out[1], attention_reference(q[1:], k[1:], v[1:], None)[0])
+
+
+@pytest.mark.parametrize("masked", [True, False])
+def test_sab_is_mab_of_the_set_with_itself(masked: bool) -> None:
+    sab = SAB(dim_in=5, dim=DIM, heads=HEADS, layer_norm=True)
+    _randomize_(sab)
+    X = torch.randn(B, 6, 5)
+    mask = _mask(B, 6, [1, 4, 6]) if masked else None
+    assert_close(sab(X, mask), mab_by_hand(sab.mab, X, X, mask))
+
+
+@pytest.mark.parametrize("masked", [True, False])
+def test_isab_is_the_set_attending_to_inducing_points_that_attended_to_it(masked: bool) -> None:
+    isab = ISAB(dim_in=5, dim=DIM, heads=HEADS, inducing=3, layer_norm=True)
+    _randomize_(isab)
+    X = torch.randn(B, 6, 5)
+    mask = _mask(B, 6, [1, 4, 6]) if masked else None
+    H = mab_by_hand(isab.mab0, isab.inducing, X, mask)  # (B, 3, DIM): no padding left
+    assert_close(isab(X, mask), mab_by_hand(isab.mab1, X, H, None))
+
+
+@pytest.mark.parametrize("masked", [True, False])
+def test_pma_is_the_seeds_attending_to_the_set(masked: bool) -> None:
+    pma = PMA(dim=DIM, heads=HEADS, seeds=2, layer_norm=True)
+    _randomize_(pma)
+    X = torch.randn(B, 6, DIM)
+    mask = _mask(B, 6, [1, 4, 6]) if masked else None
+    out = pma(X, mask)
+    assert out.shape == (B, 2, DIM)
+    assert_close(out, mab_by_hand(pma.mab, pma.seeds, X, mask))
+
+
+@pytest.mark.parametrize("masked", [True, False])
+def test_ego_attention_matches_the_formula(masked: bool) -> None:
+    """Per head q + softmax(q kᵀ/√d_h) v with bias-free projections; no output layer."""
+    att = EgoAttention(DIM, HEADS)
+    ego, X = torch.randn(B, DIM), torch.randn(B, 6, DIM)
+    mask = _mask(B, 6, [1, 4, 6]) if masked else None
+    q = _split((ego @ att.q.weight.T)[:, None, :], HEADS)
+    k, v = _split(X @ att.k.weight.T, HEADS), _split(X @ att.v.weight.T, HEADS)
+    head_mask = None if mask is None else mask[:, None, :]
+    by_hand = _merge(q + attention_reference(q, k, v, head_mask))[:, 0]
+    assert_close(att(ego, X, mask), by_hand)
+
+
+def test_ego_attention_with_only_the_ego_present_returns_q_plus_v_of_the_ego() -> None:
+    att = EgoAttention(DIM, HEADS)
+    ego, X = torch.randn(2, DIM), torch.randn(2, 5, DIM)
+    mask = _mask(2, 5, [1, 1])
+    assert_close(att(ego, X, mask), ego @ att.q.weight.T + X[:, 0] @ att.v.weight.T)
+
+
+@pytest.mark.parametrize("kind", ["SAB", "ISAB", "PMA"])
+def test_padded_rows_reach_no_present_output(kind: str) -> None:
+    blocks: dict[str, nn.Module] = {
+        "SAB": SAB(DIM, DIM, HEADS, layer_norm=True),
+        "ISAB": ISAB(DIM, DIM, HEADS, inducing=3, layer_norm=True),
+        "PMA": PMA(DIM, HEADS, seeds=2, layer_norm=True),
+    }
+    block = blocks[kind]
+    X = torch.randn(B, 6, DIM)
+    mask = _mask(B, 6, [1, 3, 6])
+    X_other = torch.where(mask[..., None], X, 100 * torch.randn_like(X))
+    out, out_other = block(X, mask), block(X_other, mask)
+    if kind == "PMA":
+        assert torch.equal(out, out_other)
+    else:  # padded elements have output rows too, but no present row depends on them
+        assert torch.equal(out[mask], out_other[mask])

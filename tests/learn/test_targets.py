@@ -1,0 +1,113 @@
+"""TD targets of every variant against hand-computed values, and greedy head-averaged actions."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch.testing import assert_close
+
+from midas.errors import ConfigError
+from midas.learn.networks import greedy_actions
+from midas.learn.targets import VARIANTS, next_values, td_targets
+
+# Two next observations; Q[b, head, action].
+#   b = 0: current heads  Q₀ = [1, 3] (greedy 1), Q₁ = [4, 2] (greedy 0)
+#          lagged heads   Q̄₀ = [2, 3],            Q̄₁ = [0.5, 7]
+#   b = 1: current heads  Q₀ = [0, -1] (greedy 0), Q₁ = [-2, 5] (greedy 1)
+#          lagged heads   Q̄₀ = [4, -1],            Q̄₁ = [6, -3]
+Q_NEXT = torch.tensor([[[1.0, 3.0], [4.0, 2.0]], [[0.0, -1.0], [-2.0, 5.0]]])
+Q_NEXT_LAGGED = torch.tensor([[[2.0, 3.0], [0.5, 7.0]], [[4.0, -1.0], [6.0, -3.0]]])
+
+NEXT_VALUES = {
+    # maxₐ Q̄ᵢ: b0 [max(2, 3), max(0.5, 7)] = [3, 7]; b1 [max(4, -1), max(6, -3)] = [4, 6]
+    "dqn": [[3.0, 7.0], [4.0, 6.0]],
+    # Q̄ᵢ at head i's own greedy action: b0 [Q̄₀(1), Q̄₁(0)] = [3, 0.5]; b1 [Q̄₀(0), Q̄₁(1)] = [4, -3]
+    "double": [[3.0, 0.5], [4.0, -3.0]],
+    # minᵢ maxₐ Q̄ᵢ for both heads: b0 min(3, 7) = 3; b1 min(4, 6) = 4
+    "clipped": [[3.0, 3.0], [4.0, 4.0]],
+    # min(Q̄₀ at head 1's greedy action, Q̄₁ at head 0's): b0 min(Q̄₀(0), Q̄₁(1)) = min(2, 7) = 2;
+    # b1 min(Q̄₀(1), Q̄₁(0)) = min(-1, 6) = -1. (Without the cross, min of "double" would give
+    # 0.5 and -3; with it but no min, [2, 7] and [-1, 6].)
+    "twin": [[2.0, 2.0], [-1.0, -1.0]],
+}
+
+
+def test_every_variant_is_covered() -> None:
+    assert set(NEXT_VALUES) == set(VARIANTS)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_next_values_by_hand(variant: str) -> None:
+    assert_close(next_values(variant, Q_NEXT, Q_NEXT_LAGGED), torch.tensor(NEXT_VALUES[variant]))
+
+
+def test_twin_cross_evaluates_the_heads() -> None:
+    """Head 0's lagged copy evaluates head 1's greedy action and vice versa: with the lagged
+    copies agreeing with the current heads except where the other head's action is read, the
+    target follows exactly those entries."""
+    q_next = torch.tensor([[[0.0, 1.0], [1.0, 0.0]]])  # head 0 picks 1, head 1 picks 0
+    lagged = torch.tensor([[[-5.0, 9.0], [9.0, 8.0]]])  # Q̄₀(head 1's 0) = -5, Q̄₁(head 0's 1) = 8
+    assert_close(next_values("twin", q_next, lagged), torch.tensor([[-5.0, -5.0]]))
+    lagged = torch.tensor([[[7.0, 9.0], [9.0, -4.0]]])  # Q̄₀(0) = 7, Q̄₁(1) = -4
+    assert_close(next_values("twin", q_next, lagged), torch.tensor([[-4.0, -4.0]]))
+
+
+REWARD = torch.tensor([1.0, -2.0])
+TERMINATED = torch.tensor([0.0, 1.0])
+GAMMA = 0.5
+# y = r + γ (1 − terminated) · next: b0 = 1 + 0.5 · next; b1 ends, so y = r = -2 for both heads.
+TARGETS = {
+    "dqn": [[2.5, 4.5], [-2.0, -2.0]],
+    "double": [[2.5, 1.25], [-2.0, -2.0]],
+    "clipped": [[2.5, 2.5], [-2.0, -2.0]],
+    "twin": [[2.0, 2.0], [-2.0, -2.0]],
+}
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_td_targets_by_hand(variant: str) -> None:
+    y = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA)
+    assert_close(y, torch.tensor(TARGETS[variant]))
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_termination_may_be_bool_and_stops_bootstrapping_only_where_set(variant: str) -> None:
+    as_bool = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED.bool(), GAMMA)
+    assert_close(as_bool, torch.tensor(TARGETS[variant]))
+    never = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, torch.zeros(2), GAMMA)
+    nxt = torch.tensor(NEXT_VALUES[variant])
+    assert_close(never, REWARD[:, None] + GAMMA * nxt)
+    always = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, torch.ones(2), GAMMA)
+    assert_close(always, REWARD[:, None].expand(-1, 2))
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_targets_carry_no_gradient(variant: str) -> None:
+    q_next = Q_NEXT.clone().requires_grad_(True)
+    lagged = Q_NEXT_LAGGED.clone().requires_grad_(True)
+    y = td_targets(variant, q_next, lagged, REWARD, TERMINATED, GAMMA)
+    assert not y.requires_grad
+
+
+def test_unknown_variant_is_a_config_error() -> None:
+    with pytest.raises(ConfigError, match="choose one of"):
+        next_values("triple", Q_NEXT, Q_NEXT_LAGGED)
+
+
+def test_greedy_actions_average_the_heads() -> None:
+    # b0: head 0 prefers stop (1 > 0) a little, head 1 prefers go (3 > 0) a lot: mean [0.5, 1.5]
+    #     → go, though head 0 alone says stop. (With two actions, heads that agree make the mean
+    #     agree too, so the mean can differ from one head only.)
+    # b1: head 0 prefers go a lot, head 1 stop a little: mean [0.5, 1.5] → go, as head 0.
+    # b2: both prefer stop → stop.
+    q = torch.tensor(
+        [
+            [[1.0, 0.0], [0.0, 3.0]],
+            [[0.0, 3.0], [1.0, 0.0]],
+            [[2.0, 1.0], [5.0, -1.0]],
+        ]
+    )
+    actions = greedy_actions(q)
+    assert actions.dtype == torch.int64
+    assert actions.tolist() == [1, 1, 0]
+    assert q[:, 0].argmax(dim=1).tolist() == [0, 1, 0]

@@ -1,0 +1,237 @@
+"""The trainer: learning a trivially learnable case, determinism, exact resume, checkpoints."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from midas.cli import main
+from midas.errors import CheckpointError, ConfigError
+from midas.evaluate import rollout
+from midas.learn import QNetworkPlanner, Trainer, preset
+from midas.learn.checkpoint import load_checkpoint, save_checkpoint
+from midas.roads import builtin_map
+from midas.scenarios.datasets import Dataset, EpisodeRecord
+from midas.scenarios.suite import write_suite
+from midas.sim import AgentSpec, EpisodeSpec, SimConfig
+from midas.sim import kernels as K
+
+NET = builtin_map()
+ROUTES = [("I0", "F5", "F6", "F0"), ("C0", "B5", "B6", "B0"), ("G2", "D1", "D7", "D4")]
+
+
+def _alone(k: int) -> EpisodeRecord:
+    """The ego alone on a straight road: going is always right."""
+    route = ROUTES[k % len(ROUTES)]
+    spec = EpisodeSpec(AgentSpec(route, 30.0 + k % 5, -0.5 + 0.1 * (k % 10), 0), (), 0.5, k)
+    inter = NET.intersection_of_lane[route[2]]
+    return EpisodeRecord(f"alone-{k:03d}", "interaction", spec, inter, NET.intersection(inter).kind)
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("alone-suite")
+
+    def ds(name: str, records: list[EpisodeRecord]) -> Dataset:
+        return Dataset(name, NET.name, NET.content_hash(), 0, tuple(records))
+
+    collision = [
+        dataclasses.replace(_alone(k), id=f"collision-05-{k:03d}", kind="collision")
+        for k in range(3)
+    ]
+    write_suite(
+        out,
+        {
+            "train-collision": ds("train-collision", collision),
+            "train-interaction": ds("train-interaction", [_alone(k) for k in range(30)]),
+            "validation": ds("validation", [_alone(100 + k) for k in range(12)]),
+        },
+        0,
+        NET,
+    )
+    return out
+
+
+def _config(**overrides: object) -> object:
+    settings: dict[str, object] = {"seed": 3, "mix": (0.0, 0.0, 1.0), "total_steps": 400}
+    return preset("smoke", "mlp", **(settings | overrides))
+
+
+def _train(run_dir: Path, suite: Path, **overrides: object) -> Trainer:
+    trainer = Trainer(
+        _config(**overrides), run_dir, datasets_dir=suite, progress=False, tensorboard=False
+    )  # type: ignore[arg-type]
+    trainer.train()
+    return trainer
+
+
+def _params(trainer: Trainer) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in trainer.net.parameters()]
+
+
+def test_learns_to_drive_when_driving_is_always_right(tmp_path: Path, suite: Path) -> None:
+    trainer = _train(tmp_path / "run", suite)
+    record = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert record["final_validation"]["success"] == 100.0
+    assert record["counters"]["updates"] > 100
+    assert record["dataset_hashes"]["validation"]
+    assert {"acting_s", "updates_s", "updates_fraction"} <= set(record["timing"])
+    for name in ("last.pt", "best.pt", "final.pt"):
+        assert (tmp_path / "run" / name).is_file()
+    planner = QNetworkPlanner.from_checkpoint(tmp_path / "run" / "final.pt", SimConfig())
+    rec = rollout(NET, SimConfig(), planner, [e.spec for e in [_alone(200), _alone(201)]])
+    assert np.all(rec.outcome == K.SUCCESS)
+    assert trainer.counters["env_steps"] == 400
+
+
+def test_same_seed_same_parameters(tmp_path: Path, suite: Path) -> None:
+    a = _params(_train(tmp_path / "a", suite))
+    b = _params(_train(tmp_path / "b", suite))
+    for x, y in zip(a, b, strict=True):
+        torch.testing.assert_close(x, y, rtol=0, atol=0)
+    c = _params(_train(tmp_path / "c", suite, seed=4))
+    assert any(not torch.equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_stopped_and_resumed_equals_uninterrupted(tmp_path: Path, suite: Path) -> None:
+    whole = _train(tmp_path / "whole", suite)
+    _train(tmp_path / "split", suite, total_steps=200)
+    resumed = Trainer(
+        _config(),  # type: ignore[arg-type]
+        tmp_path / "split",
+        datasets_dir=suite,
+        resume=True,
+        progress=False,
+        tensorboard=False,
+    )
+    resumed.train()
+    assert resumed.counters == whole.counters
+    for x, y in zip(_params(whole), _params(resumed), strict=True):
+        torch.testing.assert_close(x, y, rtol=0, atol=0)
+    with pytest.raises(CheckpointError, match="different settings"):
+        Trainer(
+            _config(lr=0.5),  # type: ignore[arg-type]
+            tmp_path / "split",
+            datasets_dir=suite,
+            resume=True,
+            progress=False,
+            tensorboard=False,
+        )
+
+
+def test_bad_checkpoints_fail_clearly(tmp_path: Path, suite: Path) -> None:
+    _train(tmp_path / "run", suite, total_steps=40)
+    good = tmp_path / "run" / "final.pt"
+    data = load_checkpoint(good)
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(good.read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match=r"truncated\.pt: not a readable checkpoint"):
+        load_checkpoint(truncated)
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match=r"garbage\.pt"):
+        load_checkpoint(garbage)
+    old = tmp_path / "old.pt"
+    torch.save({**data, "version": 0}, old)
+    with pytest.raises(CheckpointError, match="version 0"):
+        load_checkpoint(old)
+    partial = tmp_path / "partial.pt"
+    torch.save({k: v for k, v in data.items() if k != "network"}, partial)
+    with pytest.raises(CheckpointError, match="lacks field"):
+        load_checkpoint(partial)
+    with pytest.raises(CheckpointError, match="no such checkpoint"):
+        load_checkpoint(tmp_path / "missing.pt")
+    other = tmp_path / "other-sim.pt"
+    save_checkpoint(
+        {k: v for k, v in data.items() if k not in ("format", "version")} | {"num_features": 7},
+        other,
+    )
+    with pytest.raises(CheckpointError, match="7 features"):
+        QNetworkPlanner.from_checkpoint(other, SimConfig())
+    wrong = tmp_path / "wrong-model.pt"
+    cfg = dict(data["train_config"], model="midas")
+    save_checkpoint(
+        {k: v for k, v in data.items() if k not in ("format", "version")} | {"train_config": cfg},
+        wrong,
+    )
+    with pytest.raises(CheckpointError, match="do not fit a midas network"):
+        QNetworkPlanner.from_checkpoint(wrong, SimConfig())
+
+
+def test_train_and_eval_from_the_command_line(
+    tmp_path: Path, suite: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = [
+        "train",
+        "--model",
+        "deepset",
+        "--preset",
+        "smoke",
+        "--steps",
+        "80",
+        "--seed",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--datasets-dir",
+        str(suite),
+        "--quiet",
+    ]
+    assert main(argv) == 0
+    assert "best validation" in capsys.readouterr().out
+    run = tmp_path / "deepset-smoke-seed1"
+    assert (run / "run.json").is_file() and (run / "tb").is_dir()
+    assert main(argv) == 2  # the run exists: --resume or another --name
+    assert "--resume" in capsys.readouterr().err
+    assert main([*argv[:6], "160", *argv[7:], "--resume"]) == 0
+    assert json.loads((run / "run.json").read_text())["counters"]["env_steps"] == 160
+    out = tmp_path / "eval.json"
+    assert (
+        main(
+            [
+                "eval",
+                "--planner",
+                f"checkpoint:{run / 'best.pt'}",
+                "--dataset",
+                "validation",
+                "--datasets-dir",
+                str(suite),
+                "--trials",
+                "1",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert json.loads(out.read_text())["planner"].startswith("checkpoint:")
+    assert (
+        main(
+            [
+                "eval",
+                "--planner",
+                f"checkpoint:{tmp_path / 'nope.pt'}",
+                "--dataset",
+                "validation",
+                "--datasets-dir",
+                str(suite),
+            ]
+        )
+        == 2
+    )
+
+
+def test_bad_training_settings() -> None:
+    with pytest.raises(ConfigError, match="model"):
+        preset("smoke", "transformer")
+    with pytest.raises(ConfigError, match="preset"):
+        preset("huge", "mlp")
+    with pytest.raises(ConfigError, match="variant"):
+        preset("smoke", "mlp", variant="quadruple")
+    with pytest.raises(ConfigError, match="mix"):
+        preset("smoke", "mlp", mix=(0.5, 0.5, 0.5))
