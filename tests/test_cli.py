@@ -147,3 +147,26 @@ def test_eval_without_a_suite_says_how_to_build_it(
     argv = ["eval", "--planner", "oracle", "--dataset", "test", "--datasets-dir", str(tmp_path)]
     assert main(argv) == 2
     assert "midas datasets build" in capsys.readouterr().err
+
+
+def test_bench_train_prints_one_json_object(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = [
+        "bench",
+        "train",
+        "--json",
+        "--models",
+        "mlp",
+        "--batch",
+        "8",
+        "--repeats",
+        "1",
+        "--no-compile",
+        "--threads",
+        "1",
+    ]
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert {r["variant"] for r in result["results"]} == {"eager", "optimized"}
+    assert result["gemm_peak_gflops"] > 0
+    with pytest.raises(SystemExit):
+        main(["bench", "train", "--models", "resnet"])

@@ -7,6 +7,7 @@ Subcommands:
     eval            Evaluate a planner on a data set: Table-1 rows, JSON, per-episode records.
     train           Train a Q-network (mlp, deepset, social-attention, midas).
     bench sim       Simulator throughput (JSON with --json), highway-env measured in the same run.
+    bench train     Milliseconds per DQN update of each network, plain eager vs ours.
 """
 
 from __future__ import annotations
@@ -83,6 +84,17 @@ def _planner_name(text: str) -> str:
     raise argparse.ArgumentTypeError(
         f"expected oracle, car-follower or checkpoint:PATH, got {text!r}"
     )
+
+
+def _model_names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(","))
+    allowed = ("mlp", "deepset", "social-attention", "midas")
+    bad = [n for n in names if n not in allowed]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown model(s) {', '.join(bad)}; choose from {', '.join(allowed)}"
+        )
+    return names
 
 
 def _world_counts(text: str) -> tuple[int, ...]:
@@ -249,12 +261,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from midas.learn.config import preset
     from midas.learn.trainer import Trainer
 
-    config = preset(args.preset, args.model, seed=args.seed)
+    config = preset(args.preset, args.model, seed=args.seed, variant=args.variant)
     if args.steps is not None:
         config = dataclasses.replace(config, total_steps=args.steps)
     if args.threads is not None:
         config = dataclasses.replace(config, threads=args.threads)
-    name = args.name or f"{args.model}-{args.preset}-seed{args.seed}"
+    variant = "" if args.variant == "twin" else f"-{args.variant}"
+    name = args.name or f"{args.model}-{args.preset}{variant}-seed{args.seed}"
     run_dir = Path(args.out) / name
     if not args.resume and (run_dir / "last.pt").exists():
         raise MidasError(f"{run_dir} already holds a run; pass --resume to continue it or --name")
@@ -306,6 +319,27 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
             f"{result['speedup_vs_highway_env']['batched']:,.0f}× (batched), "
             f"{result['speedup_vs_highway_env']['gym_env']:,.0f}× (one Gymnasium env)"
         )
+    return 0
+
+
+def _cmd_bench_train(args: argparse.Namespace) -> int:
+    from midas.bench.train import run_train_benchmark
+
+    result = run_train_benchmark(
+        models=args.models,
+        batch=args.batch,
+        repeats=args.repeats,
+        compile_=not args.no_compile,
+        threads=args.threads,
+    )
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"fp32 GEMM peak: {result['gemm_peak_gflops']:.1f} GFLOP/s ({result['threads']} threads)")
+    for r in result["results"]:
+        ms = "failed" if r["ms_per_update"] is None else f"{r['ms_per_update']:8.2f} ms/update"
+        rate = "" if r["gflops_per_s"] is None else f"{r['gflops_per_s']:6.1f} GFLOP/s"
+        print(f"{r['model']:17s} {r['variant']:10s} {ms}  {rate}  {r.get('note', '')}")
     return 0
 
 
@@ -438,6 +472,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--steps", type=_positive_int, default=None, help="override the preset's environment steps"
     )
+    p.add_argument(
+        "--variant",
+        choices=("twin", "double", "clipped", "dqn"),
+        default="twin",
+        help="TD target: twin (the paper's eq. 6), double, clipped or dqn (default: twin)",
+    )
     p.add_argument("--out", default="runs", help="parent of the run directory (default: runs)")
     p.add_argument("--name", default=None, help="run name (default: MODEL-PRESET-seedS)")
     p.add_argument("--resume", action="store_true", help="continue the run from its last.pt")
@@ -448,8 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="where `midas datasets build` wrote the suite (default: datasets)",
     )
     p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
-    p.add_argument("--threads", type=_positive_int, default=None,
-                   help="torch threads (default: the preset's)")
+    p.add_argument(
+        "--threads", type=_positive_int, default=None, help="torch threads (default: the preset's)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=_cmd_train)
 
@@ -477,6 +518,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--seed", type=_non_negative_int, default=0, help="seed of the episode pool")
     b.set_defaults(func=_cmd_bench_sim)
+    b = bench.add_parser("train", help="ms per DQN update: plain eager vs ours, against GEMM peak")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument(
+        "--models",
+        type=_model_names,
+        default=("mlp", "deepset", "social-attention", "midas"),
+        help="comma-separated models (default: all four)",
+    )
+    b.add_argument("--batch", type=_positive_int, default=128, help="batch size (default: 128)")
+    b.add_argument("--repeats", type=_positive_int, default=10, help="timed updates (default: 10)")
+    b.add_argument("--threads", type=_positive_int, default=None, help="torch threads")
+    b.add_argument("--no-compile", action="store_true", help="skip the torch.compile variant")
+    b.set_defaults(func=_cmd_bench_train)
     return parser
 
 

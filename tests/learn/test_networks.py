@@ -74,21 +74,7 @@ def test_each_batch_element_is_computed_on_its_own(model: str) -> None:
             assert_close(one[0], q[i], atol=1e-6, rtol=1e-6)
 
 
-# The MLP flattens every row, padding included, so it depends on padded rows being zero (which the
-# world guarantees) rather than on the mask: changing their content changes its output. Reported;
-# fixing it takes one `obs * mask[..., None]` in MLPQNet.forward.
-MASK_INVARIANT = [
-    pytest.param(
-        "mlp",
-        marks=pytest.mark.xfail(
-            strict=True, reason="MLPQNet reads padded rows; it relies on them being zero"
-        ),
-    ),
-    *SET_MODELS,
-]
-
-
-@pytest.mark.parametrize("model", MASK_INVARIANT)
+@pytest.mark.parametrize("model", MODELS)
 def test_padded_rows_change_no_output(model: str) -> None:
     obs, mask, beta = observation(2, PRESENT)
     garbage = torch.where(mask[..., None], obs, 50 * torch.randn_like(obs))

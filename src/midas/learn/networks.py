@@ -63,6 +63,7 @@ class MLPQNet(QNetwork):
 
     def forward(self, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
         B, N, F = obs.shape
+        obs = obs * mask[..., None].to(obs.dtype)  # padded rows count as zeros, whatever they hold
         if self.num_rows > N:  # a batch padded only to its largest row count
             obs = torch.cat([obs, obs.new_zeros(B, self.num_rows - N, F)], dim=1)
         z = self.encoder(obs.reshape(B, -1)) + self.beta_encoder(beta.reshape(B, 1))

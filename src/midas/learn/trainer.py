@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from midas.errors import CheckpointError, ConfigError
 from midas.evaluate.metrics import episode_metrics
@@ -39,7 +38,7 @@ from midas.learn.config import TrainConfig
 from midas.learn.networks import QNetwork, greedy_actions, make_network
 from midas.learn.planner import QNetworkPlanner, q_values
 from midas.learn.replay import ReplayBuffer
-from midas.learn.targets import td_targets
+from midas.learn.update import dqn_update
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.suite import DEFAULT_DATASETS_DIR, TrainingMix, load_suite_dataset
@@ -114,8 +113,6 @@ class Trainer:
         self.sim = sim if sim is not None else SimConfig()
         self.device = torch.device(device)
         self.progress = progress
-        if config.threads:
-            torch.set_num_threads(config.threads)
         collision = load_suite_dataset("train-collision", self.road, datasets_dir, self.sim)
         interaction = load_suite_dataset("train-interaction", self.road, datasets_dir, self.sim)
         validation = load_suite_dataset("validation", self.road, datasets_dir, self.sim)
@@ -141,7 +138,9 @@ class Trainer:
             p.requires_grad_(False)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
         self.buffer = ReplayBuffer(config.buffer_size, N, Fdim)
-        self.world = World(self.road, self.sim, num_worlds=config.num_worlds)
+        # Serial kernels: acting is a small part of the work, and the parallel kernels' OpenMP
+        # workers spin after each step, starving torch's updates on a small machine.
+        self.world = World(self.road, self.sim, num_worlds=config.num_worlds, parallel=False)
         B = config.num_worlds
         self.ep_len = np.zeros(B, np.int64)
         self.ep_return = np.zeros(B)
@@ -150,6 +149,7 @@ class Trainer:
         self.pending_updates = 0.0
         self.recent: deque[tuple[int, int, str]] = deque(maxlen=100)  # (outcome, length, kind)
         self.best: dict[str, float] | None = None
+        self.last_validation: tuple[int, dict[str, float]] | None = None
         self.timing = {"acting_s": 0.0, "updates_s": 0.0, "validation_s": 0.0}
         self.last_loss = math.nan
         self.last_q = math.nan
@@ -177,30 +177,21 @@ class Trainer:
     def _update(self) -> None:
         cfg = self.config
         batch = self.buffer.sample(cfg.batch_size, self.rngs["replay"]).to(self.device)
-        q = self.net(batch.obs, batch.mask, batch.beta)  # (B, 2, 2)
-        q_taken = q.gather(2, batch.action[:, None, None].expand(-1, 2, 1))[..., 0]
-        with torch.no_grad():
-            q_next_lagged = self.lagged(batch.next_obs, batch.next_mask, batch.beta)
-            if cfg.variant in ("twin", "double"):
-                q_next = self.net(batch.next_obs, batch.next_mask, batch.beta)
-            else:
-                q_next = q_next_lagged
-            y = td_targets(
-                cfg.variant, q_next, q_next_lagged, batch.reward, batch.terminated, cfg.gamma
-            )
-        loss = F.mse_loss(q_taken[:, 0], y[:, 0]) + F.mse_loss(q_taken[:, 1], y[:, 1])
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()  # type: ignore[no-untyped-call]
-        if cfg.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(self.net.parameters(), cfg.grad_clip)
-        self.optimizer.step()
+        self.last_loss, self.last_q = dqn_update(
+            self.net,
+            self.lagged,
+            self.optimizer,
+            batch,
+            cfg.variant,
+            cfg.gamma,
+            cfg.grad_clip,
+            self.net.parameters(),
+        )
         self.counters["updates"] += 1
         if self.counters["updates"] % cfg.target_every == 0:
             with torch.no_grad():
                 for lag, cur in zip(self.lagged.parameters(), self.net.parameters(), strict=True):
                     lag.mul_(1.0 - cfg.tau).add_(cur, alpha=cfg.tau)
-        self.last_loss = float(loss.detach())
-        self.last_q = float(q_taken.detach().mean())
 
     def _act(self) -> None:
         cfg, world = self.config, self.world
@@ -252,8 +243,10 @@ class Trainer:
     def _validate_and_keep_best(self) -> dict[str, float]:
         start = time.perf_counter()
         metrics = self.validate()
+        self._set_threads()
         self.timing["validation_s"] += time.perf_counter() - start
         step = self.counters["env_steps"]
+        self.last_validation = (step, metrics)
         if self.writer is not None:
             for name, value in metrics.items():
                 self.writer.add_scalar(f"validation/{name}", value, step)
@@ -340,9 +333,16 @@ class Trainer:
         self.buffer.load_state_dict(data["replay"])
 
     # ------------------------------------------------------------------ the loop
+    def _set_threads(self) -> None:
+        # The simulator's parallel kernels share the OpenMP runtime with torch and reset its
+        # thread count when they first run, so the setting is applied again after them.
+        if self.config.threads:
+            torch.set_num_threads(self.config.threads)
+
     def train(self) -> dict[str, Any]:
         """Run until ``total_steps`` environment steps; returns the run record."""
         cfg = self.config
+        self._set_threads()
         start = time.perf_counter()
         last_print = 0.0
         steps_at_start = self.counters["env_steps"]
@@ -369,7 +369,13 @@ class Trainer:
             if self.progress and now - last_print > 2.0:
                 last_print = now
                 self._print_progress(now - start, steps - steps_at_start)
-        final = self._validate_and_keep_best()
+        if (
+            self.last_validation is not None
+            and self.last_validation[0] == self.counters["env_steps"]
+        ):
+            final = self.last_validation[1]
+        else:
+            final = self._validate_and_keep_best()
         self.save()
         save_checkpoint(self._payload(include_replay=False), self.run_dir / "final.pt")
         record = self._record(final)

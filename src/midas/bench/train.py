@@ -1,0 +1,373 @@
+"""Learning-update throughput: one twin double-DQN update of each Q-network, three ways.
+
+An update is what :meth:`midas.learn.trainer.Trainer._update` does for the paper's ``twin``
+variant on a batch of 128 transitions: the online network's forward on s (with gradient); the
+lagged copy's and the online network's forwards on s′ (no gradient); the twin TD target; the two
+heads' MSE losses; backward; one Adam step.
+
+The batches are real: ~2000 ego transitions recorded from 64 worlds of generic episodes
+(0–25 agents) with Oracle traffic and an Oracle ego, sampled with a seeded generator. Because the
+ego observes only the agents within ``SimConfig.observation_range``, most rows of a 26-row
+observation are padding.
+
+Variants, each on the same batches and from the same initial weights:
+
+- ``eager``: every batch padded to all N = 26 rows, as in the paper; nothing else.
+- ``optimized``: each batch padded only to its largest present row count (what
+  :meth:`midas.learn.replay.ReplayBuffer.sample` does); otherwise the same.
+- ``compiled``: ``optimized`` with :func:`torch.compile` on the networks' forwards (and so their
+  backward); if compiling fails or takes longer than the limit, the row carries a ``note``.
+
+FLOPs are those :class:`torch.utils.flop_counter.FlopCounterMode` counts in one eager update
+(forward and backward: matrix products and attention, not normalisation, activations or Adam),
+with CPU flash attention counted as torch counts the other attention kernels.
+``gemm_peak_gflops`` is the best fp32 :func:`torch.matmul` rate on square matrices at the same
+thread count, measured in the same run, so that GFLOP/s read as a fraction of what the machine does.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import statistics
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from types import FrameType
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch.utils.flop_counter import FlopCounterMode, sdpa_backward_flop_count, sdpa_flop_count
+
+from midas.errors import ConfigError
+from midas.learn.config import TrainConfig
+from midas.learn.networks import MODELS, QNetwork, make_network
+from midas.learn.replay import Batch, ReplayBuffer
+from midas.learn.update import Forward, dqn_update
+from midas.planners.oracle import Oracle
+from midas.roads.neighborhood import builtin_map
+from midas.scenarios.generic import GenericEpisodes
+from midas.sim.config import SimConfig
+from midas.sim.world import World
+
+VARIANTS: tuple[str, ...] = ("eager", "optimized", "compiled")
+#: Seconds the compiled variant may spend compiling (its warm-up) before it is given up.
+COMPILE_LIMIT_S = 120.0
+_WARMUP = 3
+
+
+def collect_transitions(count: int = 2000, num_worlds: int = 64, seed: int = 0) -> ReplayBuffer:
+    """At least ``count`` ego transitions of Oracle driving in generic episodes.
+
+    Each step of the ``num_worlds`` worlds adds one transition per world (o, mask, β, a, r, o′,
+    mask′, terminated); a finished episode is replaced by a new draw right after its last step.
+    """
+    network, sim = builtin_map(), SimConfig()
+    episodes = GenericEpisodes(network, sim)
+    rng = np.random.default_rng(seed)
+    world = World(network, sim, num_worlds=num_worlds)
+    world.reset([episodes.draw(rng) for _ in range(num_worlds)], validate=False)
+    steps = math.ceil(count / num_worlds)
+    buffer = ReplayBuffer(steps * num_worlds, sim.max_agents, sim.num_features)
+    oracle = Oracle()
+    for _ in range(steps):
+        obs, mask = world.obs.copy(), world.mask.copy()
+        beta = world.ego_beta.astype(np.float32)
+        action = oracle.act(world).astype(np.int64)
+        world.step(action)
+        buffer.add(obs, mask, beta, action, world.reward, world.obs, world.mask, world.terminated)
+        for b in np.flatnonzero(world.done):
+            world.load(int(b), episodes.draw(rng), validate=False)
+    return buffer
+
+
+def pad_rows(batch: Batch, num_rows: int) -> Batch:
+    """``batch`` with its observations padded by absent, all-zero rows to ``num_rows``."""
+    extra = num_rows - batch.obs.shape[1]
+    if extra < 0:
+        raise ConfigError(f"cannot pad {batch.obs.shape[1]} rows down to {num_rows}")
+    return Batch(
+        obs=F.pad(batch.obs, (0, 0, 0, extra)),
+        mask=F.pad(batch.mask, (0, extra)),
+        beta=batch.beta,
+        action=batch.action,
+        reward=batch.reward,
+        next_obs=F.pad(batch.next_obs, (0, 0, 0, extra)),
+        next_mask=F.pad(batch.next_mask, (0, extra)),
+        terminated=batch.terminated,
+    )
+
+
+class TwinUpdate:
+    """One learner (online network, lagged copy, Adam) and its twin double-DQN update.
+
+    Args:
+        model: One of :data:`midas.learn.networks.MODELS`.
+        seed: Seeds the initial weights (the same for every variant).
+        compile_: Run both networks' forwards through :func:`torch.compile`.
+    """
+
+    def __init__(self, model: str, seed: int, compile_: bool = False) -> None:
+        cfg, sim = TrainConfig(), SimConfig()
+        self.gamma = cfg.gamma
+        torch.manual_seed(seed)
+        self.net: QNetwork = make_network(model, sim.max_agents, sim.num_features)
+        self.lagged: QNetwork = make_network(model, sim.max_agents, sim.num_features)
+        self.lagged.load_state_dict(self.net.state_dict())
+        for p in self.lagged.parameters():
+            p.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
+        self.online: Forward = torch.compile(self.net) if compile_ else self.net
+        self.target: Forward = torch.compile(self.lagged) if compile_ else self.lagged
+
+    def __call__(self, batch: Batch) -> None:
+        dqn_update(self.online, self.target, self.optimizer, batch, "twin", self.gamma)
+
+
+def _cpu_flash_attention_flops(q: Any, k: Any, v: Any, *args: Any, **kwargs: Any) -> int:
+    return int(sdpa_flop_count(q, k, v))  # type: ignore[no-untyped-call]
+
+
+def _cpu_flash_attention_backward_flops(
+    grad_out: Any, q: Any, k: Any, v: Any, *args: Any, **kwargs: Any
+) -> int:
+    return int(sdpa_backward_flop_count(grad_out, q, k, v))  # type: ignore[no-untyped-call]
+
+
+_ATTENTION_FLOPS = {
+    torch.ops.aten._scaled_dot_product_flash_attention_for_cpu: _cpu_flash_attention_flops,
+    torch.ops.aten._scaled_dot_product_flash_attention_for_cpu_backward: (
+        _cpu_flash_attention_backward_flops
+    ),
+}
+
+
+def update_flops(update: TwinUpdate, batch: Batch) -> int:
+    """FLOPs of one update on ``batch`` (forward and backward; the update is applied)."""
+    with FlopCounterMode(display=False, custom_mapping=_ATTENTION_FLOPS) as counter:
+        update(batch)
+    return int(counter.get_total_flops())
+
+
+class _CompileTimeoutError(Exception):
+    """Compiling ran past :data:`COMPILE_LIMIT_S`."""
+
+
+@contextmanager
+def _time_limit(seconds: float) -> Iterator[None]:
+    """Raise :class:`_CompileTimeoutError` in the block after ``seconds`` (main thread on Unix only;
+    elsewhere no limit)."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(
+        signal, "setitimer"
+    ):
+        yield
+        return
+
+    def expire(_signum: int, _frame: FrameType | None) -> None:
+        raise _CompileTimeoutError(f"compiling took longer than {seconds:.0f} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _time_updates(update: TwinUpdate, batches: Sequence[Batch]) -> list[float]:
+    """Seconds of each update, in order."""
+    times = []
+    for batch in batches:
+        start = time.perf_counter()
+        update(batch)
+        times.append(time.perf_counter() - start)
+    return times
+
+
+def measure_variant(
+    model: str,
+    variant: str,
+    warmup: Sequence[Batch],
+    timed: Sequence[Batch],
+    flops: Callable[[Batch], int],
+    seed: int = 0,
+) -> dict[str, Any]:
+    """One row of the table: warm up on ``warmup``, then time one update per batch of ``timed``.
+
+    ``ms_per_update`` is the median over the timed updates (robust to a busy machine);
+    ``gflops_per_s`` divides their mean FLOPs (``flops`` of each batch) by it; ``rows`` is their
+    mean padded row count.
+    """
+    row: dict[str, Any] = {
+        "model": model,
+        "batch": int(timed[0].obs.shape[0]),
+        "variant": variant,
+        "rows": statistics.fmean(b.obs.shape[1] for b in timed),
+    }
+    update = TwinUpdate(model, seed, compile_=variant == "compiled")
+    if variant == "compiled":
+        start = time.perf_counter()
+        try:
+            with _time_limit(COMPILE_LIMIT_S):
+                for batch in warmup:
+                    update(batch)
+        except Exception as error:
+            torch._dynamo.reset()
+            # The cause of a backend failure follows its first line; keep the gist of it all.
+            message = " ".join(line.strip() for line in str(error).splitlines() if line.strip())
+            row.update(
+                ms_per_update=None,
+                gflops_per_s=None,
+                note=f"{type(error).__name__}: {message}"[:600],
+            )
+            return row
+        row["compile_s"] = time.perf_counter() - start
+    else:
+        for batch in warmup:
+            update(batch)
+    seconds = statistics.median(_time_updates(update, timed))
+    mean_flops = statistics.fmean(flops(b) for b in timed)
+    row.update(
+        ms_per_update=1e3 * seconds,
+        gflops_per_s=mean_flops / seconds / 1e9,
+        gflop_per_update=mean_flops / 1e9,
+    )
+    if variant == "compiled":
+        torch._dynamo.reset()
+    return row
+
+
+def gemm_peak_gflops(sizes: Sequence[int] = (512, 1024, 2048), repeats: int = 3) -> float:
+    """Best fp32 GFLOP/s of ``torch.matmul`` on n×n matrices over ``sizes``, at the current
+    thread count."""
+    best = 0.0
+    g = torch.Generator().manual_seed(0)
+    for n in sizes:
+        a, b = torch.randn(n, n, generator=g), torch.randn(n, n, generator=g)
+        torch.matmul(a, b)
+        for _ in range(repeats):
+            start = time.perf_counter()
+            torch.matmul(a, b)
+            best = max(best, 2 * n**3 / (time.perf_counter() - start) / 1e9)
+    return best
+
+
+def run_train_benchmark(
+    models: Sequence[str] = MODELS,
+    batch: int = 128,
+    repeats: int = 10,
+    seed: int = 0,
+    compile_: bool = True,
+    threads: int | None = None,
+) -> dict[str, Any]:
+    """The full benchmark as one JSON-ready dict (see the module docstring).
+
+    Args:
+        models: Networks to measure (names of :data:`midas.learn.networks.MODELS`).
+        batch: Transitions per update.
+        repeats: Timed updates per model and variant (after 3 warm-up updates, plus one per
+            row count the timed batches have that the warm-up ones lack, so nothing compiles
+            while timed).
+        seed: Seeds the episodes, the batch sampling and the weights.
+        compile_: Include the ``compiled`` variant.
+        threads: torch threads for the timed part (default: as set before the call); the
+            previous count is restored afterwards.
+
+    Returns:
+        ``{"results": [{"model", "batch", "variant", "ms_per_update", "gflops_per_s", "rows",
+        "gflop_per_update", and "compile_s" or "note" for compiled}], "gemm_peak_gflops",
+        "threads", "transitions"}``. Where compiling failed or ran past
+        :data:`COMPILE_LIMIT_S`, the row's timings are None and its ``note`` says why.
+    """
+    unknown = [m for m in models if m not in MODELS]
+    if unknown:
+        raise ConfigError(f"unknown models {unknown}; choose from: {', '.join(MODELS)}")
+    if batch < 1 or repeats < 1:
+        raise ConfigError(f"batch and repeats must be positive, got {batch} and {repeats}")
+    previous_threads = torch.get_num_threads()
+    try:
+        buffer = collect_transitions(seed=seed)
+        # The first launch of the simulator's parallel kernels (numba's OpenMP layer) resets the
+        # OpenMP thread count that torch shares, so the count is set after collecting.
+        torch.set_num_threads(threads if threads is not None else previous_threads)
+        rng = np.random.default_rng(seed)
+        num_rows = SimConfig().max_agents
+        variants = VARIANTS if compile_ else VARIANTS[:2]
+        results: list[dict[str, Any]] = []
+        for model in models:
+            timed = [buffer.sample(batch, rng) for _ in range(repeats)]
+            warmup = [buffer.sample(batch, rng) for _ in range(_WARMUP)]
+            widths = {b.obs.shape[1] for b in warmup}
+            warmup += [b for b in timed if b.obs.shape[1] not in widths]
+            flops = _flops_by_width(model, seed)
+            for variant in variants:
+                shaped = [_padded_for(variant, b, num_rows) for b in (*warmup, *timed)]
+                row = measure_variant(
+                    model, variant, shaped[: len(warmup)], shaped[len(warmup) :], flops, seed
+                )
+                results.append(row)
+        return {
+            "results": results,
+            "gemm_peak_gflops": gemm_peak_gflops(),
+            "threads": torch.get_num_threads(),
+            "transitions": len(buffer),
+        }
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def _padded_for(variant: str, batch: Batch, num_rows: int) -> Batch:
+    """The batch as ``variant`` sees it: all rows for ``eager``, trimmed otherwise."""
+    return pad_rows(batch, num_rows) if variant == "eager" else batch
+
+
+def _flops_by_width(model: str, seed: int) -> Callable[[Batch], int]:
+    """FLOPs of one update of ``model`` on a batch, counted once per (batch size, row count)."""
+    update = TwinUpdate(model, seed)
+    cache: dict[tuple[int, int], int] = {}
+
+    def flops(batch: Batch) -> int:
+        key = (int(batch.obs.shape[0]), int(batch.obs.shape[1]))
+        if key not in cache:
+            cache[key] = update_flops(update, batch)
+        return cache[key]
+
+    return flops
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The results as a Markdown table, with the GEMM peak and thread count below it."""
+    lines = [
+        "| model | variant | rows | ms / update | GFLOP / update | GFLOP/s | % of GEMM peak | note |",
+        "|---|---|---:|---:|---:|---:|---:|---|",
+    ]
+    peak = result["gemm_peak_gflops"]
+    for r in result["results"]:
+        if r["ms_per_update"] is None:
+            timing = "– | – | – | –"
+        else:
+            timing = (
+                f"{r['ms_per_update']:.2f} | {r['gflop_per_update']:.3f} | "
+                f"{r['gflops_per_s']:.1f} | {100 * r['gflops_per_s'] / peak:.1f}"
+            )
+        note = r.get("note", f"compiled in {r['compile_s']:.0f} s" if "compile_s" in r else "")
+        lines.append(f"| {r['model']} | {r['variant']} | {r['rows']:.1f} | {timing} | {note} |")
+    lines.append(f"\nfp32 GEMM peak {peak:.1f} GFLOP/s with {result['threads']} threads.")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    """Run the full benchmark and print it as JSON, then as a table."""
+    import json
+
+    result = run_train_benchmark()
+    print(json.dumps(result, indent=1))
+    print(format_table(result))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""One gradient step of the twin-network DQN variants."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from midas.learn.replay import Batch
+from midas.learn.targets import td_targets
+
+Forward = Callable[[Tensor, Tensor, Tensor], Tensor]
+
+
+def dqn_update(
+    online: Forward,
+    lagged: Forward,
+    optimizer: torch.optim.Optimizer,
+    batch: Batch,
+    variant: str,
+    gamma: float,
+    grad_clip: float = 0.0,
+    parameters: Iterable[torch.nn.Parameter] = (),
+) -> tuple[float, float]:
+    """Regress both heads' Q(s, a) on the variant's target; returns (loss, mean Q(s, a)).
+
+    ``online`` and ``lagged`` map (obs, mask, beta) to Q-values (B, 2, 2); they may be compiled
+    forwards of the networks. ``parameters`` are clipped to ``grad_clip`` (norm) when it is > 0.
+    """
+    q = online(batch.obs, batch.mask, batch.beta)
+    q_taken = q.gather(2, batch.action[:, None, None].expand(-1, 2, 1))[..., 0]
+    with torch.no_grad():
+        q_next_lagged = lagged(batch.next_obs, batch.next_mask, batch.beta)
+        # Only the double-Q variants pick the next action with the current parameters.
+        needs_online = variant in ("twin", "double")
+        q_next = (
+            online(batch.next_obs, batch.next_mask, batch.beta) if needs_online else q_next_lagged
+        )
+        y = td_targets(variant, q_next, q_next_lagged, batch.reward, batch.terminated, gamma)
+    loss = F.mse_loss(q_taken[:, 0], y[:, 0]) + F.mse_loss(q_taken[:, 1], y[:, 1])
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()  # type: ignore[no-untyped-call]
+    if grad_clip > 0:
+        torch.nn.utils.clip_grad_norm_(list(parameters), grad_clip)
+    optimizer.step()
+    return float(loss.detach()), float(q_taken.detach().mean())
