@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # requirement, e.g. `make setup TORCH=torch` (PyPI's default Linux wheel is a CUDA build).
 TORCH ?= torch==2.13.0
 
-.PHONY: setup run test lint bench clean
+.PHONY: setup run learned test lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,25 @@ run: $(STAMP)
 	$(VENV)/bin/midas simulate --episodes 1000 --ego oracle --seed 0 --json out/simulate-oracle.json
 	$(VENV)/bin/midas simulate --episodes 1000 --ego car-follower --seed 0 --json out/simulate-car-follower.json
 	$(VENV)/bin/midas render --seed 3 --agents 12 --out out/episode.gif
+
+# The learned rows of Table 1 on CPU: each model × 2 seeds with the cpu preset, evaluated on
+# test and test-interaction (hours on 2 cores; MIDAS dominates). Needs the suite from `make run`.
+SEEDS ?= 0 1
+MODELS ?= mlp deepset social-attention midas
+learned: $(STAMP)
+	mkdir -p out
+	for model in $(MODELS); do \
+	  for seed in $(SEEDS); do \
+	    $(VENV)/bin/midas train --model $$model --preset cpu --seed $$seed --threads 1 --quiet || exit 1; \
+	    for dataset in test test-interaction; do \
+	      for noise in 0 0.1; do \
+	        $(VENV)/bin/midas eval --planner checkpoint:runs/$$model-cpu-seed$$seed/best.pt \
+	          --dataset $$dataset --trials 1 --action-noise $$noise \
+	          --json out/eval-$$model-seed$$seed-$$dataset-$$noise.json || exit 1; \
+	      done; \
+	    done; \
+	  done; \
+	done
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks

@@ -167,12 +167,12 @@ def evaluate(
     res = rollout(network, config, planner, specs, options.num_worlds, options.epsilon)
     records: list[dict[str, Any]] = []
     n = len(dataset)
-    for k, spec_index in enumerate(range(len(specs))):
-        ep = dataset.episodes[spec_index % n]
+    for k in range(len(specs)):
+        ep = dataset.episodes[k % n]
         length = int(res.steps[k])
         records.append(
             {
-                "trial": spec_index // n,
+                "trial": k // n,
                 "episode": ep.id,
                 "kind": ep.kind,
                 "intersection": ep.intersection,
