@@ -106,7 +106,7 @@ def measure_gym_env(pool: list[EpisodeSpec], seconds: float) -> dict[str, float]
         "env_steps_per_s": steps / elapsed,
         "steps": steps,
         "wall_s": elapsed,
-        "vehicle_seconds_per_s": vehicles * 0.1 / elapsed,
+        "vehicle_seconds_per_s": vehicles * env.sim_config.dt / elapsed,
     }
 
 

@@ -267,8 +267,8 @@ class RoadNetwork:
 
         Both ends are included. Ties are broken by lane order, so the result is deterministic.
         """
-        src = self.index[self.lane(from_lane).id]
-        dst = self.index[self.lane(to_lane).id]
+        self.lane(from_lane), self.lane(to_lane)  # MapError for unknown ids
+        src, dst = self.index[from_lane], self.index[to_lane]
         dist = {src: self.lanes[src].length}
         parent: dict[int, int] = {}
         heap = [(dist[src], src)]
