@@ -8,7 +8,15 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.testing import assert_close
 
-from midas.learn.attention import ISAB, MAB, PMA, SAB, EgoAttention, attention_reference
+from midas.learn.attention import (
+    ISAB,
+    MAB,
+    PMA,
+    SAB,
+    EgoAttention,
+    attention_reference,
+    use_plain_evaluation,
+)
 
 B, DIM, HEADS = 3, 8, 2
 
@@ -90,6 +98,63 @@ def test_mab_with_every_key_present_equals_no_mask() -> None:
     mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
     Q, K = torch.randn(B, 4, 5), torch.randn(B, 6, 7)
     assert_close(mab(Q, K, torch.ones(B, 6, dtype=torch.bool)), mab(Q, K))
+
+
+@pytest.mark.parametrize("through_queries", [True, False])
+@pytest.mark.parametrize("masked", [True, False])
+@pytest.mark.parametrize("shared_queries", [True, False])
+def test_both_orders_of_evaluation_are_the_formula(
+    through_queries: bool, masked: bool, shared_queries: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Keys projected first, or W_k folded into the queries and W_v applied after pooling."""
+    monkeypatch.setattr(MAB, "_through_queries", lambda self, n, m, dim_k: through_queries)
+    mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
+    _randomize_(mab)
+    Q, K = torch.randn(1 if shared_queries else B, 4, 5), torch.randn(B, 6, 7)
+    mask = _mask(B, 6, [1, 3, 6]) if masked else None
+    assert_close(mab(Q, K, mask), mab_by_hand(mab, Q, K, mask))
+
+
+@pytest.mark.parametrize("masked", [True, False])
+def test_the_plain_evaluation_is_the_same_function(masked: bool) -> None:
+    isab = ISAB(dim_in=5, dim=DIM, heads=HEADS, inducing=3, layer_norm=True)
+    _randomize_(isab)
+    X = torch.randn(B, 6, 5)
+    mask = _mask(B, 6, [1, 4, 6]) if masked else None
+    optimized = isab(X, mask)
+    use_plain_evaluation(isab)
+    assert not isab.mab0.optimized and not isab.mab1.optimized
+    assert_close(isab(X, mask), optimized)
+
+
+@pytest.mark.parametrize("through_queries", [True, False])
+def test_both_orders_have_the_same_gradients(
+    through_queries: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
+    _randomize_(mab)
+    Q, K = torch.randn(B, 4, 5), torch.randn(B, 6, 7, requires_grad=True)
+    mask = _mask(B, 6, [2, 3, 6])
+    mab_by_hand(mab, Q, K, mask).square().sum().backward()
+    expected = {name: p.grad.clone() for name, p in mab.named_parameters() if p.grad is not None}
+    expected["K"] = K.grad.clone()
+    mab.zero_grad()
+    K.grad = None
+    monkeypatch.setattr(MAB, "_through_queries", lambda self, n, m, dim_k: through_queries)
+    mab(Q, K, mask).square().sum().backward()
+    for name, p in mab.named_parameters():
+        grad = torch.zeros_like(p) if p.grad is None else p.grad
+        assert_close(grad, expected[name], atol=1e-5, rtol=1e-4, msg=name)
+    assert_close(K.grad, expected["K"], atol=1e-5, rtol=1e-4)
+
+
+def test_the_cheaper_order_is_chosen() -> None:
+    """MIDAS's shapes: a few agents attend to 32 inducing points through the queries; the
+    inducing points attend to a few agents by projecting the keys."""
+    isab = ISAB(dim_in=128, dim=128, heads=4, inducing=32, layer_norm=True)
+    assert isab.mab1._through_queries(n=5, m=32, dim_k=128)
+    assert not isab.mab0._through_queries(n=32, m=5, dim_k=128)
+    assert not isab.mab1._through_queries(n=26, m=32, dim_k=128)
 
 
 def test_mab_rejects_a_dim_not_divisible_by_heads() -> None:

@@ -12,14 +12,19 @@ observation are padding.
 
 Variants, each on the same batches and from the same initial weights:
 
-- ``eager``: every batch padded to all N = 26 rows, as in the paper; nothing else.
-- ``optimized``: each batch padded only to its largest present row count (what
-  :meth:`midas.learn.replay.ReplayBuffer.sample` does); otherwise the same.
+- ``eager``: the plain implementation: every batch padded to all N = 26 rows, as in the paper;
+  attention blocks evaluated as written (keys projected, ``scaled_dot_product_attention``);
+  torch's default (for-loop) Adam; glibc's default allocator settings.
+- ``optimized``: the trainer's: each batch padded only to its largest present row count (what
+  :meth:`midas.learn.replay.ReplayBuffer.sample` does); attention in the cheaper order with a
+  CPU-friendly score layout (:mod:`midas.learn.attention`); fused Adam; freed memory kept for
+  reuse (:mod:`midas.learn.memory`). The same function: the same weights give the same Q-values.
 - ``compiled``: ``optimized`` with :func:`torch.compile` on the networks' forwards (and so their
   backward); if compiling fails or takes longer than the limit, the row carries a ``note``.
 
-FLOPs are those :class:`torch.utils.flop_counter.FlopCounterMode` counts in one eager update
-(forward and backward: matrix products and attention, not normalisation, activations or Adam),
+FLOPs are those :class:`torch.utils.flop_counter.FlopCounterMode` counts in one update of the
+variant's own implementation (forward and backward: matrix products and attention, not
+normalisation, activations or Adam; ours does fewer for the same function),
 with CPU flash attention counted as torch counts the other attention kernels.
 ``gemm_peak_gflops`` is the best fp32 :func:`torch.matmul` rate on square matrices at the same
 thread count, measured in the same run, so that GFLOP/s read as a fraction of what the machine does.
@@ -43,10 +48,12 @@ import torch.nn.functional as F
 from torch.utils.flop_counter import FlopCounterMode, sdpa_backward_flop_count, sdpa_flop_count
 
 from midas.errors import ConfigError
+from midas.learn.attention import use_plain_evaluation
 from midas.learn.config import TrainConfig
+from midas.learn.memory import keep_freed_memory
 from midas.learn.networks import MODELS, QNetwork, make_network
 from midas.learn.replay import Batch, ReplayBuffer
-from midas.learn.update import Forward, dqn_update
+from midas.learn.update import Forward, dqn_update, make_optimizer
 from midas.planners.oracle import Oracle
 from midas.roads.neighborhood import builtin_map
 from midas.scenarios.generic import GenericEpisodes
@@ -108,9 +115,12 @@ class TwinUpdate:
         model: One of :data:`midas.learn.networks.MODELS`.
         seed: Seeds the initial weights (the same for every variant).
         compile_: Run both networks' forwards through :func:`torch.compile`.
+        plain: The plain implementation: attention blocks evaluated as written
+            (:func:`midas.learn.attention.use_plain_evaluation`) and torch's default Adam;
+            otherwise the trainer's (:func:`midas.learn.update.make_optimizer`).
     """
 
-    def __init__(self, model: str, seed: int, compile_: bool = False) -> None:
+    def __init__(self, model: str, seed: int, compile_: bool = False, plain: bool = False) -> None:
         cfg, sim = TrainConfig(), SimConfig()
         self.gamma = cfg.gamma
         torch.manual_seed(seed)
@@ -119,7 +129,14 @@ class TwinUpdate:
         self.lagged.load_state_dict(self.net.state_dict())
         for p in self.lagged.parameters():
             p.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
+        if plain:
+            use_plain_evaluation(self.net)
+            use_plain_evaluation(self.lagged)
+            self.optimizer: torch.optim.Optimizer = torch.optim.Adam(
+                self.net.parameters(), lr=cfg.lr
+            )
+        else:
+            self.optimizer = make_optimizer(self.net.parameters(), cfg.lr)
         self.online: Forward = torch.compile(self.net) if compile_ else self.net
         self.target: Forward = torch.compile(self.lagged) if compile_ else self.lagged
 
@@ -208,7 +225,7 @@ def measure_variant(
         "variant": variant,
         "rows": statistics.fmean(b.obs.shape[1] for b in timed),
     }
-    update = TwinUpdate(model, seed, compile_=variant == "compiled")
+    update = TwinUpdate(model, seed, compile_=variant == "compiled", plain=variant == "eager")
     if variant == "compiled":
         start = time.perf_counter()
         try:
@@ -297,19 +314,27 @@ def run_train_benchmark(
         rng = np.random.default_rng(seed)
         num_rows = SimConfig().max_agents
         variants = VARIANTS if compile_ else VARIANTS[:2]
-        results: list[dict[str, Any]] = []
+        samples = {}
         for model in models:
             timed = [buffer.sample(batch, rng) for _ in range(repeats)]
             warmup = [buffer.sample(batch, rng) for _ in range(_WARMUP)]
             widths = {b.obs.shape[1] for b in warmup}
             warmup += [b for b in timed if b.obs.shape[1] not in widths]
-            flops = _flops_by_width(model, seed)
-            for variant in variants:
+            samples[model] = (warmup, timed)
+        rows: dict[tuple[str, str], dict[str, Any]] = {}
+        # Every plain row first, on the allocator as the process found it; then ours, on the
+        # trainer's allocator settings (which cannot be undone to glibc's adaptive defaults).
+        for variant in variants:
+            if variant != "eager":
+                keep_freed_memory()
+            for model in models:
+                warmup, timed = samples[model]
+                flops = _flops_by_width(model, seed, plain=variant == "eager")
                 shaped = [_padded_for(variant, b, num_rows) for b in (*warmup, *timed)]
-                row = measure_variant(
+                rows[model, variant] = measure_variant(
                     model, variant, shaped[: len(warmup)], shaped[len(warmup) :], flops, seed
                 )
-                results.append(row)
+        results = [rows[model, variant] for model in models for variant in variants]
         return {
             "results": results,
             "gemm_peak_gflops": gemm_peak_gflops(),
@@ -325,9 +350,10 @@ def _padded_for(variant: str, batch: Batch, num_rows: int) -> Batch:
     return pad_rows(batch, num_rows) if variant == "eager" else batch
 
 
-def _flops_by_width(model: str, seed: int) -> Callable[[Batch], int]:
-    """FLOPs of one update of ``model`` on a batch, counted once per (batch size, row count)."""
-    update = TwinUpdate(model, seed)
+def _flops_by_width(model: str, seed: int, plain: bool) -> Callable[[Batch], int]:
+    """FLOPs of one update of ``model`` (the plain implementation or ours) on a batch, counted
+    once per (batch size, row count)."""
+    update = TwinUpdate(model, seed, plain=plain)
     cache: dict[tuple[int, int], int] = {}
 
     def flops(batch: Batch) -> int:

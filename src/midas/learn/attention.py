@@ -12,6 +12,13 @@ Definitions (Lee et al., 2019), with masks added:
 ``mask`` is (B, N) bool, True where a row holds an element; masked rows are never attended to, so
 their content cannot change any output. Callers guarantee at least one present row (the ego's).
 Learned points and seeds are projected once per batch, not once per batch element.
+
+Where the queries are few and the keys many (the set attending to an ISAB's 32 inducing points;
+a PMA's two seeds), :class:`MAB` evaluates the same function in the cheaper order: with
+k_j = W_k x_j + b_k, each head's score q·k_j = (W_kᵀ q)·x_j + q·b_k, whose last term is the same
+for every key and cancels in the softmax; and with v_j = W_v x_j + b_v and weights a_j summing to
+one, Σ a_j v_j = W_v (Σ a_j x_j) + b_v. The keys' projections are then never formed: the work
+grows with the queries' count instead of the keys'.
 """
 
 from __future__ import annotations
@@ -25,6 +32,11 @@ from torch import Tensor, nn
 
 class MAB(nn.Module):
     """Multihead attention block of queries ``Q`` (B|1, n, dim_q) over keys ``K`` (B, m, dim_k)."""
+
+    #: Evaluate in the cheaper order with a CPU-friendly score layout. False: the plain evaluation
+    #: (keys projected, ``scaled_dot_product_attention``), the same function, kept as the
+    #: benchmark's baseline (see :func:`use_plain_evaluation`).
+    optimized: bool = True
 
     def __init__(self, dim_q: int, dim_k: int, dim: int, heads: int, layer_norm: bool) -> None:
         super().__init__()
@@ -41,22 +53,71 @@ class MAB(nn.Module):
     def forward(self, Q: Tensor, K: Tensor, mask: Tensor | None = None) -> Tensor:
         B = K.shape[0]
         q = self.fc_q(Q)
-        if q.shape[0] != B:
-            q = q.expand(B, -1, -1)
-        k, v = self.fc_k(K), self.fc_v(K)
+        if self._through_queries(q.shape[1], K.shape[1], K.shape[2]):
+            a = self._attention_through_queries(q, K, mask)
+            if q.shape[0] != B:
+                q = q.expand(B, -1, -1)
+        else:
+            if q.shape[0] != B:
+                q = q.expand(B, -1, -1)
+            a = self._attention(q, K, mask)
+        o = self.ln0(q + a)
+        o = o + F.relu(self.fc_o(o))
+        out: Tensor = self.ln1(o)
+        return out
+
+    def _through_queries(self, n: int, m: int, dim_k: int) -> bool:
+        """Whether folding the key and value projections into the ``n`` queries costs fewer
+        multiply-adds than projecting the ``m`` keys (see the module docstring); never in the
+        plain evaluation."""
+        if not self.optimized:
+            return False
+        dim = self.fc_o.in_features
+        by_keys = 2 * m * dim * dim_k + 2 * n * m * dim
+        by_queries = 2 * n * dim * dim_k + 2 * self.heads * n * m * dim_k
+        return by_queries < by_keys
+
+    def _attention(self, q: Tensor, K: Tensor, mask: Tensor | None) -> Tensor:
+        """Heads' softmax(q kᵀ/√d_h) v, concatenated: (B, n, dim), keys projected first.
+
+        The scores are laid out (B, heads, keys, queries) and normalised along the keys' axis:
+        on CPUs, a softmax over a short last axis (a handful of agents) is several times slower.
+        """
+        B, n, dim = q.shape
         h = self.heads
-        dh = q.shape[-1] // h
+        dh = dim // h
 
         def split(x: Tensor) -> Tensor:
             return x.reshape(B, x.shape[1], h, dh).transpose(1, 2)
 
-        attn_mask = None if mask is None else mask[:, None, None, :]
-        a = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=attn_mask)
-        o = q + a.transpose(1, 2).reshape(B, -1, h * dh)
-        o = self.ln0(o)
-        o = o + F.relu(self.fc_o(o))
-        out: Tensor = self.ln1(o)
-        return out
+        k, v = self.fc_k(K), self.fc_v(K)
+        if not self.optimized:
+            attn_mask = None if mask is None else mask[:, None, None, :]
+            a = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=attn_mask)
+            return a.transpose(1, 2).reshape(B, n, dim)
+        scores = torch.matmul(split(k), split(q).transpose(-1, -2)) * dh**-0.5  # (B, h, m, n)
+        if mask is not None:
+            scores = scores.masked_fill(~mask[:, None, :, None], float("-inf"))
+        a = torch.matmul(torch.softmax(scores, dim=-2).transpose(-1, -2), split(v))
+        return a.transpose(1, 2).reshape(B, n, dim)
+
+    def _attention_through_queries(self, q: Tensor, K: Tensor, mask: Tensor | None) -> Tensor:
+        """The same as :meth:`_attention`, with W_k folded into the queries and W_v applied to
+        the weighted keys; ``q`` may be shared by the batch (first dimension 1)."""
+        B, m, dim_k = K.shape
+        Bq, n, dim = q.shape
+        h = self.heads
+        dh = dim // h
+        w_k = self.fc_k.weight.view(h, dh, dim_k)
+        w_v = self.fc_v.weight.view(h, dh, dim_k)
+        q_in_keys = torch.einsum("bnhe,hek->bhnk", q.view(Bq, n, h, dh), w_k) * dh**-0.5
+        scores = torch.matmul(q_in_keys.reshape(Bq, h * n, dim_k), K.transpose(1, 2))
+        if mask is not None:
+            absent = ~mask[:, None, None, :]
+            scores = scores.view(B, h, n, m).masked_fill(absent, float("-inf")).view(B, h * n, m)
+        pooled = torch.matmul(torch.softmax(scores, dim=-1), K).view(B, h, n, dim_k)
+        a = torch.einsum("bhnk,hek->bnhe", pooled, w_v) + self.fc_v.bias.view(h, dh)
+        return a.reshape(B, n, dim)
 
 
 class SAB(nn.Module):
@@ -128,6 +189,13 @@ class EgoAttention(nn.Module):
         a = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)
         out: Tensor = (q + a).transpose(1, 2).reshape(B, dim)
         return out
+
+
+def use_plain_evaluation(module: nn.Module) -> None:
+    """Make every :class:`MAB` inside ``module`` use the plain evaluation (benchmark baseline)."""
+    for m in module.modules():
+        if isinstance(m, MAB):
+            m.optimized = False
 
 
 def attention_reference(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None) -> Tensor:

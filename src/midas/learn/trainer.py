@@ -35,10 +35,11 @@ from midas.evaluate.runner import rollout
 from midas.io import write_atomic
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
 from midas.learn.config import TrainConfig
+from midas.learn.memory import keep_freed_memory
 from midas.learn.networks import QNetwork, greedy_actions, make_network
 from midas.learn.planner import QNetworkPlanner, q_values
 from midas.learn.replay import ReplayBuffer
-from midas.learn.update import dqn_update
+from midas.learn.update import dqn_update, make_optimizer
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.suite import DEFAULT_DATASETS_DIR, TrainingMix, load_suite_dataset
@@ -136,7 +137,8 @@ class Trainer:
         self.lagged.load_state_dict(self.net.state_dict())
         for p in self.lagged.parameters():
             p.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+        keep_freed_memory()
+        self.optimizer = make_optimizer(self.net.parameters(), config.lr)
         self.buffer = ReplayBuffer(config.buffer_size, N, Fdim)
         # Serial kernels: acting is a small part of the work, and the parallel kernels' OpenMP
         # workers spin after each step, starving torch's updates on a small machine.
