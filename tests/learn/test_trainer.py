@@ -15,6 +15,7 @@ from midas.errors import CheckpointError, ConfigError
 from midas.evaluate import rollout
 from midas.learn import QNetworkPlanner, Trainer, preset
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
+from midas.learn.trainer import spread_indices
 from midas.roads import builtin_map
 from midas.scenarios.datasets import Dataset, EpisodeRecord
 from midas.scenarios.suite import write_suite
@@ -235,3 +236,21 @@ def test_bad_training_settings() -> None:
         preset("smoke", "mlp", variant="quadruple")
     with pytest.raises(ConfigError, match="mix"):
         preset("smoke", "mlp", mix=(0.5, 0.5, 0.5))
+
+
+def test_validation_subsets_spread_over_the_set() -> None:
+    assert spread_indices(10, 3) == [0, 3, 6]
+    half = spread_indices(200, 100)  # the suite's validation set: 100 generic, then interaction
+    assert len(set(half)) == 100 and sum(i < 100 for i in half) == 50
+    assert spread_indices(5, 0) == spread_indices(5, 9) == [0, 1, 2, 3, 4]
+
+
+def test_the_best_checkpoint_is_success_minus_collision_then_time() -> None:
+    def m(success: float, collision: float, ttf: float) -> dict[str, float]:
+        return {"success": success, "collision": collision, "timeout": 0.0, "time_to_finish": ttf}
+
+    better = Trainer._better
+    assert better(m(80, 0, 90), None)
+    assert better(m(80, 0, 90), m(85, 10, 60))  # 80 beats 75, though it times out more
+    assert not better(m(85, 10, 60), m(80, 0, 90))
+    assert better(m(80, 5, 60), m(80, 5, 61)) and not better(m(80, 5, 61), m(80, 5, 60))

@@ -38,8 +38,9 @@ class TrainConfig:
         eps_decay_steps: ε = end + (start − end)·exp(−t / decay_steps), t in environment steps.
         mix: Fractions of generic, collision and interaction training episodes.
         validate_every: Evaluate on the validation set every this many environment steps (0: only
-            at the end); the best checkpoint is kept.
-        validation_episodes: Episodes of the validation set used (0: all).
+            at the end); the best checkpoint (success % − collision %, then time) is kept.
+        validation_episodes: Episodes of the validation set used, spread evenly over it so that
+            generic and interaction episodes both count (0: all).
         checkpoint_every: Write ``last.pt`` every this many environment steps (0: only at the end).
         save_replay: Include the replay buffer in checkpoints (needed for an exact resume).
         grad_clip: Clip the gradient norm to this (0: no clipping; the paper does not clip).
@@ -142,9 +143,11 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
     - ``paper``: the appendix hyper-parameters: 200k environment steps, batch 128, Adam 2e-5,
       buffer 200k, soft target updates τ = 0.2 every 100 updates, ε from 1 to 0.01 over the first
       500 steps, validation every 10k steps. A GPU job.
-    - ``cpu``: a budget for 2 CPU cores, about 30 minutes per run: 12k environment steps, batch 64,
-      Adam 3e-4 (a larger step to learn in fewer updates), buffer 50k, ε decaying over 2k steps,
-      validation on 100 episodes every 4k steps.
+    - ``cpu``: a budget for 2 CPU cores, at most about 30 minutes per run: 8k environment steps,
+      batch 64, Adam 3e-4 (a larger step to learn in fewer updates), buffer 50k, ε decaying over
+      2k steps, validation on 100 episodes (half generic, half interaction) every 1k steps. The
+      greedy policy is best after 2k–6k steps and then degrades (README, "Learning"), so
+      validating often matters more than running longer.
     - ``smoke``: seconds, for tests: 600 steps, batch 16, 4 worlds, no validation until the end.
     """
     if name == "paper":
@@ -156,12 +159,12 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
             lr=3e-4,
             batch_size=64,
             buffer_size=50_000,
-            total_steps=12_000,
+            total_steps=8_000,
             num_worlds=16,
             eps_decay_steps=2_000.0,
-            validate_every=4_000,
+            validate_every=1_000,
             validation_episodes=100,
-            checkpoint_every=4_000,
+            checkpoint_every=2_000,
             threads=2,
         )
     elif name == "smoke":

@@ -120,8 +120,9 @@ class Trainer:
         self.dataset_hashes = {
             d.name: d.content_hash() for d in (collision, interaction, validation)
         }
-        n_val = config.validation_episodes or len(validation)
-        self.validation = validation.subset("validation", range(min(n_val, len(validation))))
+        self.validation = validation.subset(
+            "validation", spread_indices(len(validation), config.validation_episodes)
+        )
         self.mix = TrainingMix(
             GenericEpisodes(self.road, self.sim), collision, interaction, config.mix
         )
@@ -236,11 +237,15 @@ class Trainer:
 
     @staticmethod
     def _better(new: dict[str, float], old: dict[str, float] | None) -> bool:
+        """Success % minus collision % decides (the original's ``pfmc-2`` rule: a policy that
+        times out is not preferred to one that collides as often), then the shorter time."""
         if old is None:
             return True
-        key_new = (new["success"], -new["collision"], -new["time_to_finish"])
-        key_old = (old["success"], -old["collision"], -old["time_to_finish"])
-        return key_new > key_old
+
+        def key(m: dict[str, float]) -> tuple[float, float]:
+            return (m["success"] - m["collision"], -m["time_to_finish"])
+
+        return key(new) > key(old)
 
     def _validate_and_keep_best(self) -> dict[str, float]:
         start = time.perf_counter()
@@ -446,6 +451,14 @@ class Trainer:
                 ),
             },
         }
+
+
+def spread_indices(size: int, count: int) -> list[int]:
+    """``count`` indices spread evenly over ``range(size)`` (all of them when ``count`` is 0 or
+    at least ``size``), so that a subset keeps every kind of a set built in blocks by kind."""
+    if count == 0 or count >= size:
+        return list(range(size))
+    return [i * size // count for i in range(count)]
 
 
 def _next_multiple(value: int, every: int) -> int:
