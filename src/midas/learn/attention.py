@@ -55,13 +55,9 @@ class MAB(nn.Module):
         q = self.fc_q(Q)
         if self._through_queries(q.shape[1], K.shape[1], K.shape[2]):
             a = self._attention_through_queries(q, K, mask)
-            if q.shape[0] != B:
-                q = q.expand(B, -1, -1)
         else:
-            if q.shape[0] != B:
-                q = q.expand(B, -1, -1)
-            a = self._attention(q, K, mask)
-        o = self.ln0(q + a)
+            a = self._attention(q.expand(B, -1, -1), K, mask)
+        o = self.ln0(q + a)  # shared queries broadcast over the batch
         o = o + F.relu(self.fc_o(o))
         out: Tensor = self.ln1(o)
         return out

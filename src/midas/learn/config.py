@@ -143,11 +143,11 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
     - ``paper``: the appendix hyper-parameters: 200k environment steps, batch 128, Adam 2e-5,
       buffer 200k, soft target updates τ = 0.2 every 100 updates, ε from 1 to 0.01 over the first
       500 steps, validation every 10k steps. A GPU job.
-    - ``cpu``: a budget for 2 CPU cores, at most about 30 minutes per run: 8k environment steps,
-      batch 64, Adam 3e-4 (a larger step to learn in fewer updates), buffer 50k, ε decaying over
-      2k steps, validation on 100 episodes (half generic, half interaction) every 1k steps. The
-      greedy policy is best after 2k–6k steps and then degrades (README, "Learning"), so
-      validating often matters more than running longer.
+    - ``cpu``: a budget for 2 CPU cores, at most about 30 minutes per run: 12k environment
+      steps, batch 64, Adam 3e-4 (a larger step to learn in fewer updates), buffer 50k, ε
+      decaying over 2k steps, validation on 100 episodes (half generic, half interaction) every
+      1k steps. The smaller models' greedy policies are best after 2k–6k steps and then may
+      degrade, MIDAS's later (README, "Learning"): validating often keeps the best of each.
     - ``smoke``: seconds, for tests: 600 steps, batch 16, 4 worlds, no validation until the end.
     """
     if name == "paper":
@@ -159,7 +159,7 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
             lr=3e-4,
             batch_size=64,
             buffer_size=50_000,
-            total_steps=8_000,
+            total_steps=12_000,
             num_worlds=16,
             eps_decay_steps=2_000.0,
             validate_every=1_000,
