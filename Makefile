@@ -35,7 +35,7 @@ run: $(STAMP)
 	$(VENV)/bin/midas render --seed 3 --agents 12 --out out/episode.gif
 
 # The learned rows of Table 1 on CPU: each model × 2 seeds with the cpu preset, evaluated on
-# test and test-interaction (hours on 2 cores; MIDAS dominates). Needs the suite from `make run`.
+# test and test-interaction (about an hour on 2 cores; MIDAS dominates). Needs the suite from `make run`.
 SEEDS ?= 0 1
 MODELS ?= mlp deepset social-attention midas
 learned: $(STAMP)
