@@ -237,8 +237,8 @@ class Trainer:
 
     @staticmethod
     def _better(new: dict[str, float], old: dict[str, float] | None) -> bool:
-        """Success % minus collision % decides (the original's ``pfmc-2`` rule: a policy that
-        times out is not preferred to one that collides as often), then the shorter time."""
+        """Success % minus collision % decides (a policy that collides is not preferred to one
+        that times out as often; close to the original's ``pfmc-2``), then the shorter time."""
         if old is None:
             return True
 
