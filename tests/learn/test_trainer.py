@@ -81,7 +81,10 @@ def test_learns_to_drive_when_driving_is_always_right(tmp_path: Path, suite: Pat
     assert record["final_validation"]["success"] == 100.0
     assert record["counters"]["updates"] > 100
     assert record["dataset_hashes"]["validation"]
-    assert {"acting_s", "updates_s", "updates_fraction"} <= set(record["timing"])
+    timing = record["timing"]
+    assert {"acting_s", "updates_s", "updates_fraction", "sampling_fraction"} <= set(timing)
+    assert 0 < timing["sampling_s"] < timing["updates_s"]  # sampling is part of the updates
+    assert timing["acting_fraction"] + timing["updates_fraction"] <= 1.0
     for name in ("last.pt", "best.pt", "final.pt"):
         assert (tmp_path / "run" / name).is_file()
     planner = QNetworkPlanner.from_checkpoint(tmp_path / "run" / "final.pt", SimConfig())

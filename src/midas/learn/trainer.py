@@ -153,7 +153,8 @@ class Trainer:
         self.recent: deque[tuple[int, int, str]] = deque(maxlen=100)  # (outcome, length, kind)
         self.best: dict[str, float] | None = None
         self.last_validation: tuple[int, dict[str, float]] | None = None
-        self.timing = {"acting_s": 0.0, "updates_s": 0.0, "validation_s": 0.0}
+        # sampling_s (replay sampling and the batch's move to the device) is part of updates_s.
+        self.timing = {"acting_s": 0.0, "updates_s": 0.0, "validation_s": 0.0, "sampling_s": 0.0}
         self.last_loss = math.nan
         self.last_q = math.nan
         if resume:
@@ -179,7 +180,9 @@ class Trainer:
     # ------------------------------------------------------------------ learning
     def _update(self) -> None:
         cfg = self.config
+        start = time.perf_counter()
         batch = self.buffer.sample(cfg.batch_size, self.rngs["replay"]).to(self.device)
+        self.timing["sampling_s"] += time.perf_counter() - start
         self.last_loss, self.last_q = dqn_update(
             self.net,
             self.lagged,
@@ -336,7 +339,7 @@ class Trainer:
         self.ep_kind = list(data["episodes"]["kind"])
         self.recent = deque(((int(o), int(n), str(k)) for o, n, k in data["recent"]), maxlen=100)
         self.best = data["best"]
-        self.timing = dict(data["timing"])
+        self.timing = {**self.timing, **data["timing"]}
         self.buffer.load_state_dict(data["replay"])
 
     # ------------------------------------------------------------------ the loop
@@ -428,7 +431,8 @@ class Trainer:
         )
 
     def _record(self, final: dict[str, float]) -> dict[str, Any]:
-        total = sum(self.timing.values())
+        t = self.timing
+        total = t["acting_s"] + t["updates_s"] + t["validation_s"]
         return {
             "config": self.config.to_dict(),
             "sim_config": dataclasses.asdict(self.sim),
@@ -444,6 +448,7 @@ class Trainer:
                 **self.timing,
                 "acting_fraction": self.timing["acting_s"] / total if total else 0.0,
                 "updates_fraction": self.timing["updates_s"] / total if total else 0.0,
+                "sampling_fraction": self.timing["sampling_s"] / total if total else 0.0,
                 "updates_per_s": (
                     self.counters["updates"] / self.timing["updates_s"]
                     if self.timing["updates_s"]
