@@ -146,8 +146,8 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
     - ``cpu``: a budget for 2 CPU cores, at most about 30 minutes per run: 12k environment
       steps, batch 64, Adam 3e-4 (a larger step to learn in fewer updates), buffer 50k, ε
       decaying over 2k steps, validation on 100 episodes (half generic, half interaction) every
-      1k steps. The smaller models' greedy policies are best after 2k–6k steps and then may
-      degrade, MIDAS's later (README, "Learning"): validating often keeps the best of each.
+      1k steps. The greedy policies' validation success swings by timeouts from one validation
+      to the next (README, "Why learned policies time out"): validating often keeps the best.
     - ``smoke``: seconds, for tests: 600 steps, batch 16, 4 worlds, no validation until the end.
     """
     if name == "paper":
