@@ -34,9 +34,9 @@ run: $(STAMP)
 	$(VENV)/bin/midas simulate --episodes 1000 --ego car-follower --seed 0 --json out/simulate-car-follower.json
 	$(VENV)/bin/midas render --seed 3 --agents 12 --out out/episode.gif
 
-# The learned rows of Table 1 on CPU: each model × 2 seeds with the cpu preset, evaluated on
-# test and test-interaction (about an hour on 2 cores; MIDAS dominates). Needs the suite from `make run`.
-SEEDS ?= 0 1
+# The learned rows of Table 1 on CPU: each model × 4 seeds with the cpu preset, evaluated on
+# test and test-interaction (about 2 hours on 2 cores; MIDAS dominates). Needs the suite from `make run`.
+SEEDS ?= 0 1 2 3
 MODELS ?= mlp deepset social-attention midas
 learned: $(STAMP)
 	mkdir -p out
