@@ -15,6 +15,8 @@ from midas.learn.attention import (
     SAB,
     EgoAttention,
     attention_reference,
+    grouped_pma,
+    grouped_sab,
     use_plain_evaluation,
 )
 
@@ -246,3 +248,66 @@ def test_padded_rows_reach_no_present_output(kind: str) -> None:
         assert torch.equal(out, out_other)
     else:  # padded elements have output rows too, but no present row depends on them
         assert torch.equal(out[mask], out_other[mask])
+
+
+def _grads(modules: list[nn.Module]) -> list[Tensor]:
+    """Every parameter's gradient; zeros where it got none (the key bias, which cancels)."""
+    return [
+        torch.zeros_like(p) if p.grad is None else p.grad.clone()
+        for module in modules
+        for p in module.parameters()
+    ]
+
+
+@pytest.mark.parametrize("layer_norm", [True, False])
+@pytest.mark.parametrize("masked", [True, False])
+def test_grouped_pma_is_the_pmas_one_by_one(layer_norm: bool, masked: bool) -> None:
+    pmas = [PMA(dim=DIM, heads=HEADS, seeds=2, layer_norm=layer_norm) for _ in range(3)]
+    for pma in pmas:
+        _randomize_(pma)
+    X = torch.randn(B, 6, DIM, requires_grad=True)
+    mask = _mask(B, 6, [1, 4, 6]) if masked else None
+    separate = torch.stack([mab_by_hand(pma.mab, pma.seeds, X, mask) for pma in pmas])
+    separate.square().sum().backward()
+    expected, expected_x = _grads(list(pmas)), X.grad.clone()
+    for pma in pmas:
+        pma.zero_grad(set_to_none=True)
+    X.grad = None
+    together = grouped_pma(pmas, X, mask)
+    assert together.shape == (3, B, 2, DIM)
+    assert_close(together, separate)
+    together.square().sum().backward()
+    for got, want in zip(_grads(list(pmas)), expected, strict=True):
+        assert_close(got, want, atol=1e-5, rtol=1e-4)
+    assert_close(X.grad, expected_x, atol=1e-5, rtol=1e-4)
+
+
+@pytest.mark.parametrize("layer_norm", [True, False])
+@pytest.mark.parametrize("masked", [True, False])
+def test_grouped_sab_is_the_sabs_one_by_one(layer_norm: bool, masked: bool) -> None:
+    sabs = [SAB(dim_in=DIM, dim=DIM, heads=HEADS, layer_norm=layer_norm) for _ in range(2)]
+    for sab in sabs:
+        _randomize_(sab)
+    X = torch.randn(2, B, 5, DIM, requires_grad=True)
+    mask = _mask(B, 5, [1, 3, 5]) if masked else None
+    separate = torch.stack([mab_by_hand(sab.mab, X[g], X[g], mask) for g, sab in enumerate(sabs)])
+    separate.square().sum().backward()
+    expected, expected_x = _grads(list(sabs)), X.grad.clone()
+    for sab in sabs:
+        sab.zero_grad(set_to_none=True)
+    X.grad = None
+    together = grouped_sab(sabs, X, mask)
+    assert_close(together, separate)
+    together.square().sum().backward()
+    for got, want in zip(_grads(list(sabs)), expected, strict=True):
+        assert_close(got, want, atol=1e-5, rtol=1e-4)
+    assert_close(X.grad, expected_x, atol=1e-5, rtol=1e-4)
+
+
+def test_a_group_of_unlike_blocks_is_refused() -> None:
+    pmas = [PMA(DIM, HEADS, seeds=2, layer_norm=True), PMA(DIM, 4, seeds=2, layer_norm=True)]
+    with pytest.raises(ValueError, match="share their shapes"):
+        grouped_pma(pmas, torch.randn(B, 6, DIM))
+    sabs = [SAB(DIM, DIM, HEADS, layer_norm=True), SAB(DIM, DIM, HEADS, layer_norm=False)]
+    with pytest.raises(ValueError, match="LayerNorms or none"):
+        grouped_sab(sabs, torch.randn(2, B, 5, DIM))

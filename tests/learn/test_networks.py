@@ -13,6 +13,7 @@ from torch import Tensor
 from torch.testing import assert_close
 
 from midas.errors import ConfigError
+from midas.learn.attention import use_plain_evaluation
 from midas.learn.networks import MODELS, QNetwork, _add_beta_to_ego, make_network
 
 N, F = 26, 31  # the simulator's default rows and features
@@ -137,7 +138,7 @@ def _beta_tokens(model: str) -> torch.nn.Module:
     """The module whose input is the token set right after β was added to the ego's row."""
     net = network(model)
     if model == "midas":
-        return net.heads[0]  # type: ignore[no-any-return, index]
+        return net.heads  # type: ignore[no-any-return]
     return net.intermediate  # type: ignore[no-any-return]
 
 
@@ -187,3 +188,17 @@ PARAMETERS = {"mlp": 161_796, "deepset": 89_540, "social-attention": 48_004, "mi
 @pytest.mark.parametrize("model", MODELS)
 def test_parameter_counts_are_stable(model: str) -> None:
     assert sum(p.numel() for p in network(model).parameters()) == PARAMETERS[model]
+
+
+def test_midas_optimized_evaluation_is_the_plain_one() -> None:
+    """Both heads' blocks evaluated together, attention in the cheaper order, against each head
+    on its own with every block as written."""
+    torch.manual_seed(1)
+    net = make_network("midas", N, F)
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    obs, mask, beta = observation(7, [1, 3, 9, 26])
+    optimized = net(obs, mask, beta)
+    use_plain_evaluation(net)
+    assert_close(net(obs, mask, beta), optimized, atol=1e-5, rtol=1e-4)

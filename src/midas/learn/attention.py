@@ -24,6 +24,7 @@ grows with the queries' count instead of the keys'.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -56,7 +57,7 @@ class MAB(nn.Module):
         if self._through_queries(q.shape[1], K.shape[1], K.shape[2]):
             a = self._attention_through_queries(q, K, mask)
         else:
-            a = self._attention(q.expand(B, -1, -1), K, mask)
+            a = self._attention(q if self.optimized else q.expand(B, -1, -1), K, mask)
         o = self.ln0(q + a)  # shared queries broadcast over the batch
         o = o + F.relu(self.fc_o(o))
         out: Tensor = self.ln1(o)
@@ -74,24 +75,33 @@ class MAB(nn.Module):
         return by_queries < by_keys
 
     def _attention(self, q: Tensor, K: Tensor, mask: Tensor | None) -> Tensor:
-        """Heads' softmax(q kᵀ/√d_h) v, concatenated: (B, n, dim), keys projected first.
+        """Heads' softmax(q kᵀ/√d_h) v, concatenated: (B, n, dim), keys projected first; ``q``
+        may be shared by the batch (first dimension 1) except in the plain evaluation.
 
         The scores are laid out (B, heads, keys, queries) and normalised along the keys' axis:
         on CPUs, a softmax over a short last axis (a handful of agents) is several times slower.
+        Shared queries meet all the batch's keys in one product per head, never copied B times.
         """
-        B, n, dim = q.shape
+        B, m, _ = K.shape
+        Bq, n, dim = q.shape
         h = self.heads
         dh = dim // h
 
         def split(x: Tensor) -> Tensor:
-            return x.reshape(B, x.shape[1], h, dh).transpose(1, 2)
+            return x.reshape(x.shape[0], x.shape[1], h, dh).transpose(1, 2)
 
         k, v = self.fc_k(K), self.fc_v(K)
         if not self.optimized:
             attn_mask = None if mask is None else mask[:, None, None, :]
             a = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=attn_mask)
             return a.transpose(1, 2).reshape(B, n, dim)
-        scores = torch.matmul(split(k), split(q).transpose(-1, -2)) * dh**-0.5  # (B, h, m, n)
+        if Bq == 1:
+            per_head = torch.matmul(
+                k.view(B * m, h, dh).transpose(0, 1), q.view(n, h, dh).permute(1, 2, 0)
+            )
+            scores = per_head.view(h, B, m, n).transpose(0, 1) * dh**-0.5  # (B, h, m, n)
+        else:
+            scores = torch.matmul(split(k), split(q).transpose(-1, -2)) * dh**-0.5
         if mask is not None:
             scores = scores.masked_fill(~mask[:, None, :, None], float("-inf"))
         a = torch.matmul(torch.softmax(scores, dim=-2).transpose(-1, -2), split(v))
@@ -185,6 +195,108 @@ class EgoAttention(nn.Module):
         a = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)
         out: Tensor = (q + a).transpose(1, 2).reshape(B, dim)
         return out
+
+
+#: The query, key and value projections' weights and biases of a MAB, in that order.
+_QKV_WEIGHT: tuple[Callable[[MAB], Tensor], ...] = (
+    lambda mab: mab.fc_q.weight,
+    lambda mab: mab.fc_k.weight,
+    lambda mab: mab.fc_v.weight,
+)
+_QKV_BIAS: tuple[Callable[[MAB], Tensor], ...] = (
+    lambda mab: mab.fc_q.bias,
+    lambda mab: mab.fc_k.bias,
+    lambda mab: mab.fc_v.bias,
+)
+
+
+def _stacked(mabs: Sequence[MAB], parameter: Callable[[MAB], Tensor]) -> Tensor:
+    """One parameter of every MAB of a group, stacked along a new first (group) dimension."""
+    return torch.stack([parameter(mab) for mab in mabs])
+
+
+def grouped_linear(x: Tensor, layers: Sequence[nn.Linear]) -> Tensor:
+    """Layer g (with bias) applied to x[g]: (G, R, in) → (G, R, out), one batched product."""
+    weight = torch.stack([layer.weight for layer in layers])
+    bias = torch.stack([layer.bias for layer in layers])
+    return torch.baddbmm(bias[:, None, :], x, weight.transpose(1, 2))
+
+
+def _grouped_layer_norm(x: Tensor, norms: Sequence[nn.Module]) -> Tensor:
+    """LayerNorm g (or the identity) applied to x[g] (G, …, dim)."""
+    layer_norms = [norm for norm in norms if isinstance(norm, nn.LayerNorm)]
+    if not layer_norms:
+        return x
+    if len(layer_norms) != len(norms):
+        raise ValueError("a group of MABs must all have LayerNorms or none")
+    shape = (len(norms),) + (1,) * (x.dim() - 2) + (x.shape[-1],)
+    weight = torch.stack([norm.weight for norm in layer_norms]).view(shape)
+    bias = torch.stack([norm.bias for norm in layer_norms]).view(shape)
+    normalized = F.layer_norm(x, x.shape[-1:], eps=layer_norms[0].eps)
+    return torch.addcmul(bias, normalized, weight)
+
+
+def _grouped_output(o: Tensor, mabs: Sequence[MAB]) -> Tensor:
+    """The MABs' LN₁(H + relu(fc_o(H))), H = LN₀(o), with o = q + attention (G, B, n, dim)."""
+    G, B, n, dim = o.shape
+    H = _grouped_layer_norm(o, [mab.ln0 for mab in mabs])
+    r = grouped_linear(H.reshape(G, B * n, dim), [mab.fc_o for mab in mabs])
+    return _grouped_layer_norm(H + F.relu(r.view(G, B, n, dim)), [mab.ln1 for mab in mabs])
+
+
+def _check_group(mabs: Sequence[MAB]) -> int:
+    """The group's head count, after checking that its MABs have the same shapes."""
+    shapes = {(m.heads, tuple(m.fc_q.weight.shape), tuple(m.fc_k.weight.shape)) for m in mabs}
+    if len(shapes) != 1:
+        raise ValueError(f"a group of MABs must share their shapes, got {sorted(shapes)}")
+    return mabs[0].heads
+
+
+def grouped_pma(pmas: Sequence[PMA], X: Tensor, mask: Tensor | None = None) -> Tensor:
+    """``torch.stack([pma(X, mask) for pma in pmas])`` (G, B, seeds, dim), evaluated together.
+
+    G PMAs of equal shapes pooling the same set, as the two Q-value heads of MIDAS do: their
+    seeds' key projections are folded into one (B·m, dim_k) × (dim_k, G·heads·seeds) product and
+    their pooling is one batched product (see the module docstring); their output layers are
+    batched over the group. Fewer, larger operations: the same function as the separate PMAs.
+    """
+    mabs = [pma.mab for pma in pmas]
+    h = _check_group(mabs)
+    B, _, dim_k = X.shape
+    G = len(pmas)
+    seeds = torch.stack([pma.seeds[0] for pma in pmas])  # (G, s, dim)
+    s, dim = seeds.shape[1:]
+    dh = dim // h
+    q = grouped_linear(seeds, [mab.fc_q for mab in mabs])
+    w_k = _stacked(mabs, lambda mab: mab.fc_k.weight).view(G, h, dh, dim_k)
+    w_v = _stacked(mabs, lambda mab: mab.fc_v.weight).view(G, h, dh, dim_k)
+    b_v = _stacked(mabs, lambda mab: mab.fc_v.bias).view(G, 1, 1, h, dh)
+    q_in_keys = torch.einsum("gshe,ghek->ghsk", q.view(G, s, h, dh), w_k) * dh**-0.5
+    scores = torch.matmul(X, q_in_keys.reshape(G * h * s, dim_k).t())  # (B, m, G·h·s)
+    if mask is not None:
+        scores = scores.masked_fill(~mask[:, :, None], float("-inf"))
+    pooled = torch.matmul(torch.softmax(scores, dim=1).transpose(1, 2), X)  # (B, G·h·s, dim_k)
+    a = torch.einsum("bghsk,ghek->gbshe", pooled.view(B, G, h, s, dim_k), w_v) + b_v
+    return _grouped_output(q[:, None] + a.reshape(G, B, s, dim), mabs)
+
+
+def grouped_sab(sabs: Sequence[SAB], X: Tensor, mask: Tensor | None = None) -> Tensor:
+    """``torch.stack([sab(X[g], mask) for g, sab in enumerate(sabs)])`` for X (G, B, n, dim),
+    evaluated together: one batched product projects every group's queries, keys and values."""
+    mabs = [sab.mab for sab in sabs]
+    h = _check_group(mabs)
+    G, B, n, dim_in = X.shape
+    dim = mabs[0].fc_o.in_features
+    dh = dim // h
+    weight = torch.cat([_stacked(mabs, _QKV_WEIGHT[fc]) for fc in range(3)], 1)
+    bias = torch.cat([_stacked(mabs, _QKV_BIAS[fc]) for fc in range(3)], 1)
+    qkv = torch.baddbmm(bias[:, None, :], X.reshape(G, B * n, dim_in), weight.transpose(1, 2))
+    q, k, v = qkv.view(G, B, n, 3, h, dh).permute(3, 0, 1, 4, 2, 5).unbind(0)  # (G, B, h, n, dh)
+    scores = torch.matmul(q, k.transpose(-1, -2)) * dh**-0.5
+    if mask is not None:
+        scores = scores.masked_fill(~mask[None, :, None, None, :], float("-inf"))
+    a = torch.matmul(torch.softmax(scores, dim=-1), v).transpose(2, 3).reshape(G, B, n, dim)
+    return _grouped_output(qkv[..., :dim].view(G, B, n, dim) + a, mabs)
 
 
 def use_plain_evaluation(module: nn.Module) -> None:

@@ -16,7 +16,15 @@ import torch
 from torch import Tensor, nn
 
 from midas.errors import ConfigError
-from midas.learn.attention import ISAB, PMA, SAB, EgoAttention
+from midas.learn.attention import (
+    ISAB,
+    PMA,
+    SAB,
+    EgoAttention,
+    grouped_linear,
+    grouped_pma,
+    grouped_sab,
+)
 
 MODELS: tuple[str, ...] = ("mlp", "deepset", "social-attention", "midas")
 NUM_ACTIONS = 2
@@ -133,6 +141,29 @@ class MidasHead(nn.Module):
         return q
 
 
+class MidasHeads(nn.ModuleList):
+    """The Q-value heads of MIDAS: ``forward(tokens, mask) -> (B, heads, 2)``.
+
+    Their blocks are evaluated together (:func:`midas.learn.attention.grouped_pma` and
+    :func:`~midas.learn.attention.grouped_sab`: half the operations, the same values), or one
+    head after the other in the plain evaluation (:func:`~midas.learn.attention.use_plain_evaluation`).
+    """
+
+    def __init__(self, count: int, dim: int, heads: int) -> None:
+        super().__init__([MidasHead(dim, heads) for _ in range(count)])
+
+    def forward(self, tokens: Tensor, mask: Tensor) -> Tensor:
+        heads: list[MidasHead] = list(self)  # type: ignore[arg-type]
+        if not heads[0].pool.mab.optimized:
+            return torch.stack([head(tokens, mask) for head in heads], dim=1)
+        x = grouped_pma([head.pool for head in heads], tokens, mask)
+        x = grouped_sab([head.sab1 for head in heads], x)
+        x = grouped_sab([head.sab2 for head in heads], x)
+        G, B, seeds, dim = x.shape
+        q = grouped_linear(x.reshape(G, B * seeds, dim), [head.out for head in heads])
+        return q.view(G, B, seeds).transpose(0, 1)
+
+
 class MidasQNet(QNetwork):
     """ISAB(|oᵏ|, 128, 4 heads, 32 inducing points, LN) → ISAB(128, 128, 4, 32, LN); β [1, 64]
     ReLU [64, 128] ReLU [128, 128] added to the ego's token; two :class:`MidasHead` heads."""
@@ -146,13 +177,14 @@ class MidasQNet(QNetwork):
         self.encoder1 = ISAB(num_features, dim, heads, inducing, layer_norm=True)
         self.encoder2 = ISAB(dim, dim, heads, inducing, layer_norm=True)
         self.beta_encoder = _mlp(1, 64, 128, dim)
-        self.heads = nn.ModuleList([MidasHead(dim, heads) for _ in range(NUM_HEADS)])
+        self.heads = MidasHeads(NUM_HEADS, dim, heads)
 
     def forward(self, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
         B = obs.shape[0]
         tokens = self.encoder2(self.encoder1(obs, mask), mask)
         tokens = _add_beta_to_ego(tokens, self.beta_encoder(beta.reshape(B, 1)))
-        return torch.stack([head(tokens, mask) for head in self.heads], dim=1)
+        out: Tensor = self.heads(tokens, mask)
+        return out
 
 
 def make_network(model: str, num_rows: int, num_features: int) -> QNetwork:

@@ -34,10 +34,11 @@ def dqn_update(
 
     ``online`` and ``lagged`` map (obs, mask, beta) to Q-values (B, 2, 2); they may be compiled
     forwards of the networks. ``parameters`` are clipped to ``grad_clip`` (norm) when it is > 0.
+    The forwards on s′ run in inference mode (no autograd bookkeeping at all).
     """
     q = online(batch.obs, batch.mask, batch.beta)
     q_taken = q.gather(2, batch.action[:, None, None].expand(-1, 2, 1))[..., 0]
-    with torch.no_grad():
+    with torch.inference_mode():
         q_next_lagged = lagged(batch.next_obs, batch.next_mask, batch.beta)
         # Only the double-Q variants pick the next action with the current parameters.
         needs_online = variant in ("twin", "double")
@@ -45,6 +46,7 @@ def dqn_update(
             online(batch.next_obs, batch.next_mask, batch.beta) if needs_online else q_next_lagged
         )
         y = td_targets(variant, q_next, q_next_lagged, batch.reward, batch.terminated, gamma)
+    y = y.clone()  # an ordinary tensor (the loss keeps its target for the backward pass)
     loss = F.mse_loss(q_taken[:, 0], y[:, 0]) + F.mse_loss(q_taken[:, 1], y[:, 1])
     optimizer.zero_grad(set_to_none=True)
     loss.backward()  # type: ignore[no-untyped-call]
