@@ -266,6 +266,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         config = dataclasses.replace(config, total_steps=args.steps)
     if args.threads is not None:
         config = dataclasses.replace(config, threads=args.threads)
+    if args.compile:
+        config = dataclasses.replace(config, compile=True)
     variant = "" if args.variant == "twin" else f"-{args.variant}"
     name = args.name or f"{args.model}-{args.preset}{variant}-seed{args.seed}"
     run_dir = Path(args.out) / name
@@ -490,6 +492,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
     p.add_argument(
         "--threads", type=_positive_int, default=None, help="torch threads (default: the preset's)"
+    )
+    p.add_argument(
+        "--compile",
+        action="store_true",
+        help="torch.compile the forwards on s' (no gradient): faster updates after a compile",
     )
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=_cmd_train)

@@ -17,6 +17,7 @@ from midas.learn.attention import (
     attention_reference,
     grouped_pma,
     grouped_sab,
+    stack_modules,
     use_plain_evaluation,
 )
 
@@ -259,6 +260,24 @@ def _grads(modules: list[nn.Module]) -> list[Tensor]:
     ]
 
 
+def _stacked_grads(stacked: nn.Module) -> list[Tensor]:
+    """The stacked parameters' gradients, in the order of :func:`_grads` of the members."""
+    grads = [torch.zeros_like(p) if p.grad is None else p.grad for p in stacked.parameters()]
+    return [g[member] for member in range(grads[0].shape[0]) for g in grads]
+
+
+def test_stack_modules_stacks_every_parameter_under_its_name() -> None:
+    pmas = [PMA(dim=DIM, heads=HEADS, seeds=2, layer_norm=True) for _ in range(3)]
+    stacked = stack_modules(pmas)
+    for name, p in stacked.named_parameters():
+        assert p.shape == (3, *pmas[0].get_parameter(name).shape)
+        for g, pma in enumerate(pmas):
+            assert torch.equal(p[g], pma.get_parameter(name))
+    assert stacked.mab.heads == HEADS
+    with pytest.raises(ValueError, match="same parameters and shapes"):
+        stack_modules([PMA(DIM, HEADS, seeds=2, layer_norm=True), PMA(DIM, HEADS, 3, True)])
+
+
 @pytest.mark.parametrize("layer_norm", [True, False])
 @pytest.mark.parametrize("masked", [True, False])
 def test_grouped_pma_is_the_pmas_one_by_one(layer_norm: bool, masked: bool) -> None:
@@ -270,14 +289,13 @@ def test_grouped_pma_is_the_pmas_one_by_one(layer_norm: bool, masked: bool) -> N
     separate = torch.stack([mab_by_hand(pma.mab, pma.seeds, X, mask) for pma in pmas])
     separate.square().sum().backward()
     expected, expected_x = _grads(list(pmas)), X.grad.clone()
-    for pma in pmas:
-        pma.zero_grad(set_to_none=True)
     X.grad = None
-    together = grouped_pma(pmas, X, mask)
+    stacked = stack_modules(pmas)
+    together = grouped_pma(stacked, X, mask)
     assert together.shape == (3, B, 2, DIM)
     assert_close(together, separate)
     together.square().sum().backward()
-    for got, want in zip(_grads(list(pmas)), expected, strict=True):
+    for got, want in zip(_stacked_grads(stacked), expected, strict=True):
         assert_close(got, want, atol=1e-5, rtol=1e-4)
     assert_close(X.grad, expected_x, atol=1e-5, rtol=1e-4)
 
@@ -293,21 +311,11 @@ def test_grouped_sab_is_the_sabs_one_by_one(layer_norm: bool, masked: bool) -> N
     separate = torch.stack([mab_by_hand(sab.mab, X[g], X[g], mask) for g, sab in enumerate(sabs)])
     separate.square().sum().backward()
     expected, expected_x = _grads(list(sabs)), X.grad.clone()
-    for sab in sabs:
-        sab.zero_grad(set_to_none=True)
     X.grad = None
-    together = grouped_sab(sabs, X, mask)
+    stacked = stack_modules(sabs)
+    together = grouped_sab(stacked, X, mask)
     assert_close(together, separate)
     together.square().sum().backward()
-    for got, want in zip(_grads(list(sabs)), expected, strict=True):
+    for got, want in zip(_stacked_grads(stacked), expected, strict=True):
         assert_close(got, want, atol=1e-5, rtol=1e-4)
     assert_close(X.grad, expected_x, atol=1e-5, rtol=1e-4)
-
-
-def test_a_group_of_unlike_blocks_is_refused() -> None:
-    pmas = [PMA(DIM, HEADS, seeds=2, layer_norm=True), PMA(DIM, 4, seeds=2, layer_norm=True)]
-    with pytest.raises(ValueError, match="share their shapes"):
-        grouped_pma(pmas, torch.randn(B, 6, DIM))
-    sabs = [SAB(DIM, DIM, HEADS, layer_norm=True), SAB(DIM, DIM, HEADS, layer_norm=False)]
-    with pytest.raises(ValueError, match="LayerNorms or none"):
-        grouped_sab(sabs, torch.randn(2, B, 5, DIM))

@@ -202,3 +202,21 @@ def test_midas_optimized_evaluation_is_the_plain_one() -> None:
     optimized = net(obs, mask, beta)
     use_plain_evaluation(net)
     assert_close(net(obs, mask, beta), optimized, atol=1e-5, rtol=1e-4)
+
+
+def test_midas_loads_a_state_dict_with_one_entry_per_head() -> None:
+    """Checkpoints written before the heads' parameters were stacked still load, to the same
+    network."""
+    net = make_network("midas", N, F)
+    old_layout = {}
+    for key, value in net.state_dict().items():
+        if key.startswith("heads.stacked."):
+            name = key.removeprefix("heads.stacked.")
+            old_layout.update({f"heads.{g}.{name}": value[g].clone() for g in range(len(value))})
+        else:
+            old_layout[key] = value.clone()
+    torch.manual_seed(5)
+    other = make_network("midas", N, F)
+    other.load_state_dict(old_layout)
+    obs, mask, beta = observation(3, [1, 4, 26])
+    assert torch.equal(other(obs, mask, beta), net(obs, mask, beta))

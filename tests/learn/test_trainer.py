@@ -239,6 +239,8 @@ def test_bad_training_settings() -> None:
         preset("smoke", "mlp", variant="quadruple")
     with pytest.raises(ConfigError, match="mix"):
         preset("smoke", "mlp", mix=(0.5, 0.5, 0.5))
+    with pytest.raises(ConfigError, match="compile must be true or false"):
+        preset("smoke", "mlp", compile="yes")
 
 
 def test_validation_subsets_spread_over_the_set() -> None:
@@ -257,3 +259,32 @@ def test_the_best_checkpoint_is_success_minus_collision_then_time() -> None:
     assert better(m(80, 0, 90), m(85, 10, 60))  # 80 beats 75, though it times out more
     assert not better(m(85, 10, 60), m(80, 0, 90))
     assert better(m(80, 5, 60), m(80, 5, 61)) and not better(m(80, 5, 61), m(80, 5, 60))
+
+
+def test_compiled_forwards_on_next_states_still_learn(tmp_path: Path, suite: Path) -> None:
+    trainer = _train(tmp_path / "compiled", suite, compile=True)
+    assert isinstance(trainer.online_next, torch._dynamo.eval_frame.OptimizedModule)
+    assert trainer.counters["updates"] > 100
+    record = json.loads((tmp_path / "compiled" / "run.json").read_text())
+    assert record["compile_fallback"] is None
+    assert record["config"]["compile"] is True
+    assert record["final_validation"]["success"] == 100.0
+
+
+def test_a_failed_compile_goes_on_eager_and_says_why(
+    tmp_path: Path, suite: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken_compile(_module: object, **_kwargs: object) -> object:
+        def forward(*_args: object) -> None:
+            raise torch._dynamo.exc.TorchDynamoException("no compiler here\nmore detail")
+
+        return forward
+
+    eager = _params(_train(tmp_path / "eager", suite))
+    monkeypatch.setattr(torch, "compile", broken_compile)
+    fell_back = _train(tmp_path / "fell-back", suite, compile=True)
+    assert fell_back.counters["updates"] > 100
+    record = json.loads((tmp_path / "fell-back" / "run.json").read_text())
+    assert record["compile_fallback"] == "TorchDynamoException: no compiler here"
+    for x, y in zip(eager, _params(fell_back), strict=True):  # it failed before changing anything
+        torch.testing.assert_close(x, y, rtol=0, atol=0)

@@ -19,8 +19,12 @@ Variants, each on the same batches and from the same initial weights:
   :meth:`midas.learn.replay.ReplayBuffer.sample` does); attention in the cheaper order with a
   CPU-friendly score layout (:mod:`midas.learn.attention`); fused Adam; freed memory kept for
   reuse (:mod:`midas.learn.memory`). The same function: the same weights give the same Q-values.
-- ``compiled``: ``optimized`` with :func:`torch.compile` on the networks' forwards (and so their
-  backward); if compiling fails or takes longer than the limit, the row carries a ``note``.
+- ``compiled``: ``optimized`` with the two forwards on s′ (no gradient) through
+  :func:`torch.compile`; the forward on s and its backward stay eager, because on CPUs inductor's
+  code for them is slower than eager (MIDAS, measured: 73–77 ms compiled against 72 ms). Each
+  row count is compiled on its own (``dynamic=False``; the dynamic-shape code that a recompile
+  would otherwise switch to measured 106 against 100 ms). If compiling fails or takes longer than
+  the limit, the row carries a ``note``.
 
 FLOPs are those :class:`torch.utils.flop_counter.FlopCounterMode` counts in one update of the
 variant's own implementation (forward and backward: matrix products and attention, not
@@ -38,7 +42,7 @@ import statistics
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from types import FrameType
 from typing import Any
 
@@ -114,7 +118,8 @@ class TwinUpdate:
     Args:
         model: One of :data:`midas.learn.networks.MODELS`.
         seed: Seeds the initial weights (the same for every variant).
-        compile_: Run both networks' forwards through :func:`torch.compile`.
+        compile_: Run the forwards on s′ (the lagged network's and the online network's, both
+            without gradient) through :func:`torch.compile`.
         plain: The plain implementation: attention blocks evaluated as written
             (:func:`midas.learn.attention.use_plain_evaluation`) and torch's default Adam;
             otherwise the trainer's (:func:`midas.learn.update.make_optimizer`).
@@ -137,11 +142,26 @@ class TwinUpdate:
             )
         else:
             self.optimizer = make_optimizer(self.net.parameters(), cfg.lr)
-        self.online: Forward = torch.compile(self.net) if compile_ else self.net
-        self.target: Forward = torch.compile(self.lagged) if compile_ else self.lagged
+        self.online_next: Forward = torch.compile(self.net, dynamic=False) if compile_ else self.net
+        self.target: Forward = (
+            torch.compile(self.lagged, dynamic=False) if compile_ else self.lagged
+        )
 
-    def __call__(self, batch: Batch) -> None:
-        dqn_update(self.online, self.target, self.optimizer, batch, "twin", self.gamma)
+    def __call__(
+        self,
+        batch: Batch,
+        no_grad: Callable[[], AbstractContextManager[Any]] = torch.inference_mode,
+    ) -> None:
+        dqn_update(
+            self.net,
+            self.target,
+            self.optimizer,
+            batch,
+            "twin",
+            self.gamma,
+            no_grad=no_grad,
+            online_next=self.online_next,
+        )
 
 
 def _cpu_flash_attention_flops(q: Any, k: Any, v: Any, *args: Any, **kwargs: Any) -> int:
@@ -165,7 +185,7 @@ _ATTENTION_FLOPS = {
 def update_flops(update: TwinUpdate, batch: Batch) -> int:
     """FLOPs of one update on ``batch`` (forward and backward; the update is applied)."""
     with FlopCounterMode(display=False, custom_mapping=_ATTENTION_FLOPS) as counter:
-        update(batch)
+        update(batch, no_grad=torch.no_grad)  # the counter cannot follow inference tensors
     return int(counter.get_total_flops())
 
 

@@ -23,12 +23,16 @@ grows with the queries' count instead of the keys'.
 
 from __future__ import annotations
 
+import copy
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
+from typing import TypeVar
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+_M = TypeVar("_M", bound=nn.Module)
 
 
 class MAB(nn.Module):
@@ -197,106 +201,97 @@ class EgoAttention(nn.Module):
         return out
 
 
-#: The query, key and value projections' weights and biases of a MAB, in that order.
-_QKV_WEIGHT: tuple[Callable[[MAB], Tensor], ...] = (
-    lambda mab: mab.fc_q.weight,
-    lambda mab: mab.fc_k.weight,
-    lambda mab: mab.fc_v.weight,
-)
-_QKV_BIAS: tuple[Callable[[MAB], Tensor], ...] = (
-    lambda mab: mab.fc_q.bias,
-    lambda mab: mab.fc_k.bias,
-    lambda mab: mab.fc_v.bias,
-)
+def stack_modules(modules: Sequence[_M]) -> _M:
+    """A copy of ``modules[0]`` whose every parameter holds all the modules' values stacked
+    along a new first (group) dimension, for the ``grouped_*`` functions below.
 
-
-def _stacked(mabs: Sequence[MAB], parameter: Callable[[MAB], Tensor]) -> Tensor:
-    """One parameter of every MAB of a group, stacked along a new first (group) dimension."""
-    return torch.stack([parameter(mab) for mab in mabs])
-
-
-def grouped_linear(x: Tensor, layers: Sequence[nn.Linear]) -> Tensor:
-    """Layer g (with bias) applied to x[g]: (G, R, in) → (G, R, out), one batched product."""
-    weight = torch.stack([layer.weight for layer in layers])
-    bias = torch.stack([layer.bias for layer in layers])
-    return torch.baddbmm(bias[:, None, :], x, weight.transpose(1, 2))
-
-
-def _grouped_layer_norm(x: Tensor, norms: Sequence[nn.Module]) -> Tensor:
-    """LayerNorm g (or the identity) applied to x[g] (G, …, dim)."""
-    layer_norms = [norm for norm in norms if isinstance(norm, nn.LayerNorm)]
-    if not layer_norms:
-        return x
-    if len(layer_norms) != len(norms):
-        raise ValueError("a group of MABs must all have LayerNorms or none")
-    shape = (len(norms),) + (1,) * (x.dim() - 2) + (x.shape[-1],)
-    weight = torch.stack([norm.weight for norm in layer_norms]).view(shape)
-    bias = torch.stack([norm.bias for norm in layer_norms]).view(shape)
-    normalized = F.layer_norm(x, x.shape[-1:], eps=layer_norms[0].eps)
-    return torch.addcmul(bias, normalized, weight)
-
-
-def _grouped_output(o: Tensor, mabs: Sequence[MAB]) -> Tensor:
-    """The MABs' LN₁(H + relu(fc_o(H))), H = LN₀(o), with o = q + attention (G, B, n, dim)."""
-    G, B, n, dim = o.shape
-    H = _grouped_layer_norm(o, [mab.ln0 for mab in mabs])
-    r = grouped_linear(H.reshape(G, B * n, dim), [mab.fc_o for mab in mabs])
-    return _grouped_layer_norm(H + F.relu(r.view(G, B, n, dim)), [mab.ln1 for mab in mabs])
-
-
-def _check_group(mabs: Sequence[MAB]) -> int:
-    """The group's head count, after checking that its MABs have the same shapes."""
-    shapes = {(m.heads, tuple(m.fc_q.weight.shape), tuple(m.fc_k.weight.shape)) for m in mabs}
-    if len(shapes) != 1:
-        raise ValueError(f"a group of MABs must share their shapes, got {sorted(shapes)}")
-    return mabs[0].heads
-
-
-def grouped_pma(pmas: Sequence[PMA], X: Tensor, mask: Tensor | None = None) -> Tensor:
-    """``torch.stack([pma(X, mask) for pma in pmas])`` (G, B, seeds, dim), evaluated together.
-
-    G PMAs of equal shapes pooling the same set, as the two Q-value heads of MIDAS do: their
-    seeds' key projections are folded into one (B·m, dim_k) × (dim_k, G·heads·seeds) product and
-    their pooling is one batched product (see the module docstring); their output layers are
-    batched over the group. Fewer, larger operations: the same function as the separate PMAs.
+    The copy keeps the blocks' structure and names (``pool.mab.fc_q.weight`` of shape (G, dim,
+    dim_q), ...), but its own ``forward`` no longer applies: evaluate it with the ``grouped_*``
+    functions, or one group member at a time through ``torch.func.functional_call`` with the
+    slices ``parameter[g]``.
     """
-    mabs = [pma.mab for pma in pmas]
-    h = _check_group(mabs)
+    structures = {
+        tuple((name, tuple(p.shape)) for name, p in module.named_parameters()) for module in modules
+    }
+    if len(structures) != 1:
+        raise ValueError("modules stacked into a group must have the same parameters and shapes")
+    stacked = copy.deepcopy(modules[0])
+    with torch.no_grad():
+        for name, _ in modules[0].named_parameters():
+            owner, _, leaf = name.rpartition(".")
+            values = torch.stack([module.get_parameter(name) for module in modules])
+            setattr(stacked.get_submodule(owner), leaf, nn.Parameter(values))
+    return stacked
+
+
+def grouped_linear(layer: nn.Linear, x: Tensor) -> Tensor:
+    """A stacked Linear (weight (G, out, in), bias (G, out)): layer g applied to x[g], (G, R, in)
+    → (G, R, out), in one batched product."""
+    return torch.baddbmm(layer.bias[:, None, :], x, layer.weight.transpose(1, 2))
+
+
+def _grouped_layer_norm(norm: nn.Module, x: Tensor) -> Tensor:
+    """A stacked LayerNorm (or the identity) applied to x (G, …, dim), member g to x[g]."""
+    if not isinstance(norm, nn.LayerNorm):
+        return x
+    shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
+    normalized = F.layer_norm(x, x.shape[-1:], eps=norm.eps)
+    return torch.addcmul(norm.bias.view(shape), normalized, norm.weight.view(shape))
+
+
+def _grouped_output(mab: MAB, o: Tensor) -> Tensor:
+    """A stacked MAB's LN₁(H + relu(fc_o(H))), H = LN₀(o), for o = q + attention (G, B, n, dim)."""
+    G, B, n, dim = o.shape
+    H = _grouped_layer_norm(mab.ln0, o)
+    r = grouped_linear(mab.fc_o, H.reshape(G, B * n, dim)).view(G, B, n, dim)
+    return _grouped_layer_norm(mab.ln1, H + F.relu(r))
+
+
+def grouped_pma(pma: PMA, X: Tensor, mask: Tensor | None = None) -> Tensor:
+    """G PMAs of equal shapes, stacked (:func:`stack_modules`), pooling the same set X (B, m,
+    dim_k), as the two Q-value heads of MIDAS do: ``torch.stack([pma_g(X, mask) ...])`` (G, B,
+    seeds, dim), evaluated together.
+
+    Their seeds' key projections are folded into one (B·m, dim_k) × (dim_k, G·heads·seeds)
+    product and their pooling is one batched product (see the module docstring); their output
+    layers are batched over the group. Fewer, larger operations for the same function.
+    """
+    mab = pma.mab
+    h = mab.heads
     B, _, dim_k = X.shape
-    G = len(pmas)
-    seeds = torch.stack([pma.seeds[0] for pma in pmas])  # (G, s, dim)
-    s, dim = seeds.shape[1:]
+    G, _, s, dim = pma.seeds.shape  # (G, 1, seeds, dim)
     dh = dim // h
-    q = grouped_linear(seeds, [mab.fc_q for mab in mabs])
-    w_k = _stacked(mabs, lambda mab: mab.fc_k.weight).view(G, h, dh, dim_k)
-    w_v = _stacked(mabs, lambda mab: mab.fc_v.weight).view(G, h, dh, dim_k)
-    b_v = _stacked(mabs, lambda mab: mab.fc_v.bias).view(G, 1, 1, h, dh)
+    q = grouped_linear(mab.fc_q, pma.seeds[:, 0])  # (G, s, dim)
+    w_k = mab.fc_k.weight.view(G, h, dh, dim_k)
+    w_v = mab.fc_v.weight.view(G, h, dh, dim_k)
     q_in_keys = torch.einsum("gshe,ghek->ghsk", q.view(G, s, h, dh), w_k) * dh**-0.5
     scores = torch.matmul(X, q_in_keys.reshape(G * h * s, dim_k).t())  # (B, m, G·h·s)
     if mask is not None:
         scores = scores.masked_fill(~mask[:, :, None], float("-inf"))
     pooled = torch.matmul(torch.softmax(scores, dim=1).transpose(1, 2), X)  # (B, G·h·s, dim_k)
-    a = torch.einsum("bghsk,ghek->gbshe", pooled.view(B, G, h, s, dim_k), w_v) + b_v
-    return _grouped_output(q[:, None] + a.reshape(G, B, s, dim), mabs)
+    a = torch.einsum("bghsk,ghek->gbshe", pooled.view(B, G, h, s, dim_k), w_v)
+    a = a + mab.fc_v.bias.view(G, 1, 1, h, dh)
+    return _grouped_output(mab, q[:, None] + a.reshape(G, B, s, dim))
 
 
-def grouped_sab(sabs: Sequence[SAB], X: Tensor, mask: Tensor | None = None) -> Tensor:
-    """``torch.stack([sab(X[g], mask) for g, sab in enumerate(sabs)])`` for X (G, B, n, dim),
-    evaluated together: one batched product projects every group's queries, keys and values."""
-    mabs = [sab.mab for sab in sabs]
-    h = _check_group(mabs)
+def grouped_sab(sab: SAB, X: Tensor, mask: Tensor | None = None) -> Tensor:
+    """G SABs of equal shapes, stacked (:func:`stack_modules`), member g on its own set X[g]
+    (X (G, B, n, dim)): ``torch.stack([sab_g(X[g], mask) ...])``, evaluated together, one
+    batched product projecting every member's queries, keys and values."""
+    mab = sab.mab
+    h = mab.heads
     G, B, n, dim_in = X.shape
-    dim = mabs[0].fc_o.in_features
+    dim = mab.fc_o.in_features
     dh = dim // h
-    weight = torch.cat([_stacked(mabs, _QKV_WEIGHT[fc]) for fc in range(3)], 1)
-    bias = torch.cat([_stacked(mabs, _QKV_BIAS[fc]) for fc in range(3)], 1)
+    weight = torch.cat([mab.fc_q.weight, mab.fc_k.weight, mab.fc_v.weight], dim=1)
+    bias = torch.cat([mab.fc_q.bias, mab.fc_k.bias, mab.fc_v.bias], dim=1)
     qkv = torch.baddbmm(bias[:, None, :], X.reshape(G, B * n, dim_in), weight.transpose(1, 2))
     q, k, v = qkv.view(G, B, n, 3, h, dh).permute(3, 0, 1, 4, 2, 5).unbind(0)  # (G, B, h, n, dh)
     scores = torch.matmul(q, k.transpose(-1, -2)) * dh**-0.5
     if mask is not None:
         scores = scores.masked_fill(~mask[None, :, None, None, :], float("-inf"))
     a = torch.matmul(torch.softmax(scores, dim=-1), v).transpose(2, 3).reshape(G, B, n, dim)
-    return _grouped_output(qkv[..., :dim].view(G, B, n, dim) + a, mabs)
+    return _grouped_output(mab, qkv[..., :dim].view(G, B, n, dim) + a)
 
 
 def use_plain_evaluation(module: nn.Module) -> None:

@@ -45,6 +45,11 @@ class TrainConfig:
         save_replay: Include the replay buffer in checkpoints (needed for an exact resume).
         grad_clip: Clip the gradient norm to this (0: no clipping; the paper does not clip).
         threads: torch intra-op threads (0: torch's default).
+        compile: Run the two forwards on s′ of each update (the lagged network's and the online
+            network's, without gradient) through ``torch.compile``, one compile per batch row
+            count: MIDAS updates ~9% faster on 2 cores, after tens of seconds of compiling. The
+            forward on s and the backward stay eager (inductor's CPU code for them is slower).
+            Where compiling fails, training goes on eager and ``run.json`` says why.
     """
 
     model: str = "midas"
@@ -70,6 +75,7 @@ class TrainConfig:
     save_replay: bool = True
     grad_clip: float = 0.0
     threads: int = 0
+    compile: bool = False
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -107,6 +113,9 @@ class TrainConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a positive number, got {v!r}")
+        for name in ("save_replay", "compile"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not (isinstance(self.grad_clip, int | float) and self.grad_clip >= 0):
             raise ConfigError(f"grad_clip must be ≥ 0, got {self.grad_clip!r}")
         if len(self.mix) != 3 or any(f < 0 for f in self.mix) or abs(sum(self.mix) - 1) > 1e-9:

@@ -14,6 +14,7 @@ import itertools
 
 import torch
 from torch import Tensor, nn
+from torch.func import functional_call
 
 from midas.errors import ConfigError
 from midas.learn.attention import (
@@ -24,6 +25,8 @@ from midas.learn.attention import (
     grouped_linear,
     grouped_pma,
     grouped_sab,
+    stack_modules,
+    use_plain_evaluation,
 )
 
 MODELS: tuple[str, ...] = ("mlp", "deepset", "social-attention", "midas")
@@ -141,27 +144,58 @@ class MidasHead(nn.Module):
         return q
 
 
-class MidasHeads(nn.ModuleList):
+class MidasHeads(nn.Module):
     """The Q-value heads of MIDAS: ``forward(tokens, mask) -> (B, heads, 2)``.
 
-    Their blocks are evaluated together (:func:`midas.learn.attention.grouped_pma` and
-    :func:`~midas.learn.attention.grouped_sab`: half the operations, the same values), or one
-    head after the other in the plain evaluation (:func:`~midas.learn.attention.use_plain_evaluation`).
+    The heads' parameters are held stacked (``stacked``, a :class:`MidasHead` whose parameters
+    have a leading head dimension; :func:`midas.learn.attention.stack_modules`), and their blocks
+    are evaluated together (:func:`~midas.learn.attention.grouped_pma`,
+    :func:`~midas.learn.attention.grouped_sab`: half the operations, the same values). In the
+    plain evaluation (:func:`~midas.learn.attention.use_plain_evaluation`) each head runs on its
+    own, as written. Checkpoints with one entry per head (``heads.0.pool…``) load unchanged.
     """
 
     def __init__(self, count: int, dim: int, heads: int) -> None:
-        super().__init__([MidasHead(dim, heads) for _ in range(count)])
+        super().__init__()
+        self.count = count
+        self.stacked: MidasHead = stack_modules([MidasHead(dim, heads) for _ in range(count)])
+        with torch.device("meta"):  # structure only: functional_call supplies the parameters
+            template = MidasHead(dim, heads)
+        use_plain_evaluation(template)
+        self._template = [template]  # in a list: not a submodule, no parameters of its own
+        self.register_load_state_dict_pre_hook(_stack_per_head_entries)  # type: ignore[no-untyped-call]
 
     def forward(self, tokens: Tensor, mask: Tensor) -> Tensor:
-        heads: list[MidasHead] = list(self)  # type: ignore[arg-type]
-        if not heads[0].pool.mab.optimized:
-            return torch.stack([head(tokens, mask) for head in heads], dim=1)
-        x = grouped_pma([head.pool for head in heads], tokens, mask)
-        x = grouped_sab([head.sab1 for head in heads], x)
-        x = grouped_sab([head.sab2 for head in heads], x)
+        st = self.stacked
+        if not st.pool.mab.optimized:
+            # Slices detached without grad (a view of a parameter made under no_grad still says
+            # it requires grad, which module hooks such as FlopCounterMode's trip over).
+            grad = torch.is_grad_enabled()
+            stacked = {n: p if grad else p.detach() for n, p in st.named_parameters()}
+            per_head = [
+                functional_call(
+                    self._template[0], {n: p[g] for n, p in stacked.items()}, (tokens, mask)
+                )
+                for g in range(self.count)
+            ]
+            return torch.stack(per_head, dim=1)
+        x = grouped_pma(st.pool, tokens, mask)
+        x = grouped_sab(st.sab1, x)
+        x = grouped_sab(st.sab2, x)
         G, B, seeds, dim = x.shape
-        q = grouped_linear(x.reshape(G, B * seeds, dim), [head.out for head in heads])
+        q = grouped_linear(st.out, x.reshape(G, B * seeds, dim))
         return q.view(G, B, seeds).transpose(0, 1)
+
+
+def _stack_per_head_entries(
+    module: MidasHeads, state_dict: dict[str, Tensor], prefix: str, *_args: object
+) -> None:
+    """Load-state-dict hook: entries saved one per head (``{prefix}{g}.{name}``, before the
+    heads were stacked) become the stacked entry ``{prefix}stacked.{name}``."""
+    for name, _ in module.stacked.named_parameters():
+        keys = [f"{prefix}{g}.{name}" for g in range(module.count)]
+        if all(key in state_dict for key in keys):
+            state_dict[f"{prefix}stacked.{name}"] = torch.stack([state_dict.pop(k) for k in keys])
 
 
 class MidasQNet(QNetwork):

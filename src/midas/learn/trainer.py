@@ -38,8 +38,8 @@ from midas.learn.config import TrainConfig
 from midas.learn.memory import keep_freed_memory
 from midas.learn.networks import QNetwork, greedy_actions, make_network
 from midas.learn.planner import QNetworkPlanner, q_values
-from midas.learn.replay import ReplayBuffer
-from midas.learn.update import dqn_update, make_optimizer
+from midas.learn.replay import Batch, ReplayBuffer
+from midas.learn.update import Forward, dqn_update, make_optimizer
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.suite import DEFAULT_DATASETS_DIR, TrainingMix, load_suite_dataset
@@ -138,6 +138,13 @@ class Trainer:
         self.lagged.load_state_dict(self.net.state_dict())
         for p in self.lagged.parameters():
             p.requires_grad_(False)
+        # The forwards on s′ (no gradient), compiled where asked (TrainConfig.compile).
+        self.lagged_forward: Forward = self.lagged
+        self.online_next: Forward = self.net
+        self.compile_fallback: str | None = None
+        if config.compile:
+            self.lagged_forward = torch.compile(self.lagged, dynamic=False)
+            self.online_next = torch.compile(self.net, dynamic=False)
         keep_freed_memory()
         self.optimizer = make_optimizer(self.net.parameters(), config.lr)
         self.buffer = ReplayBuffer(config.buffer_size, N, Fdim)
@@ -183,21 +190,35 @@ class Trainer:
         start = time.perf_counter()
         batch = self.buffer.sample(cfg.batch_size, self.rngs["replay"]).to(self.device)
         self.timing["sampling_s"] += time.perf_counter() - start
-        self.last_loss, self.last_q = dqn_update(
+        try:
+            self.last_loss, self.last_q = self._dqn_update(batch)
+        except torch._dynamo.exc.TorchDynamoException as error:
+            # Compiling failed, before any backward pass or step: go on eager, say why.
+            if self.compile_fallback is not None or not cfg.compile:
+                raise
+            self.compile_fallback = f"{type(error).__name__}: {str(error).splitlines()[0]}"[:300]
+            print(f"torch.compile failed, training goes on eager: {self.compile_fallback}")
+            self.lagged_forward, self.online_next = self.lagged, self.net
+            self.last_loss, self.last_q = self._dqn_update(batch)
+        self.counters["updates"] += 1
+        if self.counters["updates"] % cfg.target_every == 0:
+            with torch.no_grad():
+                for lag, cur in zip(self.lagged.parameters(), self.net.parameters(), strict=True):
+                    lag.mul_(1.0 - cfg.tau).add_(cur, alpha=cfg.tau)
+
+    def _dqn_update(self, batch: Batch) -> tuple[float, float]:
+        cfg = self.config
+        return dqn_update(
             self.net,
-            self.lagged,
+            self.lagged_forward,
             self.optimizer,
             batch,
             cfg.variant,
             cfg.gamma,
             cfg.grad_clip,
             self.net.parameters(),
+            online_next=self.online_next,
         )
-        self.counters["updates"] += 1
-        if self.counters["updates"] % cfg.target_every == 0:
-            with torch.no_grad():
-                for lag, cur in zip(self.lagged.parameters(), self.net.parameters(), strict=True):
-                    lag.mul_(1.0 - cfg.tau).add_(cur, alpha=cfg.tau)
 
     def _act(self) -> None:
         cfg, world = self.config, self.world
@@ -306,7 +327,7 @@ class Trainer:
         path = self.run_dir / "last.pt"
         data = load_checkpoint(path, str(self.device))
         saved = TrainConfig.from_dict(data["train_config"])
-        ignore = {"total_steps", "validate_every", "checkpoint_every", "threads"}
+        ignore = {"total_steps", "validate_every", "checkpoint_every", "threads", "compile"}
         diff = [
             f.name
             for f in dataclasses.fields(TrainConfig)
@@ -315,7 +336,7 @@ class Trainer:
         if diff:
             raise CheckpointError(
                 f"{path}: cannot resume with different settings ({', '.join(diff)}); only "
-                "total_steps, validate_every, checkpoint_every and threads may change"
+                "total_steps, validate_every, checkpoint_every, threads and compile may change"
             )
         if data["dataset_hashes"] != self.dataset_hashes:
             raise CheckpointError(f"{path}: the training data sets differ from the run's")
@@ -441,6 +462,7 @@ class Trainer:
             "seed": self.config.seed,
             "device": str(self.device),
             "dataset_hashes": self.dataset_hashes,
+            "compile_fallback": self.compile_fallback,
             "counters": dict(self.counters),
             "final_validation": final,
             "best_validation": self.best,

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from contextlib import AbstractContextManager
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -29,22 +31,29 @@ def dqn_update(
     gamma: float,
     grad_clip: float = 0.0,
     parameters: Iterable[torch.nn.Parameter] = (),
+    no_grad: Callable[[], AbstractContextManager[Any]] = torch.inference_mode,
+    online_next: Forward | None = None,
 ) -> tuple[float, float]:
     """Regress both heads' Q(s, a) on the variant's target; returns (loss, mean Q(s, a)).
 
     ``online`` and ``lagged`` map (obs, mask, beta) to Q-values (B, 2, 2); they may be compiled
-    forwards of the networks. ``parameters`` are clipped to ``grad_clip`` (norm) when it is > 0.
-    The forwards on s′ run in inference mode (no autograd bookkeeping at all).
+    forwards of the networks. ``online_next`` (default ``online``) is the online network's forward
+    on s′, which needs no gradient (a forward compiled for inference, say). ``parameters`` are
+    clipped to ``grad_clip`` (norm) when it is > 0.
+    The forwards on s′ run under ``no_grad``: inference mode (no autograd bookkeeping at all),
+    or ``torch.no_grad`` for tools that cannot follow inference tensors (``FlopCounterMode``).
     """
     q = online(batch.obs, batch.mask, batch.beta)
     q_taken = q.gather(2, batch.action[:, None, None].expand(-1, 2, 1))[..., 0]
-    with torch.inference_mode():
+    with no_grad():
         q_next_lagged = lagged(batch.next_obs, batch.next_mask, batch.beta)
         # Only the double-Q variants pick the next action with the current parameters.
         needs_online = variant in ("twin", "double")
-        q_next = (
-            online(batch.next_obs, batch.next_mask, batch.beta) if needs_online else q_next_lagged
-        )
+        if needs_online:
+            forward = online if online_next is None else online_next
+            q_next = forward(batch.next_obs, batch.next_mask, batch.beta)
+        else:
+            q_next = q_next_lagged
         y = td_targets(variant, q_next, q_next_lagged, batch.reward, batch.terminated, gamma)
     y = y.clone()  # an ordinary tensor (the loss keeps its target for the backward pass)
     loss = F.mse_loss(q_taken[:, 0], y[:, 0]) + F.mse_loss(q_taken[:, 1], y[:, 1])
