@@ -165,6 +165,21 @@ def test_bad_checkpoints_fail_clearly(tmp_path: Path, suite: Path) -> None:
     )
     with pytest.raises(CheckpointError, match="do not fit a midas network"):
         QNetworkPlanner.from_checkpoint(wrong, SimConfig())
+    # An optimizer state laid out for other parameters (as MIDAS's before its heads were stacked).
+    last = tmp_path / "run" / "last.pt"
+    state = load_checkpoint(last)
+    optimizer = state["optimizer"]
+    optimizer["param_groups"][0]["params"] = optimizer["param_groups"][0]["params"][:-1]
+    save_checkpoint({k: v for k, v in state.items() if k not in ("format", "version")}, last)
+    with pytest.raises(CheckpointError, match="optimizer state does not fit"):
+        Trainer(
+            _config(total_steps=40),  # type: ignore[arg-type]
+            tmp_path / "run",
+            datasets_dir=suite,
+            resume=True,
+            progress=False,
+            tensorboard=False,
+        )
 
 
 def test_train_and_eval_from_the_command_line(

@@ -197,7 +197,10 @@ class Trainer:
             if self.compile_fallback is not None or not cfg.compile:
                 raise
             self.compile_fallback = f"{type(error).__name__}: {str(error).splitlines()[0]}"[:300]
-            print(f"torch.compile failed, training goes on eager: {self.compile_fallback}")
+            print(
+                f"torch.compile failed, training goes on eager: {self.compile_fallback}",
+                file=sys.stderr,
+            )
             self.lagged_forward, self.online_next = self.lagged, self.net
             self.last_loss, self.last_q = self._dqn_update(batch)
         self.counters["updates"] += 1
@@ -346,7 +349,13 @@ class Trainer:
             )
         self.net.load_state_dict(data["network"])
         self.lagged.load_state_dict(data["lagged"])
-        self.optimizer.load_state_dict(data["optimizer"])
+        try:
+            self.optimizer.load_state_dict(data["optimizer"])
+        except ValueError as error:  # parameters laid out otherwise (MIDAS's heads before stacking)
+            raise CheckpointError(
+                f"{path}: its optimizer state does not fit this network's parameters ({error}); "
+                "the networks load (midas eval), but the run cannot be resumed"
+            ) from error
         self.counters = {k: int(v) for k, v in data["counters"].items()}
         self.pending_updates = float(data["pending_updates"])
         for name, state in data["rng"].items():
