@@ -319,3 +319,59 @@ def test_grouped_sab_is_the_sabs_one_by_one(layer_norm: bool, masked: bool) -> N
     for got, want in zip(_stacked_grads(stacked), expected, strict=True):
         assert_close(got, want, atol=1e-5, rtol=1e-4)
     assert_close(X.grad, expected_x, atol=1e-5, rtol=1e-4)
+
+
+def _rows(mask: Tensor) -> Tensor:
+    return mask.reshape(-1).nonzero().squeeze(1)
+
+
+@pytest.mark.parametrize("key_masked", [True, False])
+def test_mab_computes_only_the_query_rows_asked_for(
+    key_masked: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the queries folded, ``query_rows`` rows equal the formula, the others are zeros, and
+    the parameters' gradients are those of the asked-for rows."""
+    monkeypatch.setattr(MAB, "_through_queries", lambda self, n, m, dim_k: True)
+    mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
+    _randomize_(mab)
+    Q, K = torch.randn(B, 6, 5), torch.randn(B, 4, 7)
+    present = _mask(B, 6, [1, 3, 6])
+    key_mask = _mask(B, 4, [2, 4, 1]) if key_masked else None
+    out = mab(Q, K, key_mask, query_rows=_rows(present))
+    expected = mab_by_hand(mab, Q, K, key_mask)
+    assert_close(out[present], expected[present])
+    assert torch.equal(out[~present], torch.zeros_like(out[~present]))
+    expected[present].square().sum().backward()
+    want = _grads([mab])
+    mab.zero_grad(set_to_none=True)
+    out[present].square().sum().backward()
+    for got, grad in zip(_grads([mab]), want, strict=True):
+        assert_close(got, grad, atol=1e-5, rtol=1e-4)
+
+
+def test_query_rows_are_ignored_where_the_keys_are_projected(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(MAB, "_through_queries", lambda self, n, m, dim_k: False)
+    mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
+    Q, K = torch.randn(B, 6, 5), torch.randn(B, 4, 7)
+    rows = _rows(_mask(B, 6, [1, 3, 6]))
+    assert_close(mab(Q, K, query_rows=rows), mab_by_hand(mab, Q, K, None))
+
+
+@pytest.mark.parametrize("plain", [True, False])
+def test_isab_computes_the_present_rows_only(plain: bool) -> None:
+    """MIDAS's case, a few rows and many inducing points: the set's present rows are the
+    formula's, its absent rows zeros (the plain evaluation computes them too)."""
+    isab = ISAB(dim_in=5, dim=DIM, heads=HEADS, inducing=16, layer_norm=True)
+    assert isab.mab1._through_queries(n=3, m=16, dim_k=DIM)
+    _randomize_(isab)
+    if plain:
+        use_plain_evaluation(isab)
+    X = torch.randn(B, 3, 5)
+    mask = _mask(B, 3, [1, 2, 3])
+    H = mab_by_hand(isab.mab0, isab.inducing, X, mask)
+    expected = mab_by_hand(isab.mab1, X, H, None)
+    out = isab(X, mask)
+    assert_close(out[mask], expected[mask])
+    assert_close(out[~mask], expected[~mask] if plain else torch.zeros_like(out[~mask]))

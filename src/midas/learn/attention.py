@@ -18,7 +18,11 @@ a PMA's two seeds), :class:`MAB` evaluates the same function in the cheaper orde
 k_j = W_k x_j + b_k, each head's score q·k_j = (W_kᵀ q)·x_j + q·b_k, whose last term is the same
 for every key and cancels in the softmax; and with v_j = W_v x_j + b_v and weights a_j summing to
 one, Σ a_j v_j = W_v (Σ a_j x_j) + b_v. The keys' projections are then never formed: the work
-grows with the queries' count instead of the keys'.
+grows with the queries' count instead of the keys'. An ISAB's set attending to its inducing
+points then computes its present rows only (``query_rows``); its absent rows come out as zeros.
+
+Blocks of equal shapes that run side by side (MIDAS's two Q-value heads) can be held stacked
+(:func:`stack_modules`) and evaluated together (:func:`grouped_pma`, :func:`grouped_sab`).
 """
 
 from __future__ import annotations
@@ -55,14 +59,29 @@ class MAB(nn.Module):
         self.ln0: nn.Module = nn.LayerNorm(dim) if layer_norm else nn.Identity()
         self.ln1: nn.Module = nn.LayerNorm(dim) if layer_norm else nn.Identity()
 
-    def forward(self, Q: Tensor, K: Tensor, mask: Tensor | None = None) -> Tensor:
-        B = K.shape[0]
+    def forward(
+        self, Q: Tensor, K: Tensor, mask: Tensor | None = None, query_rows: Tensor | None = None
+    ) -> Tensor:
+        """``mask`` (B, m) marks the present keys. ``query_rows``, for queries that are a padded
+        set (B, n, dim_q), holds the flat indices (into B·n) of the rows whose outputs matter
+        (the present ones); where the queries are folded (:meth:`_through_queries`), only those
+        rows are computed and the others' outputs are zeros. The plain evaluation ignores it."""
+        B, n = K.shape[0], Q.shape[1]
+        through_queries = self._through_queries(n, K.shape[1], K.shape[2])
+        if query_rows is not None and through_queries:
+            q = self.fc_q(Q.reshape(B * n, Q.shape[2]).index_select(0, query_rows))
+            out = self._output(q + self._attention_of_rows(q, K, mask, query_rows, n))
+            return out.new_zeros(B * n, out.shape[1]).index_copy(0, query_rows, out).view(B, n, -1)
         q = self.fc_q(Q)
-        if self._through_queries(q.shape[1], K.shape[1], K.shape[2]):
+        if through_queries:
             a = self._attention_through_queries(q, K, mask)
         else:
             a = self._attention(q if self.optimized else q.expand(B, -1, -1), K, mask)
-        o = self.ln0(q + a)  # shared queries broadcast over the batch
+        return self._output(q + a)  # shared queries broadcast over the batch
+
+    def _output(self, o: Tensor) -> Tensor:
+        """LN₁(H + relu(fc_o(H))), H = LN₀(o), for o = q + attention."""
+        o = self.ln0(o)
         o = o + F.relu(self.fc_o(o))
         out: Tensor = self.ln1(o)
         return out
@@ -129,6 +148,29 @@ class MAB(nn.Module):
         a = torch.einsum("bhnk,hek->bnhe", pooled, w_v) + self.fc_v.bias.view(h, dh)
         return a.reshape(B, n, dim)
 
+    def _attention_of_rows(
+        self, q: Tensor, K: Tensor, mask: Tensor | None, rows: Tensor, n: int
+    ) -> Tensor:
+        """:meth:`_attention_through_queries` for the query rows ``q`` (P, dim) that sit at the
+        flat positions ``rows`` of a (B, n) query set: (P, dim). Only the batched products with
+        each element's own keys see the padded layout; every row-wise step (folding W_k and
+        W_v, and the caller's output layers) runs on the P rows alone."""
+        B, _, dim_k = K.shape
+        P, dim = q.shape
+        h = self.heads
+        dh = dim // h
+        w_k = self.fc_k.weight.view(h, dh, dim_k)
+        w_v = self.fc_v.weight.view(h, dh, dim_k)
+        q_in_keys = torch.einsum("phe,hek->phk", q.view(P, h, dh), w_k) * dh**-0.5
+        padded = q_in_keys.new_zeros(B * n, h, dim_k).index_copy(0, rows, q_in_keys)
+        scores = torch.matmul(padded.view(B, n * h, dim_k), K.transpose(1, 2))  # (B, n·h, m)
+        if mask is not None:
+            scores = scores.masked_fill(~mask[:, None, :], float("-inf"))
+        pooled = torch.matmul(torch.softmax(scores, dim=-1), K)  # (B, n·h, dim_k)
+        pooled = pooled.view(B * n, h, dim_k).index_select(0, rows)
+        a = torch.einsum("phk,hek->phe", pooled, w_v) + self.fc_v.bias.view(h, dh)
+        return a.reshape(P, dim)
+
 
 class SAB(nn.Module):
     """Set attention block: every element attends to every present element."""
@@ -153,8 +195,16 @@ class ISAB(nn.Module):
         self.mab1 = MAB(dim_in, dim, dim, heads, layer_norm)
 
     def forward(self, X: Tensor, mask: Tensor | None = None) -> Tensor:
+        """(B, N, dim); rows absent in ``mask`` carry no information (zeros in the optimized
+        evaluation on CPUs, which computes the set's present rows only: the ego sees a few
+        agents, and a batch is padded to its largest count). Not on GPUs (padding is cheap
+        there, the host's wait for the row count is not) nor under ``torch.compile`` (the row
+        count would break the graph)."""
         H = self.mab0(self.inducing, X, mask)
-        out: Tensor = self.mab1(X, H)
+        rows = None
+        if mask is not None and X.device.type == "cpu" and not torch.compiler.is_compiling():
+            rows = mask.reshape(-1).nonzero().squeeze(1)
+        out: Tensor = self.mab1(X, H, query_rows=rows)
         return out
 
 
