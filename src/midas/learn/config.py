@@ -47,7 +47,7 @@ class TrainConfig:
         threads: torch intra-op threads (0: torch's default).
         compile: Run the two forwards on s′ of each update (the lagged network's and the online
             network's, without gradient) through ``torch.compile``, one compile per batch row
-            count: MIDAS updates ~9% faster on 2 cores, after tens of seconds of compiling. The
+            count: MIDAS updates 5–11% faster on 2 cores, after tens of seconds of compiling. The
             forward on s and the backward stay eager (inductor's CPU code for them is slower).
             Where compiling fails, training goes on eager and ``run.json`` says why.
     """
