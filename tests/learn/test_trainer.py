@@ -71,6 +71,17 @@ def _train(run_dir: Path, suite: Path, **overrides: object) -> Trainer:
     return trainer
 
 
+def _resumed(run_dir: Path, suite: Path, **overrides: object) -> Trainer:
+    return Trainer(
+        _config(**overrides),  # type: ignore[arg-type]
+        run_dir,
+        datasets_dir=suite,
+        resume=True,
+        progress=False,
+        tensorboard=False,
+    )
+
+
 def _params(trainer: Trainer) -> list[torch.Tensor]:
     return [p.detach().clone() for p in trainer.net.parameters()]
 
@@ -105,27 +116,13 @@ def test_same_seed_same_parameters(tmp_path: Path, suite: Path) -> None:
 def test_stopped_and_resumed_equals_uninterrupted(tmp_path: Path, suite: Path) -> None:
     whole = _train(tmp_path / "whole", suite)
     _train(tmp_path / "split", suite, total_steps=200)
-    resumed = Trainer(
-        _config(),  # type: ignore[arg-type]
-        tmp_path / "split",
-        datasets_dir=suite,
-        resume=True,
-        progress=False,
-        tensorboard=False,
-    )
+    resumed = _resumed(tmp_path / "split", suite)
     resumed.train()
     assert resumed.counters == whole.counters
     for x, y in zip(_params(whole), _params(resumed), strict=True):
         torch.testing.assert_close(x, y, rtol=0, atol=0)
     with pytest.raises(CheckpointError, match="different settings"):
-        Trainer(
-            _config(lr=0.5),  # type: ignore[arg-type]
-            tmp_path / "split",
-            datasets_dir=suite,
-            resume=True,
-            progress=False,
-            tensorboard=False,
-        )
+        _resumed(tmp_path / "split", suite, lr=0.5)
 
 
 def test_bad_checkpoints_fail_clearly(tmp_path: Path, suite: Path) -> None:
@@ -172,14 +169,7 @@ def test_bad_checkpoints_fail_clearly(tmp_path: Path, suite: Path) -> None:
     optimizer["param_groups"][0]["params"] = optimizer["param_groups"][0]["params"][:-1]
     save_checkpoint({k: v for k, v in state.items() if k not in ("format", "version")}, last)
     with pytest.raises(CheckpointError, match="optimizer state does not fit"):
-        Trainer(
-            _config(total_steps=40),  # type: ignore[arg-type]
-            tmp_path / "run",
-            datasets_dir=suite,
-            resume=True,
-            progress=False,
-            tensorboard=False,
-        )
+        _resumed(tmp_path / "run", suite, total_steps=40)
 
 
 def test_train_and_eval_from_the_command_line(
