@@ -42,13 +42,18 @@ def save_checkpoint(payload: dict[str, Any], path: str | os.PathLike[str]) -> No
         raise CheckpointError(str(exc)) from None
 
 
-def load_checkpoint(path: str | os.PathLike[str], device: str = "cpu") -> dict[str, Any]:
-    """Load and check a checkpoint (tensors only: no code is unpickled)."""
+def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Load and check a checkpoint (tensors only: no code is unpickled).
+
+    Every tensor comes back on the CPU, wherever it was saved from: the random states and the
+    worlds' and replay buffer's arrays must be CPU tensors, and ``load_state_dict`` copies
+    parameters and optimizer state onto the device of the module or optimizer they load into.
+    """
     p = Path(path)
     if not p.is_file():
         raise CheckpointError(f"{p}: no such checkpoint file")
     try:
-        data = torch.load(p, map_location=device, weights_only=True)
+        data = torch.load(p, map_location="cpu", weights_only=True)
     except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as exc:
         raise CheckpointError(
             f"{p}: not a readable checkpoint (corrupt or truncated: {exc})"

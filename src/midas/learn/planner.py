@@ -46,7 +46,7 @@ class QNetworkPlanner:
             CheckpointError: if the file is not a valid checkpoint, or its network was trained on
                 observations of another shape than ``sim`` gives.
         """
-        data = load_checkpoint(path, device)
+        data = load_checkpoint(path)
         shape = (int(data["num_rows"]), int(data["num_features"]))
         if shape != (sim.max_agents, sim.num_features):
             raise CheckpointError(

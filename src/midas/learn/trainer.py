@@ -328,7 +328,7 @@ class Trainer:
 
     def _resume(self) -> None:
         path = self.run_dir / "last.pt"
-        data = load_checkpoint(path, str(self.device))
+        data = load_checkpoint(path)
         saved = TrainConfig.from_dict(data["train_config"])
         ignore = {"total_steps", "validate_every", "checkpoint_every", "threads", "compile"}
         diff = [
