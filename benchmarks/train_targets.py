@@ -17,6 +17,9 @@ from midas.bench.train import run_train_benchmark
 #: A twin double-DQN update of MIDAS on a batch of 128, in ms (the plain eager implementation:
 #: about 255 ms on 2 cores by the paper's network).
 MIDAS_MS_PER_UPDATE = 100.0
+#: The same aim as a speed-up over the plain implementation measured in the same run (255 / 100),
+#: which does not move with the machine's speed from one hour to the next.
+MIDAS_SPEEDUP = 255.0 / MIDAS_MS_PER_UPDATE
 
 
 def _ms(result: dict[str, Any], model: str, variant: str) -> float | None:
@@ -42,6 +45,13 @@ def main() -> None:
             "measured": fastest,
             "met": None if fastest is None else fastest <= MIDAS_MS_PER_UPDATE,
         }
+    }
+    plain = _ms(result, "midas", "eager")
+    speedup = None if plain is None or fastest is None else plain / fastest
+    checks["midas_speedup_over_plain_vs_aim"] = {
+        "target": MIDAS_SPEEDUP,
+        "measured": speedup,
+        "met": None if speedup is None else speedup >= MIDAS_SPEEDUP,
     }
     for model in sorted({r["model"] for r in result["results"]}):
         plain, ours = _ms(result, model, "eager"), _ms(result, model, "optimized")
