@@ -12,6 +12,18 @@ from midas.errors import ConfigError
 from midas.learn.replay import ReplayBuffer
 
 N, F = 6, 3
+FIELDS = (
+    "obs",
+    "mask",
+    "beta",
+    "action",
+    "reward",
+    "next_obs",
+    "next_mask",
+    "terminated",
+    "discount",
+    "repeat",
+)
 
 
 def transitions(first: int, count: int) -> dict[str, np.ndarray]:
@@ -33,6 +45,8 @@ def transitions(first: int, count: int) -> dict[str, np.ndarray]:
         "next_obs": -values * next_mask[..., None],
         "next_mask": next_mask,
         "terminated": (t % 3 == 0).astype(np.float32),
+        "discount": (0.9 ** (1 + t % 3)).astype(np.float32),
+        "repeat": t % 4 == 1,
     }
 
 
@@ -77,7 +91,7 @@ def test_sampling_is_deterministic_given_the_rng() -> None:
     a = buffer.sample(16, np.random.default_rng(7))
     b = buffer.sample(16, np.random.default_rng(7))
     c = buffer.sample(16, np.random.default_rng(8))
-    for field in ("obs", "mask", "beta", "action", "reward", "next_obs", "next_mask", "terminated"):
+    for field in FIELDS:
         assert torch.equal(getattr(a, field), getattr(b, field)), field
     assert not torch.equal(a.reward, c.reward)
     assert set(a.reward.tolist()) <= set(range(40))
@@ -102,6 +116,8 @@ def test_a_sample_is_padded_exactly_to_its_largest_row_count() -> None:
         np.testing.assert_array_equal(batch.beta.numpy(), expected["beta"][t])
         np.testing.assert_array_equal(batch.action.numpy(), expected["action"][t])
         np.testing.assert_array_equal(batch.terminated.numpy(), expected["terminated"][t])
+        np.testing.assert_array_equal(batch.discount.numpy(), expected["discount"][t])
+        np.testing.assert_array_equal(batch.repeat.numpy(), expected["repeat"][t])
     assert len(widths) > 1, "the padding follows the batch"
 
 
@@ -110,6 +126,7 @@ def test_sample_dtypes() -> None:
     assert batch.obs.dtype == batch.next_obs.dtype == torch.float32
     assert batch.mask.dtype == batch.next_mask.dtype == torch.bool
     assert batch.beta.dtype == batch.reward.dtype == batch.terminated.dtype == torch.float32
+    assert batch.discount.dtype == torch.float32 and batch.repeat.dtype == torch.bool
     assert batch.action.dtype == torch.int64
     assert batch.mask.is_contiguous() and batch.next_mask.is_contiguous()
     assert batch.to(torch.device("cpu")) is batch
@@ -124,7 +141,7 @@ def test_state_dict_round_trip(count: int) -> None:
     restored = ReplayBuffer(10, N, F)
     restored.load_state_dict(torch.load(file, weights_only=True))
     assert (len(restored), restored.cursor) == (len(buffer), buffer.cursor)
-    for field in ("obs", "mask", "beta", "action", "reward", "next_obs", "next_mask", "terminated"):
+    for field in FIELDS:
         np.testing.assert_array_equal(getattr(restored, field), getattr(buffer, field), field)
     a = buffer.sample(8, np.random.default_rng(1))
     b = restored.sample(8, np.random.default_rng(1))

@@ -111,3 +111,52 @@ def test_greedy_actions_average_the_heads() -> None:
     assert actions.dtype == torch.int64
     assert actions.tolist() == [1, 1, 0]
     assert q[:, 0].argmax(dim=1).tolist() == [0, 1, 0]
+
+
+# The consistent operator: b0 is a repeat (action 1), b1 is not. b0's lagged values of action 1
+# are Q̄₀ = 3, Q̄₁ = 7; twin and clipped take min = 3 for both heads, dqn and double each head's.
+REPEAT = torch.tensor([True, False])
+ACTION = torch.tensor([1, 0])
+CONSISTENT_B0 = {"dqn": [3.0, 7.0], "double": [3.0, 7.0], "clipped": [3.0, 3.0], "twin": [3.0, 3.0]}
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_consistent_operator_by_hand(variant: str) -> None:
+    y = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, REPEAT, ACTION)
+    b0 = [1.0 + GAMMA * v for v in CONSISTENT_B0[variant]]
+    assert_close(y, torch.tensor([b0, TARGETS[variant][1]]))
+    # Without repeats it is the plain target.
+    none = td_targets(
+        variant,
+        Q_NEXT,
+        Q_NEXT_LAGGED,
+        REWARD,
+        TERMINATED,
+        GAMMA,
+        torch.zeros(2, dtype=torch.bool),
+        ACTION,
+    )
+    assert_close(none, torch.tensor(TARGETS[variant]))
+    with pytest.raises(ConfigError, match="actions taken"):
+        td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, REPEAT)
+
+
+def test_per_transition_discounts() -> None:
+    """n-step transitions: each bootstraps with its own γᵐ."""
+    discount = torch.tensor([0.25, 0.5])
+    y = td_targets("dqn", Q_NEXT, Q_NEXT_LAGGED, REWARD, torch.zeros(2), discount)
+    # b0: 1 + 0.25 · [3, 7]; b1: -2 + 0.5 · [4, 6]
+    assert_close(y, torch.tensor([[1.75, 2.75], [0.0, 1.0]]))
+
+
+def test_a_standing_still_fixed_point_is_r_over_one_minus_gamma() -> None:
+    """Iterating the consistent target on a repeat of reward r converges to r / (1 − γ), whatever
+    the other action is worth; the plain target converges to r + γ · max instead."""
+    q = torch.tensor([[[0.0, 10.0], [0.0, 10.0]]])  # Q(s, stop) = 0, Q(s, go) = 10, both heads
+    r, gamma = torch.tensor([-0.15]), 0.99
+    stop, repeat = torch.tensor([0]), torch.tensor([True])
+    for _ in range(3000):
+        y = td_targets("twin", q, q, r, torch.zeros(1), gamma, repeat, stop)
+        q = q.clone()
+        q[0, :, 0] = y[0]
+    assert_close(q[0, :, 0], torch.full((2,), -15.0), atol=1e-3, rtol=0)

@@ -293,3 +293,144 @@ def test_a_failed_compile_goes_on_eager_and_says_why(
     assert record["compile_fallback"] == "TorchDynamoException: no compiler here"
     for x, y in zip(eager, _params(fell_back), strict=True):  # it failed before changing anything
         torch.testing.assert_close(x, y, rtol=0, atol=0)
+
+
+EVERY_OPTION = {
+    "n_step": 3,
+    "consistent_bellman": True,
+    "policy_ema": 0.9,
+    "lr_warmup_steps": 60,
+    "lr_end": 0.2,
+    "loss": "huber",
+}
+
+
+def test_every_learner_option_same_seed_same_parameters_and_exact_resume(
+    tmp_path: Path, suite: Path
+) -> None:
+    whole = _train(tmp_path / "whole", suite, **EVERY_OPTION)
+    again = _train(tmp_path / "again", suite, **EVERY_OPTION)
+    for x, y in zip(_params(whole), _params(again), strict=True):
+        torch.testing.assert_close(x, y, rtol=0, atol=0)
+    _train(tmp_path / "split", suite, **(EVERY_OPTION | {"total_steps": 200}))
+    resumed = _resumed(tmp_path / "split", suite, **EVERY_OPTION)
+    resumed.train()
+    assert resumed.counters == whole.counters
+    for a, b in ((whole.net, resumed.net), (whole.policy, resumed.policy)):
+        for x, y in zip(a.parameters(), b.parameters(), strict=True):
+            torch.testing.assert_close(x, y, rtol=0, atol=0)
+    # The evaluated policy is the average, not the online network; best.pt carries it.
+    assert whole.policy is not whole.net
+    assert any(
+        not torch.equal(x, y)
+        for x, y in zip(_params(whole), whole.policy.parameters(), strict=True)
+    )
+    best = load_checkpoint(tmp_path / "whole" / "best.pt")
+    assert set(best["policy"]) == set(best["network"])
+    record = json.loads((tmp_path / "whole" / "run.json").read_text())
+    assert [h["env_steps"] for h in record["history"]] == [400]
+    assert record["history"][0]["validation"] == record["final_validation"]
+    assert {"success", "return"} <= set(record["history"][0]["training"])
+    assert record["final_validation"]["success"] == 100.0
+
+
+def test_the_policy_average_follows_the_online_weights(tmp_path: Path, suite: Path) -> None:
+    """policy ← d·policy + (1 − d)·online after every update: one update by hand."""
+    trainer = Trainer(
+        _config(policy_ema=0.75, learning_starts=0),  # type: ignore[arg-type]
+        tmp_path / "run",
+        datasets_dir=suite,
+        progress=False,
+        tensorboard=False,
+    )
+    with torch.no_grad():
+        for p in trainer.policy.parameters():
+            p.fill_(1.0)
+    for _ in range(3):
+        trainer._act()
+    trainer._update()
+    for avg, cur in zip(trainer.policy.parameters(), trainer.net.parameters(), strict=True):
+        torch.testing.assert_close(avg, 0.75 + 0.25 * cur.detach())
+
+
+def test_learning_rate_schedule_by_hand() -> None:
+    cfg = preset("smoke", "mlp", lr=1.0, total_steps=110, lr_warmup_steps=10, lr_end=0.1)
+    assert cfg.learning_rate(0) == pytest.approx(0.1)
+    assert cfg.learning_rate(9) == pytest.approx(1.0)
+    assert cfg.learning_rate(10) == pytest.approx(1.0)
+    assert cfg.learning_rate(60) == pytest.approx(0.1 + 0.9 * 0.5)
+    assert cfg.learning_rate(110) == pytest.approx(0.1)
+    assert cfg.learning_rate(500) == pytest.approx(0.1)
+    constant = preset("smoke", "mlp", lr=0.5)
+    assert {constant.learning_rate(s) for s in (0, 100, 10**6)} == {0.5}
+
+
+def test_bad_learner_options() -> None:
+    for settings, message in (
+        ({"n_step": 0}, "n_step"),
+        ({"policy_ema": 1.0}, "policy_ema"),
+        ({"lr_end": 1.5}, "lr_end"),
+        ({"loss": "l1"}, "loss"),
+        ({"consistent_bellman": 1}, "consistent_bellman"),
+        ({"lr_warmup_steps": -1}, "lr_warmup_steps"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            preset("smoke", "mlp").with_settings(settings)
+    with pytest.raises(ConfigError, match="unknown training setting"):
+        preset("smoke", "mlp").with_settings({"n_steps": 3})
+
+
+@pytest.fixture(scope="module")
+def must_stop_suite(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Episodes with 2 agents in which an ego that always goes collides (and the Oracle ego
+    succeeds): 44 to train on, 16 others to validate on."""
+    from midas.scenarios.collision import collision_episodes
+    from midas.scenarios.generic import GenericEpisodes
+    from midas.scenarios.suite import generic_record
+
+    specs = collision_episodes(GenericEpisodes(NET), np.random.default_rng(0), 2, 60)
+    records = [
+        generic_record(NET, s, f"collision-02-{k:03d}", "collision") for k, s in enumerate(specs)
+    ]
+    out = tmp_path_factory.mktemp("must-stop-suite")
+
+    def ds(name: str, chosen: list[EpisodeRecord]) -> Dataset:
+        return Dataset(name, NET.name, NET.content_hash(), 0, tuple(chosen))
+
+    write_suite(
+        out,
+        {
+            "train-collision": ds("train-collision", records[:44]),
+            "train-interaction": ds("train-interaction", records[:44]),
+            "validation": ds("validation", records[44:]),
+        },
+        0,
+        NET,
+    )
+    return out
+
+
+def test_learns_to_stop_where_going_always_collides(tmp_path: Path, must_stop_suite: Path) -> None:
+    from midas.planners import Oracle
+    from midas.scenarios.suite import load_suite_dataset
+
+    validation = load_suite_dataset("validation", NET, must_stop_suite)
+    oracle = rollout(NET, SimConfig(), Oracle(), validation.specs)
+    assert np.all(oracle.outcome == K.SUCCESS)  # stopping at the right time gets through
+    trainer = Trainer(
+        preset(
+            "smoke",
+            "mlp",
+            seed=0,
+            mix=(0.0, 1.0, 0.0),
+            total_steps=1200,
+            consistent_bellman=True,
+        ),
+        tmp_path / "run",
+        datasets_dir=must_stop_suite,
+        progress=False,
+        tensorboard=False,
+    )
+    final = trainer.train()["final_validation"]
+    # An ego that always goes collides in all of them; the learned one stops in time.
+    assert final["collision"] <= 25.0 and final["success"] >= 50.0, final

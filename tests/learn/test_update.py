@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import torch
@@ -11,7 +12,7 @@ from torch import Tensor
 from midas.bench.train import collect_transitions
 from midas.learn.networks import make_network
 from midas.learn.replay import Batch
-from midas.learn.update import dqn_update, make_optimizer
+from midas.learn.update import dqn_update, make_optimizer, soft_update
 
 
 def _setup(seed: int = 0) -> tuple[torch.nn.Module, torch.nn.Module, Batch]:
@@ -26,7 +27,7 @@ def _setup(seed: int = 0) -> tuple[torch.nn.Module, torch.nn.Module, Batch]:
 
 def _update(net: torch.nn.Module, lagged: torch.nn.Module, batch: Batch, **kwargs: object) -> float:
     optimizer = make_optimizer(net.parameters(), 1e-3)
-    loss, _ = dqn_update(net, lagged, optimizer, batch, "twin", 0.99, **kwargs)  # type: ignore[arg-type]
+    loss, _ = dqn_update(net, lagged, optimizer, batch, "twin", **kwargs)  # type: ignore[arg-type]
     return loss
 
 
@@ -54,3 +55,30 @@ def test_the_forwards_on_next_states_may_run_under_no_grad_instead() -> None:
     assert _update(net, lagged, batch, no_grad=torch.no_grad) == _update(reference, lagged, batch)
     for a, b in zip(net.parameters(), reference.parameters(), strict=True):
         assert torch.equal(a, b)
+
+
+def test_soft_update_by_hand() -> None:
+    target, source = torch.nn.Linear(2, 1), torch.nn.Linear(2, 1)
+    with torch.no_grad():
+        target.weight.copy_(torch.tensor([[1.0, 2.0]]))
+        target.bias.fill_(4.0)
+        source.weight.copy_(torch.tensor([[3.0, -2.0]]))
+        source.bias.fill_(0.0)
+    soft_update(target, source, 0.25)  # 0.25 · source + 0.75 · target
+    assert torch.equal(target.weight, torch.tensor([[1.5, 1.0]]))
+    assert torch.equal(target.bias, torch.tensor([3.0]))
+    assert torch.equal(source.weight, torch.tensor([[3.0, -2.0]]))
+
+
+def test_huber_loss_bounds_the_gradient_of_a_large_error() -> None:
+    """On a batch whose targets are far off, the Huber loss is linear in the error (each head's
+    smooth L1 with δ = 1), the squared loss quadratic."""
+    net, lagged, batch = _setup(2)
+    huber, mse = copy.deepcopy(net), copy.deepcopy(net)
+    far = dataclasses.replace(batch, reward=batch.reward + 1000.0)
+    loss_huber, _ = dqn_update(
+        huber, lagged, make_optimizer(huber.parameters(), 0.0), far, "dqn", loss="huber"
+    )
+    loss_mse, _ = dqn_update(mse, lagged, make_optimizer(mse.parameters(), 0.0), far, "dqn")
+    assert 2 * 900 < loss_huber < 2 * 1100
+    assert loss_mse > 2 * 900**2

@@ -83,13 +83,16 @@ def collect_transitions(count: int = 2000, num_worlds: int = 64, seed: int = 0) 
     world.reset([episodes.draw(rng) for _ in range(num_worlds)], validate=False)
     steps = math.ceil(count / num_worlds)
     buffer = ReplayBuffer(steps * num_worlds, sim.max_agents, sim.num_features)
+    gamma = TrainConfig().gamma
     oracle = Oracle()
     for _ in range(steps):
         obs, mask = world.obs.copy(), world.mask.copy()
         beta = world.ego_beta.astype(np.float32)
         action = oracle.act(world).astype(np.int64)
         world.step(action)
-        buffer.add(obs, mask, beta, action, world.reward, world.obs, world.mask, world.terminated)
+        buffer.add(
+            obs, mask, beta, action, world.reward, world.obs, world.mask, world.terminated, gamma
+        )
         for b in np.flatnonzero(world.done):
             world.load(int(b), episodes.draw(rng), validate=False)
     return buffer
@@ -109,6 +112,8 @@ def pad_rows(batch: Batch, num_rows: int) -> Batch:
         next_obs=F.pad(batch.next_obs, (0, 0, 0, extra)),
         next_mask=F.pad(batch.next_mask, (0, extra)),
         terminated=batch.terminated,
+        discount=batch.discount,
+        repeat=batch.repeat,
     )
 
 
@@ -127,7 +132,6 @@ class TwinUpdate:
 
     def __init__(self, model: str, seed: int, compile_: bool = False, plain: bool = False) -> None:
         cfg, sim = TrainConfig(), SimConfig()
-        self.gamma = cfg.gamma
         torch.manual_seed(seed)
         self.net: QNetwork = make_network(model, sim.max_agents, sim.num_features)
         self.lagged: QNetwork = make_network(model, sim.max_agents, sim.num_features)
@@ -158,7 +162,6 @@ class TwinUpdate:
             self.optimizer,
             batch,
             "twin",
-            self.gamma,
             no_grad=no_grad,
             online_next=self.online_next,
         )

@@ -12,6 +12,7 @@ from midas.learn.networks import MODELS
 from midas.learn.targets import VARIANTS
 
 PRESETS: tuple[str, ...] = ("paper", "cpu", "smoke")
+LOSSES: tuple[str, ...] = ("mse", "huber")
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,23 @@ class TrainConfig:
         checkpoint_every: Write ``last.pt`` every this many environment steps (0: only at the end).
         save_replay: Include the replay buffer in checkpoints (needed for an exact resume).
         grad_clip: Clip the gradient norm to this (0: no clipping; the paper does not clip).
+        loss: Regression loss of Q(s, a) on its target: mse (the paper) or huber (quadratic
+            within 1 of the target, linear beyond).
+        n_step: Rewards per transition: n-step returns bootstrapped with γⁿ (the paper: 1).
+            Episodes that end inside the window give shorter returns; a termination never
+            bootstraps, a time limit does.
+        consistent_bellman: Bootstrap a transition whose next observation equals its
+            observation from the lagged value of the action taken (Bellemare et al.'s consistent
+            operator, :mod:`midas.learn.targets`), so that standing still with nothing moving
+            is valued at r/(1 − γ). The paper: off.
+        policy_ema: The evaluated policy (validation, ``best.pt``, ``final.pt``) is a Polyak
+            average of the online weights, policy ← d·policy + (1 − d)·online after every
+            update, with this decay d (0: the online network itself, the paper). Acting during
+            training stays with the online network.
+        lr_warmup_steps: The learning rate rises linearly from 0 over this many environment
+            steps (0: none).
+        lr_end: After the warm-up the learning rate follows a cosine from ``lr`` down to
+            ``lr_end``·``lr`` at ``total_steps`` (1: constant, the paper).
         threads: torch intra-op threads (0: torch's default).
         compile: Run the two forwards on s′ of each update (the lagged network's and the online
             network's, without gradient) through ``torch.compile``, one compile per batch row
@@ -74,6 +92,12 @@ class TrainConfig:
     checkpoint_every: int = 10_000
     save_replay: bool = True
     grad_clip: float = 0.0
+    loss: str = "mse"
+    n_step: int = 1
+    consistent_bellman: bool = False
+    policy_ema: float = 0.0
+    lr_warmup_steps: int = 0
+    lr_end: float = 1.0
     threads: int = 0
     compile: bool = False
 
@@ -94,6 +118,8 @@ class TrainConfig:
             "validation_episodes": 0,
             "checkpoint_every": 0,
             "threads": 0,
+            "n_step": 1,
+            "lr_warmup_steps": 0,
         }
         for name, low in ints.items():
             v = getattr(self, name)
@@ -104,16 +130,22 @@ class TrainConfig:
             ("tau", 0.0, 1.0),
             ("eps_start", 0.0, 1.0),
             ("eps_end", 0.0, 1.0),
+            ("lr_end", 0.0, 1.0),
         )
         for name, lo, hi in bounds:
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and lo <= v <= hi):
+            if isinstance(v, bool) or not (isinstance(v, int | float) and lo <= v <= hi):
                 raise ConfigError(f"{name} must lie in [{lo}, {hi}], got {v!r}")
+        d = self.policy_ema
+        if isinstance(d, bool) or not (isinstance(d, int | float) and 0.0 <= d < 1.0):
+            raise ConfigError(f"policy_ema must lie in [0, 1), got {d!r}")
+        if self.loss not in LOSSES:
+            raise ConfigError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
         for name in ("lr", "eps_decay_steps", "updates_per_episode_step"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a positive number, got {v!r}")
-        for name in ("save_replay", "compile"):
+        for name in ("save_replay", "compile", "consistent_bellman"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not (isinstance(self.grad_clip, int | float) and self.grad_clip >= 0):
@@ -127,11 +159,37 @@ class TrainConfig:
             -step / self.eps_decay_steps
         )
 
+    def learning_rate(self, step: int) -> float:
+        """Learning rate after ``step`` environment steps: linear warm-up, then a cosine from
+        ``lr`` to ``lr_end``·``lr`` at ``total_steps`` (constant when ``lr_end`` is 1)."""
+        if step < self.lr_warmup_steps:
+            return self.lr * (step + 1) / self.lr_warmup_steps
+        if self.lr_end == 1.0:
+            return self.lr
+        span = max(1, self.total_steps - self.lr_warmup_steps)
+        progress = min(1.0, (step - self.lr_warmup_steps) / span)
+        scale = self.lr_end + (1.0 - self.lr_end) * 0.5 * (1.0 + math.cos(math.pi * progress))
+        return self.lr * scale
+
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (for run records and checkpoints)."""
         d = dataclasses.asdict(self)
         d["mix"] = list(self.mix)
         return d
+
+    def with_settings(self, settings: dict[str, Any]) -> TrainConfig:
+        """This config with the fields in ``settings`` replaced (unknown names are an error;
+        the values are validated as any config's)."""
+        names = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(settings) - names)
+        if unknown:
+            raise ConfigError(
+                f"unknown training setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
+            )
+        values = dict(settings)
+        if isinstance(values.get("mix"), list):
+            values["mix"] = tuple(values["mix"])
+        return dataclasses.replace(self, **values)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:

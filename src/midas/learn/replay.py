@@ -12,7 +12,18 @@ from torch import Tensor
 
 from midas.errors import ConfigError
 
-_FIELDS = ("obs", "mask", "beta", "action", "reward", "next_obs", "next_mask", "terminated")
+_FIELDS = (
+    "obs",
+    "mask",
+    "beta",
+    "action",
+    "reward",
+    "next_obs",
+    "next_mask",
+    "terminated",
+    "discount",
+    "repeat",
+)
 
 
 @dataclass
@@ -20,7 +31,10 @@ class Batch:
     """A sampled batch as tensors, padded only to its largest row count n ≤ N.
 
     Attributes: obs, next_obs (B, n, F) float32; mask, next_mask (B, n) bool; beta (B,) float32;
-    action (B,) int64; reward (B,) float32; terminated (B,) float32.
+    action (B,) int64; reward (B,) float32 (the discounted sum of an n-step transition's
+    rewards); terminated (B,) float32; discount (B,) float32, γᵐ for a transition of m rewards;
+    repeat (B,) bool, the next observation equals the observation and every action of the
+    transition's steps was ``action`` (the consistent operator's case).
     """
 
     obs: Tensor
@@ -31,6 +45,8 @@ class Batch:
     next_obs: Tensor
     next_mask: Tensor
     terminated: Tensor
+    discount: Tensor
+    repeat: Tensor
 
     def to(self, device: torch.device) -> Batch:
         """The batch on ``device``."""
@@ -40,7 +56,7 @@ class Batch:
 
 
 class ReplayBuffer:
-    """Ring buffer of (o, mask, β, a, r, o′, mask′, terminated); uniform sampling.
+    """Ring buffer of (o, mask, β, a, r, o′, mask′, terminated, γᵐ, repeat); uniform sampling.
 
     Args:
         capacity: Transitions kept.
@@ -60,6 +76,8 @@ class ReplayBuffer:
         self.next_obs = np.zeros((capacity, num_rows, num_features), np.float32)
         self.next_mask = np.zeros((capacity, num_rows), np.bool_)
         self.terminated = np.zeros(capacity, np.float32)
+        self.discount = np.zeros(capacity, np.float32)
+        self.repeat = np.zeros(capacity, np.bool_)
         self.cursor = 0
         self.size = 0
 
@@ -76,8 +94,11 @@ class ReplayBuffer:
         next_obs: NDArray[np.float32],
         next_mask: NDArray[np.bool_],
         terminated: NDArray[Any],
+        discount: NDArray[Any] | float,
+        repeat: NDArray[np.bool_] | None = None,
     ) -> None:
-        """Append k transitions (each argument has leading dimension k)."""
+        """Append k transitions (each argument has leading dimension k; a float ``discount`` is
+        every transition's; ``repeat`` defaults to no repeats)."""
         k = len(action)
         idx = (self.cursor + np.arange(k)) % self.capacity
         self.obs[idx] = obs
@@ -88,6 +109,8 @@ class ReplayBuffer:
         self.next_obs[idx] = next_obs
         self.next_mask[idx] = next_mask
         self.terminated[idx] = terminated
+        self.discount[idx] = discount
+        self.repeat[idx] = False if repeat is None else repeat
         self.cursor = int((self.cursor + k) % self.capacity)
         self.size = min(self.capacity, self.size + k)
 
@@ -109,6 +132,8 @@ class ReplayBuffer:
             next_obs=torch.from_numpy(self.next_obs[idx, :n]),
             next_mask=torch.from_numpy(np.ascontiguousarray(next_mask[:, :n])),
             terminated=torch.from_numpy(self.terminated[idx]),
+            discount=torch.from_numpy(self.discount[idx]),
+            repeat=torch.from_numpy(self.repeat[idx]),
         )
 
     def state_dict(self) -> dict[str, Any]:
@@ -123,6 +148,11 @@ class ReplayBuffer:
         if int(state["capacity"]) != self.capacity:
             raise ConfigError(
                 f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"
+            )
+        missing = [f for f in _FIELDS if f not in state]
+        if missing:
+            raise ConfigError(
+                f"the saved replay buffer lacks {', '.join(missing)} (written by an older release)"
             )
         size = int(state["size"])
         for f in _FIELDS:

@@ -12,7 +12,15 @@ target of each head (B, 2):
   head's lagged copy and the minimum is taken, min_{i≠j} Q̄ᵢ(s′, argmaxₐ Qⱼ(s′, a)), for both.
 
 y = r + γ (1 − terminated) · next. Truncation (the time limit) is not termination: the target
-bootstraps through it, and the timeout penalty is part of r.
+bootstraps through it, and the timeout penalty is part of r. For an n-step transition r is the
+discounted sum of its m ≤ n rewards and γ becomes γᵐ (the ``discount`` of each transition).
+
+The consistent Bellman operator (Bellemare et al., "Increasing the Action Gap", AAAI 2016)
+changes one case: a transition whose next observation is its observation (a *repeat*: the ego
+stood still and nothing in its view moved) bootstraps from the lagged value of the action it
+took, Q̄(s, a), instead of the variant's next value. Standing still alone is then worth
+r/(1 − γ), not almost V(s), which widens the action gap exactly where a greedy policy stalls.
+For ``twin`` and ``clipped`` that value is the minimum over the lagged heads, minᵢ Q̄ᵢ(s, a).
 """
 
 from __future__ import annotations
@@ -43,16 +51,38 @@ def next_values(variant: str, q_next: Tensor, q_next_lagged: Tensor) -> Tensor:
     raise ConfigError(f"unknown TD variant {variant!r}; choose one of: {', '.join(VARIANTS)}")
 
 
+def repeat_values(variant: str, q_next_lagged: Tensor, action: Tensor) -> Tensor:
+    """The consistent operator's value of a repeat (B, 2): the lagged value of the action taken
+    (``action`` (B,) int64), per head; for ``twin`` and ``clipped`` the minimum over the heads."""
+    taken = q_next_lagged.gather(2, action[:, None, None].expand(-1, 2, 1))[..., 0]
+    if variant in ("twin", "clipped"):
+        return taken.min(dim=1, keepdim=True).values.expand(-1, 2)
+    return taken
+
+
 def td_targets(
     variant: str,
     q_next: Tensor,
     q_next_lagged: Tensor,
     reward: Tensor,
     terminated: Tensor,
-    gamma: float,
+    discount: float | Tensor,
+    repeat: Tensor | None = None,
+    action: Tensor | None = None,
 ) -> Tensor:
-    """y (B, 2) = r + γ (1 − terminated) · next value, one target per head (no gradient)."""
+    """y (B, 2) = r + γ (1 − terminated) · next value, one target per head (no gradient).
+
+    ``discount`` is γ, or each transition's γᵐ (B,). With ``repeat`` (B,) bool and ``action``
+    (B,) int64, the repeats bootstrap by the consistent operator (module docstring).
+    """
     with torch.no_grad():
         nxt = next_values(variant, q_next, q_next_lagged)
+        if repeat is not None:
+            if action is None:
+                raise ConfigError("the consistent operator needs the actions taken")
+            consistent = repeat_values(variant, q_next_lagged, action)
+            nxt = torch.where(repeat[:, None], consistent, nxt)
         keep = (1.0 - terminated.to(nxt.dtype))[:, None]
-        return reward[:, None] + gamma * keep * nxt
+        if isinstance(discount, Tensor):
+            discount = discount[:, None]
+        return reward[:, None] + discount * keep * nxt

@@ -1,10 +1,11 @@
 """The trainer: batched acting, replay, twin double-DQN updates, validation, checkpoints, logs.
 
 One iteration: the Q-network picks ε-greedy actions for the egos of all worlds at once (greedy in
-the average of the two heads); the worlds step; every transition goes to the replay buffer; each
-finished episode is replaced by a new one from the training mix and adds as many updates as it
+the average of the two heads); the worlds step; every transition goes to the replay buffer (as an
+n-step transition once its window is complete, :mod:`midas.learn.nstep`); each finished episode is replaced by a new one from the training mix and adds as many updates as it
 had steps (the paper's schedule); the updates run; the lagged copies follow softly every
-``target_every`` updates. Validation runs on the validation set every ``validate_every``
+``target_every`` updates (and a Polyak average of the online weights, the evaluated policy, after
+every update where ``policy_ema`` asks for one). Validation runs on the validation set every ``validate_every``
 environment steps and keeps the best policy in ``best.pt``.
 
 A run directory ``runs/<name>/`` holds ``run.json`` (config, git commit, versions, seeds,
@@ -37,9 +38,10 @@ from midas.learn.checkpoint import load_checkpoint, save_checkpoint
 from midas.learn.config import TrainConfig
 from midas.learn.memory import keep_freed_memory
 from midas.learn.networks import QNetwork, greedy_actions, make_network
+from midas.learn.nstep import NStepWindows
 from midas.learn.planner import QNetworkPlanner, q_values
 from midas.learn.replay import Batch, ReplayBuffer
-from midas.learn.update import Forward, dqn_update, make_optimizer
+from midas.learn.update import Forward, dqn_update, make_optimizer, soft_update
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.suite import DEFAULT_DATASETS_DIR, TrainingMix, load_suite_dataset
@@ -138,6 +140,12 @@ class Trainer:
         self.lagged.load_state_dict(self.net.state_dict())
         for p in self.lagged.parameters():
             p.requires_grad_(False)
+        # The evaluated policy: the online network, or a Polyak average of its weights.
+        self.policy: QNetwork = self.net
+        if config.policy_ema > 0:
+            self.policy = make_network(config.model, N, Fdim).to(self.device)
+            self.policy.load_state_dict(self.net.state_dict())
+            self.policy.requires_grad_(False)
         # The forwards on s′ (no gradient), compiled where asked (TrainConfig.compile).
         self.lagged_forward: Forward = self.lagged
         self.online_next: Forward = self.net
@@ -148,6 +156,7 @@ class Trainer:
         keep_freed_memory()
         self.optimizer = make_optimizer(self.net.parameters(), config.lr)
         self.buffer = ReplayBuffer(config.buffer_size, N, Fdim)
+        self.windows = NStepWindows(config.n_step, config.gamma, config.num_worlds, N, Fdim)
         # Serial kernels: acting is a small part of the work, and the parallel kernels' OpenMP
         # workers spin after each step, starving torch's updates on a small machine.
         self.world = World(self.road, self.sim, num_worlds=config.num_worlds, parallel=False)
@@ -157,7 +166,10 @@ class Trainer:
         self.ep_kind = [""] * B
         self.counters = {"env_steps": 0, "updates": 0, "episodes": 0}
         self.pending_updates = 0.0
-        self.recent: deque[tuple[int, int, str]] = deque(maxlen=100)  # (outcome, length, kind)
+        # The last 100 training episodes: (outcome, length, kind, return).
+        self.recent: deque[tuple[int, int, str, float]] = deque(maxlen=100)
+        # One entry per validation: the step, the validation metrics, the training episodes'.
+        self.history: list[dict[str, Any]] = []
         self.best: dict[str, float] | None = None
         self.last_validation: tuple[int, dict[str, float]] | None = None
         # sampling_s (replay sampling and the batch's move to the device) is part of updates_s.
@@ -205,22 +217,25 @@ class Trainer:
             self.last_loss, self.last_q = self._dqn_update(batch)
         self.counters["updates"] += 1
         if self.counters["updates"] % cfg.target_every == 0:
-            with torch.no_grad():
-                for lag, cur in zip(self.lagged.parameters(), self.net.parameters(), strict=True):
-                    lag.mul_(1.0 - cfg.tau).add_(cur, alpha=cfg.tau)
+            soft_update(self.lagged, self.net, cfg.tau)
+        if self.policy is not self.net:
+            soft_update(self.policy, self.net, 1.0 - cfg.policy_ema)
 
     def _dqn_update(self, batch: Batch) -> tuple[float, float]:
         cfg = self.config
+        for group in self.optimizer.param_groups:
+            group["lr"] = cfg.learning_rate(self.counters["env_steps"])
         return dqn_update(
             self.net,
             self.lagged_forward,
             self.optimizer,
             batch,
             cfg.variant,
-            cfg.gamma,
             cfg.grad_clip,
             self.net.parameters(),
             online_next=self.online_next,
+            loss=cfg.loss,
+            consistent_bellman=cfg.consistent_bellman,
         )
 
     def _act(self) -> None:
@@ -238,14 +253,19 @@ class Trainer:
         beta = world.ego_beta.astype(np.float32)
         world.step(actions)
         reward = world.reward
-        terminated = world.terminated
-        self.buffer.add(obs, mask, beta, actions, reward, world.obs, world.mask, terminated)
+        done = world.done
+        completed = self.windows.push(
+            obs, mask, beta, actions, reward, world.obs, world.mask, world.terminated, done
+        )
+        self.buffer.add(**completed)
         self.counters["env_steps"] += B
         self.ep_len += 1
         self.ep_return += reward
-        for b in np.flatnonzero(world.done):
+        for b in np.flatnonzero(done):
             outcome = int(world.state.outcome[b])
-            self.recent.append((outcome, int(self.ep_len[b]), self.ep_kind[b]))
+            self.recent.append(
+                (outcome, int(self.ep_len[b]), self.ep_kind[b], float(self.ep_return[b]))
+            )
             self.counters["episodes"] += 1
             self.pending_updates += float(self.ep_len[b]) * cfg.updates_per_episode_step
             if self.writer is not None:
@@ -256,8 +276,8 @@ class Trainer:
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> dict[str, float]:
-        """Metrics of the current greedy policy on the validation episodes."""
-        planner = QNetworkPlanner(self.net, name="training", device=str(self.device))
+        """Metrics of the evaluated greedy policy on the validation episodes."""
+        planner = QNetworkPlanner(self.policy, name="training", device=str(self.device))
         rec = rollout(self.road, self.sim, planner, self.validation.specs, num_worlds=256)
         self.net.train()
         return episode_metrics(rec.outcome, rec.steps)
@@ -281,6 +301,9 @@ class Trainer:
         self.timing["validation_s"] += time.perf_counter() - start
         step = self.counters["env_steps"]
         self.last_validation = (step, metrics)
+        self.history.append(
+            {"env_steps": step, "validation": metrics, "training": self._training_metrics()}
+        )
         if self.writer is not None:
             for name, value in metrics.items():
                 self.writer.add_scalar(f"validation/{name}", value, step)
@@ -302,6 +325,7 @@ class Trainer:
             "num_features": self.sim.num_features,
             "network": self.net.state_dict(),
             "lagged": self.lagged.state_dict(),
+            "policy": self.policy.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "counters": dict(self.counters),
             "pending_updates": self.pending_updates,
@@ -313,7 +337,9 @@ class Trainer:
                 "return": torch.from_numpy(self.ep_return.copy()),
                 "kind": list(self.ep_kind),
             },
+            "nstep": self.windows.state_dict(),
             "recent": [list(r) for r in self.recent],
+            "history": self.history,
             "best": self.best,
             "timing": dict(self.timing),
             "dataset_hashes": self.dataset_hashes,
@@ -347,8 +373,15 @@ class Trainer:
             raise CheckpointError(
                 f"{path}: has no replay buffer (save_replay was off); cannot resume"
             )
+        for key in ("policy", "nstep", "history"):
+            if key not in data:
+                raise CheckpointError(
+                    f"{path}: has no {key!r} (written by an older release); cannot resume"
+                )
         self.net.load_state_dict(data["network"])
         self.lagged.load_state_dict(data["lagged"])
+        if self.policy is not self.net:
+            self.policy.load_state_dict(data["policy"])
         try:
             self.optimizer.load_state_dict(data["optimizer"])
         except ValueError as error:  # parameters laid out otherwise (MIDAS's heads before stacking)
@@ -367,10 +400,17 @@ class Trainer:
         self.ep_len[:] = data["episodes"]["length"].numpy()
         self.ep_return[:] = data["episodes"]["return"].numpy()
         self.ep_kind = list(data["episodes"]["kind"])
-        self.recent = deque(((int(o), int(n), str(k)) for o, n, k in data["recent"]), maxlen=100)
+        self.recent = deque(
+            ((int(o), int(n), str(k), float(g)) for o, n, k, g in data["recent"]), maxlen=100
+        )
+        self.history = list(data["history"])
         self.best = data["best"]
         self.timing = {**self.timing, **data["timing"]}
-        self.buffer.load_state_dict(data["replay"])
+        try:
+            self.buffer.load_state_dict(data["replay"])
+            self.windows.load_state_dict(data["nstep"])
+        except ConfigError as error:
+            raise CheckpointError(f"{path}: {error}; cannot resume") from None
 
     # ------------------------------------------------------------------ the loop
     def _set_threads(self) -> None:
@@ -436,11 +476,19 @@ class Trainer:
         w.add_scalar("train/loss", self.last_loss, step)
         w.add_scalar("train/q_mean", self.last_q, step)
         w.add_scalar("train/epsilon", self.config.epsilon(step), step)
-        if self.recent:
-            outcome = np.array([r[0] for r in self.recent])
-            length = np.array([r[1] for r in self.recent])
-            for name, value in episode_metrics(outcome, length).items():
-                w.add_scalar(f"train/{name}", value, step)
+        for name, value in self._training_metrics().items():
+            w.add_scalar(f"train/{name}", value, step)
+
+    def _training_metrics(self) -> dict[str, float]:
+        """Rates, time and mean return of the last 100 training episodes (empty before any)."""
+        if not self.recent:
+            return {}
+        outcome = np.array([r[0] for r in self.recent])
+        length = np.array([r[1] for r in self.recent])
+        return {
+            **episode_metrics(outcome, length),
+            "return": float(np.mean([r[3] for r in self.recent])),
+        }
 
     def _print_progress(self, elapsed: float, done: int) -> None:
         cfg = self.config
@@ -475,6 +523,7 @@ class Trainer:
             "counters": dict(self.counters),
             "final_validation": final,
             "best_validation": self.best,
+            "history": self.history,
             "timing": {
                 **self.timing,
                 "acting_fraction": self.timing["acting_s"] / total if total else 0.0,

@@ -22,24 +22,35 @@ def make_optimizer(parameters: Iterable[torch.nn.Parameter], lr: float) -> torch
     return torch.optim.Adam(parameters, lr=lr, fused=True)
 
 
+def soft_update(target: torch.nn.Module, source: torch.nn.Module, rate: float) -> None:
+    """target ← rate·source + (1 − rate)·target, parameter by parameter (the lagged copies'
+    soft update with rate τ; the policy's Polyak average with rate 1 − decay)."""
+    with torch.no_grad():
+        for t, s in zip(target.parameters(), source.parameters(), strict=True):
+            t.lerp_(s, rate)
+
+
 def dqn_update(
     online: Forward,
     lagged: Forward,
     optimizer: torch.optim.Optimizer,
     batch: Batch,
     variant: str,
-    gamma: float,
     grad_clip: float = 0.0,
     parameters: Iterable[torch.nn.Parameter] = (),
     no_grad: Callable[[], AbstractContextManager[Any]] = torch.inference_mode,
     online_next: Forward | None = None,
+    loss: str = "mse",
+    consistent_bellman: bool = False,
 ) -> tuple[float, float]:
     """Regress both heads' Q(s, a) on the variant's target; returns (loss, mean Q(s, a)).
 
     ``online`` and ``lagged`` map (obs, mask, beta) to Q-values (B, 2, 2); they may be compiled
     forwards of the networks. ``online_next`` (default ``online``) is the online network's forward
     on s′, which needs no gradient (a forward compiled for inference, say). ``parameters`` are
-    clipped to ``grad_clip`` (norm) when it is > 0.
+    clipped to ``grad_clip`` (norm) when it is > 0. ``loss`` is mse or huber; each transition
+    bootstraps with its own ``batch.discount`` (γᵐ), and with ``consistent_bellman`` its repeats
+    by the consistent operator (:func:`midas.learn.targets.td_targets`).
     The forwards on s′ run under ``no_grad``: inference mode (no autograd bookkeeping at all),
     or ``torch.no_grad`` for tools that cannot follow inference tensors (``FlopCounterMode``).
     """
@@ -54,12 +65,22 @@ def dqn_update(
             q_next = forward(batch.next_obs, batch.next_mask, batch.beta)
         else:
             q_next = q_next_lagged
-        y = td_targets(variant, q_next, q_next_lagged, batch.reward, batch.terminated, gamma)
+        y = td_targets(
+            variant,
+            q_next,
+            q_next_lagged,
+            batch.reward,
+            batch.terminated,
+            batch.discount,
+            batch.repeat if consistent_bellman else None,
+            batch.action,
+        )
     y = y.clone()  # an ordinary tensor (the loss keeps its target for the backward pass)
-    loss = F.mse_loss(q_taken[:, 0], y[:, 0]) + F.mse_loss(q_taken[:, 1], y[:, 1])
+    regression = F.mse_loss if loss == "mse" else F.smooth_l1_loss
+    value = regression(q_taken[:, 0], y[:, 0]) + regression(q_taken[:, 1], y[:, 1])
     optimizer.zero_grad(set_to_none=True)
-    loss.backward()  # type: ignore[no-untyped-call]
+    value.backward()  # type: ignore[no-untyped-call]
     if grad_clip > 0:
         torch.nn.utils.clip_grad_norm_(list(parameters), grad_clip)
     optimizer.step()
-    return float(loss.detach()), float(q_taken.detach().mean())
+    return float(value.detach()), float(q_taken.detach().mean())

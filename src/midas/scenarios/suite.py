@@ -98,9 +98,9 @@ class SuiteSizes:
             raise ConfigError("interaction_in_test cannot exceed interaction_test")
 
 
-def _generic_record(
-    network: RoadNetwork, spec: EpisodeSpec, ep_id: str, kind: str
-) -> EpisodeRecord:
+def generic_record(network: RoadNetwork, spec: EpisodeSpec, ep_id: str, kind: str) -> EpisodeRecord:
+    """The record of a generic or collision episode: labelled by the intersection of the ego's
+    second lane (its route is predecessor, intersection lane, successors)."""
     inter = network.intersection_of_lane[spec.ego.route[1]]
     return EpisodeRecord(ep_id, kind, spec, inter, network.intersection(inter).kind)
 
@@ -168,7 +168,7 @@ def build_suite_datasets(
     for stream, n in zip(streams[:5], COLLISION_AGENT_COUNTS, strict=True):
         specs = collision_episodes(generic, stream, n, sizes.collision_per_count)
         collision.extend(
-            _generic_record(network, s, f"collision-{n:02d}-{k:03d}", "collision")
+            generic_record(network, s, f"collision-{n:02d}-{k:03d}", "collision")
             for k, s in enumerate(specs)
         )
     inter = interactions.build(streams[5], sizes.interaction_counts)
@@ -179,11 +179,11 @@ def build_suite_datasets(
     test_interaction = [inter_records[i] for i in test_idx]
     in_test = sorted(streams[6].permutation(len(test_interaction))[: sizes.interaction_in_test])
     generic_test = [
-        _generic_record(network, generic.draw(streams[7]), f"generic-test-{k:03d}", "generic")
+        generic_record(network, generic.draw(streams[7]), f"generic-test-{k:03d}", "generic")
         for k in range(sizes.generic_test)
     ]
     generic_val = [
-        _generic_record(network, generic.draw(streams[8]), f"generic-val-{k:03d}", "generic")
+        generic_record(network, generic.draw(streams[8]), f"generic-val-{k:03d}", "generic")
         for k in range(sizes.generic_validation)
     ]
     val_counts = VALIDATION_COUNTS if sizes.validation_counts is None else sizes.validation_counts
