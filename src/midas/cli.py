@@ -34,6 +34,17 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _setting(text: str) -> tuple[str, Any]:
+    """``FIELD=VALUE`` with VALUE in JSON (a bare word that is not JSON is taken as a string)."""
+    field, sep, value = text.partition("=")
+    if not sep or not field:
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+    try:
+        return field.strip(), json.loads(value)
+    except (json.JSONDecodeError, RecursionError):
+        return field.strip(), value
+
+
 def _non_negative_int(text: str) -> int:
     try:
         value = int(text)
@@ -79,10 +90,13 @@ def _beta(text: str) -> float:
 
 
 def _planner_name(text: str) -> str:
-    if text in ("oracle", "car-follower") or (text.startswith("checkpoint:") and len(text) > 11):
+    if text in ("oracle", "car-follower"):
         return text
+    for prefix in ("checkpoint:", "pretrained:"):
+        if text.startswith(prefix) and len(text) > len(prefix):
+            return text
     raise argparse.ArgumentTypeError(
-        f"expected oracle, car-follower or checkpoint:PATH, got {text!r}"
+        f"expected oracle, car-follower, checkpoint:PATH or pretrained:MODEL[/SEED], got {text!r}"
     )
 
 
@@ -247,11 +261,15 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _planner(name: str, sim: Any, device: str = "cpu") -> Any:
-    """A rule-based planner by name, or ``checkpoint:PATH`` for a trained Q-network."""
-    if name.startswith("checkpoint:"):
+    """A rule-based planner by name, ``checkpoint:PATH`` for a trained Q-network, or
+    ``pretrained:MODEL[/SEED]`` for a shipped one."""
+    if name.startswith(("checkpoint:", "pretrained:")):
         from midas.learn.planner import QNetworkPlanner
 
-        return QNetworkPlanner.from_checkpoint(name.split(":", 1)[1], sim, device=device)
+        kind, rest = name.split(":", 1)
+        if kind == "pretrained":
+            return QNetworkPlanner.from_pretrained(rest, sim, device=device)
+        return QNetworkPlanner.from_checkpoint(rest, sim, device=device)
     from midas.planners.base import make_planner
 
     return make_planner(name)
@@ -268,6 +286,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         config = dataclasses.replace(config, threads=args.threads)
     if args.compile:
         config = dataclasses.replace(config, compile=True)
+    if args.set:
+        config = config.with_settings(dict(args.set))
     variant = "" if args.variant == "twin" else f"-{args.variant}"
     name = args.name or f"{args.model}-{args.preset}{variant}-seed{args.seed}"
     run_dir = Path(args.out) / name
@@ -292,6 +312,58 @@ def _cmd_train(args: argparse.Namespace) -> int:
         f"{best['success']:.1f}%, collision {best['collision']:.1f}%, timeout {best['timeout']:.1f}% "
         f"at step {int(best['env_steps'])}; checkpoints in {run_dir}"
     )
+    return 0
+
+
+def _cmd_policies_list(args: argparse.Namespace) -> int:
+    from midas.learn.pretrained import list_policies
+
+    cards = list_policies()
+    if not cards:
+        print("no pretrained policies are shipped with this installation")
+        return 0
+    print(f"{'policy':22s} {'steps':>6s}  success / collision / timeout (%), 1 trial, noise 0")
+    print(f"{'':22s} {'':6s}  {'validation':>20s}  {'test':>20s}  {'test-interaction':>20s}")
+    for c in cards:
+        cells = []
+        for name in ("validation", "test", "test-interaction"):
+            row = c["scores"].get(f"{name}@0.0")
+            cells.append(
+                "n/a".rjust(20)
+                if row is None
+                else f"{row['success']:6.1f} /{row['collision']:5.1f} /{row['timeout']:5.1f}"
+            )
+        name = f"pretrained:{c['model']}/{c['seed']}"
+        print(f"{name:22s} {c['best_env_steps']:>6d}  " + "  ".join(cells))
+    return 0
+
+
+def _cmd_policies_export(args: argparse.Namespace) -> int:
+    from midas.learn.pretrained import POLICY_DIR, export_policy
+
+    out = Path(args.out) if args.out else POLICY_DIR
+    for run in args.runs:
+        card = export_policy(run, datasets_dir=args.datasets_dir, directory=out)
+        test = card["scores"]["test@0.0"]
+        print(
+            f"{run} → {out}/{card['model']}-seed{card['seed']}: test success {test['success']:.1f}%, "
+            f"collision {test['collision']:.1f}%, timeout {test['timeout']:.1f}%"
+        )
+    return 0
+
+
+def _cmd_policies_table(args: argparse.Namespace) -> int:
+    from midas.learn.pretrained import POLICY_DIR, list_policies, results_table
+
+    print(results_table(list_policies(args.dir or POLICY_DIR)))
+    return 0
+
+
+def _cmd_plot_curves(args: argparse.Namespace) -> int:
+    from midas.viz.curves import plot_curves
+
+    for path in plot_curves(args.runs, args.out):
+        print(f"wrote {path}")
     return 0
 
 
@@ -417,7 +489,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--planner",
         type=_planner_name,
         required=True,
-        help="oracle, car-follower, or checkpoint:PATH (a trained policy)",
+        help="oracle, car-follower, checkpoint:PATH (a trained policy), or pretrained:MODEL[/SEED] "
+        "(a shipped one: `midas policies list`)",
     )
     p.add_argument(
         "--device",
@@ -498,8 +571,45 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="torch.compile the forwards on s' (no gradient): faster updates after a compile",
     )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        type=_setting,
+        metavar="FIELD=VALUE",
+        help="override one training setting of the preset (a TrainConfig field; VALUE in JSON, "
+        "e.g. --set n_step=3 --set consistent_bellman=true); repeatable",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("policies", help="the pretrained policies shipped with the package")
+    pol = p.add_subparsers(dest="policies", required=True)
+    q = pol.add_parser("list", help="the shipped policies and their scores")
+    q.set_defaults(func=_cmd_policies_list)
+    q = pol.add_parser(
+        "export", help="evaluate training runs' best policies and write them as shipped policies"
+    )
+    q.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories of `midas train`")
+    q.add_argument(
+        "--out", default=None, help="where to write (default: the package's policy directory)"
+    )
+    q.add_argument("--datasets-dir", default="datasets", help="the suite (default: datasets)")
+    q.set_defaults(func=_cmd_policies_export)
+    q = pol.add_parser("table", help="the Markdown table of the shipped policies' scores")
+    q.add_argument("--dir", default=None, help="policy directory (default: the package's)")
+    q.set_defaults(func=_cmd_policies_table)
+
+    p = sub.add_parser("plot", help="figures from training runs")
+    plot = p.add_subparsers(dest="plot", required=True)
+    q = plot.add_parser(
+        "curves", help="validation rates and training return against steps, mean ± std over seeds"
+    )
+    q.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories of `midas train`")
+    q.add_argument(
+        "--out", default="curves", help="output path without suffix: writes .png and .svg"
+    )
+    q.set_defaults(func=_cmd_plot_curves)
 
     p = sub.add_parser("bench", help="throughput benchmarks")
     bench = p.add_subparsers(dest="bench", required=True)

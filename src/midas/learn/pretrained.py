@@ -1,0 +1,261 @@
+"""Pretrained policies shipped with the package: ``midas eval --planner pretrained:midas/2``.
+
+Each policy is three files in ``midas/learn/pretrained/``, named ``<model>-seed<S>``:
+
+- ``.pt``: the evaluated policy's weights only (a state dict of tensors, loaded with
+  ``weights_only=True``; no optimizer, no replay);
+- ``.json``: its model card (format ``midas-policy-card``): model, seed, the training recipe
+  (the full :class:`~midas.learn.config.TrainConfig`), the commit it was trained at, the hashes of
+  the data sets it was trained and chosen on, its validation and test rows, the SHA-256 of the
+  weights file, and the outcomes and lengths of its check episodes;
+- ``.check.json.gz``: those check episodes (a data-set file: a few validation episodes spread
+  over the set), which the test suite re-evaluates to prove that the shipped weights still score
+  what the card says.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from midas.errors import CheckpointError
+from midas.io import write_atomic
+from midas.learn.checkpoint import load_checkpoint
+from midas.learn.networks import MODELS, QNetwork, make_network
+from midas.scenarios.suite import DEFAULT_DATASETS_DIR
+
+POLICY_DIR = Path(__file__).resolve().parent / "pretrained"
+CARD_FORMAT = "midas-policy-card"
+CARD_VERSION = 1
+_NAME = re.compile(r"^(?P<model>[a-z-]+)(?:/(?P<seed>\d+))?$")
+
+
+def parse_policy_name(text: str) -> tuple[str, int]:
+    """``midas`` → ("midas", 0); ``midas/2`` → ("midas", 2)."""
+    match = _NAME.match(text)
+    if match is None or match["model"] not in MODELS:
+        raise CheckpointError(
+            f"unknown pretrained policy {text!r}: expected MODEL or MODEL/SEED with MODEL one of "
+            f"{', '.join(MODELS)}"
+        )
+    return match["model"], int(match["seed"] or 0)
+
+
+def policy_stem(model: str, seed: int) -> str:
+    """File name stem of a shipped policy."""
+    return f"{model}-seed{seed}"
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """A model card, checked for its format and version."""
+    p = Path(path)
+    try:
+        card = json.loads(p.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise CheckpointError(f"{p}: not a readable model card ({exc})") from None
+    if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
+        raise CheckpointError(f"{p}: not a MIDAS model card (field 'format')")
+    if card.get("version") != CARD_VERSION:
+        raise CheckpointError(
+            f"{p}: model card version {card.get('version')!r}; this release reads {CARD_VERSION}"
+        )
+    return card
+
+
+def list_policies(directory: str | os.PathLike[str] = POLICY_DIR) -> list[dict[str, Any]]:
+    """The model cards of the shipped policies, by model (the paper's order) and seed."""
+    cards = [read_card(p) for p in sorted(Path(directory).glob("*-seed*.json"))]
+    order = {m: k for k, m in enumerate(MODELS)}
+    return sorted(cards, key=lambda c: (order.get(c["model"], len(order)), c["seed"]))
+
+
+def load_policy(
+    model: str, seed: int = 0, directory: str | os.PathLike[str] = POLICY_DIR
+) -> tuple[QNetwork, dict[str, Any]]:
+    """The shipped policy ``model``/``seed`` and its card.
+
+    Raises:
+        CheckpointError: if it is not shipped, or its weights do not match the card's hash or the
+            network.
+    """
+    stem = Path(directory) / policy_stem(model, seed)
+    card_path, weights_path = stem.with_suffix(".json"), stem.with_suffix(".pt")
+    if not card_path.is_file() or not weights_path.is_file():
+        shipped = ", ".join(f"{c['model']}/{c['seed']}" for c in list_policies(directory))
+        raise CheckpointError(f"no pretrained policy {model}/{seed}; shipped: {shipped or 'none'}")
+    card = read_card(card_path)
+    data = weights_path.read_bytes()
+    if _sha256(data) != card.get("weights_sha256"):
+        raise CheckpointError(f"{weights_path}: its contents do not match the card's SHA-256")
+    try:
+        state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several kinds on a damaged file
+        raise CheckpointError(f"{weights_path}: not readable weights ({exc})") from None
+    network = make_network(model, int(card["num_rows"]), int(card["num_features"]))
+    try:
+        network.load_state_dict(state)
+    except (RuntimeError, TypeError, AttributeError) as exc:
+        raise CheckpointError(f"{weights_path}: weights do not fit a {model} network") from exc
+    return network.eval(), card
+
+
+#: Check episodes per shipped policy: validation episodes spread over the set.
+CHECK_EPISODES = 24
+#: The rows on a model card: (data set, action noise).
+CARD_ROWS: tuple[tuple[str, float], ...] = (
+    ("validation", 0.0),
+    ("validation", 0.1),
+    ("test", 0.0),
+    ("test", 0.1),
+    ("test-interaction", 0.0),
+    ("test-interaction", 0.1),
+)
+
+
+def export_policy(
+    run_dir: str | os.PathLike[str],
+    datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
+    directory: str | os.PathLike[str] = POLICY_DIR,
+) -> dict[str, Any]:
+    """Evaluate the best policy of a training run and write it as a shipped policy.
+
+    Reads ``run_dir/best.pt`` and ``run_dir/run.json``; evaluates the policy (1 trial) on every
+    row of :data:`CARD_ROWS` and on its check episodes; writes the weights, the card and the check
+    episodes into ``directory``; returns the card.
+    """
+    from midas.evaluate.evaluation import EvalOptions, evaluate
+    from midas.evaluate.runner import rollout
+    from midas.learn.planner import QNetworkPlanner
+    from midas.learn.trainer import spread_indices
+    from midas.roads.neighborhood import builtin_map
+    from midas.scenarios.datasets import dataset_to_bytes
+    from midas.scenarios.suite import load_suite_dataset
+    from midas.sim.config import SimConfig
+
+    run = Path(run_dir)
+    data = load_checkpoint(run / "best.pt")
+    try:
+        record = json.loads((run / "run.json").read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{run / 'run.json'}: not a finished run's record ({exc})") from None
+    sim = SimConfig.from_dict(data["sim_config"])
+    road = builtin_map()
+    planner = QNetworkPlanner.from_checkpoint(run / "best.pt", sim)
+    scores: dict[str, Any] = {}
+    for name, noise in CARD_ROWS:
+        dataset = load_suite_dataset(name, road, datasets_dir, sim)
+        options = EvalOptions(trials=1, action_noise=noise)
+        row = evaluate(road, sim, planner, dataset, options).result()
+        scores[f"{name}@{noise}"] = {
+            "dataset_hash": row["dataset_hash"],
+            **{k: row[k]["mean"] for k in ("success", "collision", "timeout", "time_to_finish")},
+        }
+    validation = load_suite_dataset("validation", road, datasets_dir, sim)
+    check = validation.subset("check", spread_indices(len(validation), CHECK_EPISODES))
+    rec = rollout(road, sim, planner, check.specs)
+
+    config = data["train_config"]
+    model, seed = str(config["model"]), int(config["seed"])
+    state = data.get("policy", data["network"])
+    buffer = io.BytesIO()
+    torch.save({k: v.detach().clone().contiguous() for k, v in state.items()}, buffer)
+    weights = buffer.getvalue()
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / policy_stem(model, seed)
+    card = {
+        "format": CARD_FORMAT,
+        "version": CARD_VERSION,
+        "model": model,
+        "seed": seed,
+        "num_rows": int(data["num_rows"]),
+        "num_features": int(data["num_features"]),
+        "parameters": sum(int(v.numel()) for v in state.values()),
+        "weights_sha256": _sha256(weights),
+        "train_config": config,
+        "sim_config": data["sim_config"],
+        "best_env_steps": int(data["counters"]["env_steps"]),
+        "trained_env_steps": int(record["counters"]["env_steps"]),
+        "git_commit": record.get("git_commit"),
+        "versions": record.get("versions", {}),
+        "train_wall_s": sum(record["timing"][k] for k in ("acting_s", "updates_s", "validation_s")),
+        "dataset_hashes": data.get("dataset_hashes", {}),
+        "scores": scores,
+        "check": {
+            "outcome": [int(v) for v in rec.outcome],
+            "steps": [int(v) for v in rec.steps],
+        },
+    }
+    write_atomic(stem.with_suffix(".pt"), weights)
+    write_atomic(Path(f"{stem}.check.json.gz"), dataset_to_bytes(check, compress=True))
+    text = json.dumps(card, indent=1) + "\n"
+    write_atomic(stem.with_suffix(".json"), text.encode())
+    written: dict[str, Any] = json.loads(text)  # as it reads back (tuples become lists)
+    return written
+
+
+def results_table(cards: list[dict[str, Any]]) -> str:
+    """Table-1 rows of the given cards: mean ± sample std over each model's seeds, per data set
+    and action noise (the README's learned rows are this table of the shipped policies)."""
+    import statistics
+
+    names = {
+        "mlp": "MLP",
+        "deepset": "DeepSet",
+        "social-attention": "SocialAttention",
+        "midas": "MIDAS",
+    }
+    lines = [
+        "| Model | Data set | Action noise | Seeds | Time-to-finish | Collision % | Timeout % "
+        "| Success % |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+
+    def cell(values: list[float]) -> str:
+        std = statistics.stdev(values) if len(values) > 1 else 0.0
+        return f"{statistics.fmean(values):.2f} ± {std:.2f}"
+
+    for model in MODELS:
+        group = [c for c in cards if c["model"] == model]
+        if not group:
+            continue
+        for name, noise in CARD_ROWS:
+            key = f"{name}@{noise}"
+            rows = [c["scores"][key] for c in group if key in c["scores"]]
+            if not rows:
+                continue
+            metrics = ("time_to_finish", "collision", "timeout", "success")
+            cells = " | ".join(cell([r[m] for r in rows]) for m in metrics)
+            lines.append(f"| {names[model]} | {name} | {noise:g} | {len(rows)} | {cells} |")
+    return "\n".join(lines)
+
+
+def check_policy(
+    model: str, seed: int = 0, directory: str | os.PathLike[str] = POLICY_DIR
+) -> tuple[list[int], list[int], dict[str, Any]]:
+    """Re-evaluate a shipped policy on its check episodes: (outcomes, lengths, card); a policy is
+    intact when they equal the card's ``check``."""
+    from midas.evaluate.runner import rollout
+    from midas.learn.planner import QNetworkPlanner
+    from midas.roads.neighborhood import builtin_map
+    from midas.scenarios.datasets import load_dataset
+    from midas.sim.config import SimConfig
+
+    network, card = load_policy(model, seed, directory)
+    sim = SimConfig.from_dict(card["sim_config"])
+    road = builtin_map()
+    stem = Path(directory) / policy_stem(model, seed)
+    episodes = load_dataset(Path(f"{stem}.check.json.gz"), road, sim)
+    rec = rollout(road, sim, QNetworkPlanner(network), episodes.specs)
+    return [int(v) for v in rec.outcome], [int(v) for v in rec.steps], card

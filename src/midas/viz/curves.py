@@ -1,0 +1,111 @@
+"""Training curves from the records of training runs (``midas plot curves RUNS...``).
+
+Each run's ``run.json`` holds a ``history``: one entry per validation with the environment step,
+the validation metrics of the evaluated policy and those of the last 100 training episodes
+(with their mean return). Runs are grouped by model; each panel shows the mean over a model's
+seeds with a band of ± one standard deviation, at the validation steps the seeds share.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from midas.errors import MidasError
+from midas.io import write_atomic
+
+#: Panels: (title, section of a history entry, metric).
+PANELS: tuple[tuple[str, str, str], ...] = (
+    ("Validation success %", "validation", "success"),
+    ("Validation collision %", "validation", "collision"),
+    ("Validation timeout %", "validation", "timeout"),
+    ("Training return (last 100 episodes)", "training", "return"),
+)
+_LABELS = {
+    "mlp": "MLP",
+    "deepset": "DeepSet",
+    "social-attention": "SocialAttention",
+    "midas": "MIDAS",
+}
+
+
+def read_history(run_dir: str | os.PathLike[str]) -> tuple[str, list[dict[str, Any]]]:
+    """(model, history) of a finished run.
+
+    Raises:
+        MidasError: if the run has no readable ``run.json`` or it holds no history.
+    """
+    path = Path(run_dir) / "run.json"
+    try:
+        record = json.loads(path.read_text())
+        model = str(record["config"]["model"])
+        history = list(record["history"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise MidasError(f"{path}: not the record of a finished training run ({exc})") from None
+    if not history:
+        raise MidasError(f"{path}: the run recorded no validation")
+    return model, history
+
+
+def curves(runs: list[str | os.PathLike[str]]) -> dict[str, dict[str, Any]]:
+    """Per model: the shared steps, and per panel the (seeds, steps) values."""
+    by_model: dict[str, list[list[dict[str, Any]]]] = {}
+    for run in runs:
+        model, history = read_history(run)
+        by_model.setdefault(model, []).append(history)
+    out: dict[str, dict[str, Any]] = {}
+    for model, histories in by_model.items():
+        steps = sorted(set.intersection(*({h["env_steps"] for h in hs} for hs in histories)))
+        entry: dict[str, Any] = {"steps": np.array(steps), "seeds": len(histories)}
+        for _, section, metric in PANELS:
+            rows = []
+            for hs in histories:
+                at = {h["env_steps"]: h[section].get(metric, np.nan) for h in hs}
+                rows.append([at[s] for s in steps])
+            entry[f"{section}/{metric}"] = np.array(rows, dtype=float)
+        out[model] = entry
+    return out
+
+
+def plot_curves(runs: list[str | os.PathLike[str]], out: str | os.PathLike[str]) -> list[Path]:
+    """Draw the training curves of ``runs`` into ``out``.png and ``out``.svg; returns the paths."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = curves(runs)
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 3.4), squeeze=False)
+    order = [m for m in _LABELS if m in data] + sorted(set(data) - set(_LABELS))
+    for ax, (title, section, metric) in zip(axes[0], PANELS, strict=True):
+        for model in order:
+            entry = data[model]
+            values = entry[f"{section}/{metric}"]
+            mean = np.nanmean(values, axis=0)
+            std = np.nanstd(values, axis=0, ddof=1) if len(values) > 1 else np.zeros_like(mean)
+            label = f"{_LABELS.get(model, model)} ({entry['seeds']} seeds)"
+            (line,) = ax.plot(entry["steps"], mean, label=label)
+            ax.fill_between(
+                entry["steps"], mean - std, mean + std, alpha=0.2, color=line.get_color()
+            )
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("environment steps")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    base = Path(out)
+    written = []
+    for suffix in (".png", ".svg"):
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format=suffix[1:], dpi=120)
+        path = base.with_name(base.name + suffix)
+        write_atomic(path, buffer.getvalue())
+        written.append(path)
+    plt.close(fig)
+    return written

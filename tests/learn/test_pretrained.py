@@ -1,0 +1,107 @@
+"""Shipped policies: every one loads and scores what its card says; export, load and the errors."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from midas.cli import main
+from midas.errors import CheckpointError
+from midas.learn import QNetworkPlanner, Trainer, preset
+from midas.learn.pretrained import (
+    CARD_ROWS,
+    check_policy,
+    export_policy,
+    list_policies,
+    load_policy,
+    parse_policy_name,
+    results_table,
+)
+from midas.roads import builtin_map
+from midas.scenarios.datasets import Dataset
+from midas.scenarios.suite import write_suite
+from midas.sim import SimConfig
+from tests.learn.test_trainer import _alone
+
+SHIPPED = [(c["model"], c["seed"]) for c in list_policies()]
+
+
+@pytest.mark.parametrize(("model", "seed"), SHIPPED)
+def test_every_shipped_policy_scores_what_its_card_says(model: str, seed: int) -> None:
+    outcome, steps, card = check_policy(model, seed)
+    assert outcome == card["check"]["outcome"] and steps == card["check"]["steps"]
+    assert {f"{name}@{noise}" for name, noise in CARD_ROWS} <= set(card["scores"])
+
+
+def test_the_shipped_set_is_complete_and_small() -> None:
+    from midas.learn.networks import MODELS
+    from midas.learn.pretrained import POLICY_DIR
+
+    if not SHIPPED:
+        pytest.skip("no policies shipped in this tree")
+    assert sorted(SHIPPED) == sorted((m, s) for m in MODELS for s in range(4))
+    total = sum(p.stat().st_size for p in POLICY_DIR.iterdir())
+    assert total <= 25 * 2**20
+    assert QNetworkPlanner.from_pretrained("midas", SimConfig()).name == "pretrained:midas/0"
+    assert QNetworkPlanner.from_pretrained("midas/2", SimConfig()).name == "pretrained:midas/2"
+
+
+def test_names() -> None:
+    assert parse_policy_name("midas") == ("midas", 0)
+    assert parse_policy_name("social-attention/3") == ("social-attention", 3)
+    for bad in ("transformer", "midas/", "midas/x", "/2", ""):
+        with pytest.raises(CheckpointError, match="unknown pretrained policy"):
+            parse_policy_name(bad)
+
+
+def _full_suite(out: Path) -> Path:
+    """A tiny suite of lone-ego episodes with every set that export evaluates."""
+    net = builtin_map()
+    sets = {
+        "train-collision": [
+            dataclasses.replace(_alone(k), id=f"collision-05-{k:03d}", kind="collision")
+            for k in range(3)
+        ],
+        "train-interaction": [_alone(k) for k in range(30)],
+        "validation": [_alone(100 + k) for k in range(12)],
+        "test": [_alone(200 + k) for k in range(8)],
+        "test-interaction": [_alone(300 + k) for k in range(6)],
+    }
+    datasets = {
+        name: Dataset(name, net.name, net.content_hash(), 0, tuple(records))
+        for name, records in sets.items()
+    }
+    write_suite(out, datasets, 0, net)
+    return out
+
+
+def test_export_load_and_check_round_trip(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    suite = _full_suite(tmp_path / "suite")
+    run = tmp_path / "run"
+    config = preset("smoke", "mlp", seed=5, mix=(0.0, 0.0, 1.0), total_steps=200, policy_ema=0.9)
+    Trainer(config, run, datasets_dir=suite, progress=False, tensorboard=False).train()
+    shipped = tmp_path / "policies"
+    card = export_policy(run, datasets_dir=suite, directory=shipped)
+    assert (card["model"], card["seed"]) == ("mlp", 5)
+    assert card["train_config"]["policy_ema"] == 0.9
+    assert card["scores"]["validation@0.0"]["success"] == 100.0
+    network, loaded = load_policy("mlp", 5, shipped)
+    assert not network.training
+    assert loaded == card
+    outcome, steps, _ = check_policy("mlp", 5, shipped)
+    assert (outcome, steps) == (card["check"]["outcome"], card["check"]["steps"])
+    assert len(outcome) == 12  # the whole (small) validation set
+    assert "| MLP | validation | 0 | 1 |" in results_table([card])
+    assert main(["policies", "table", "--dir", str(shipped)]) == 0
+    assert "| MLP | test |" in capsys.readouterr().out
+
+    weights = shipped / "mlp-seed5.pt"
+    weights.write_bytes(weights.read_bytes()[:-10] + b"0123456789")
+    with pytest.raises(CheckpointError, match="SHA-256"):
+        load_policy("mlp", 5, shipped)
+    with pytest.raises(CheckpointError, match="no pretrained policy mlp/6; shipped: mlp/5"):
+        load_policy("mlp", 6, shipped)
