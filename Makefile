@@ -34,24 +34,32 @@ run: $(STAMP)
 	$(VENV)/bin/midas simulate --episodes 1000 --ego car-follower --seed 0 --json out/simulate-car-follower.json
 	$(VENV)/bin/midas render --seed 3 --agents 12 --out out/episode.gif
 
-# The learned rows of Table 1 on CPU: each model × 4 seeds with the cpu preset, evaluated on
-# test and test-interaction (about 2 hours on 2 cores; MIDAS dominates). Needs the suite from `make run`.
+# The learned rows of Table 1 on CPU and the shipped policies: each model × 4 seeds with the cpu
+# preset, two runs at a time on one torch thread each (MIDAS first: it takes longest); a run
+# stopped half-way resumes from its last.pt, a finished one is kept. Then every run's best policy
+# is evaluated (validation, test, test-interaction; action noise 0 and 0.1) and written into the
+# package (src/midas/learn/pretrained/) as soon as its run is done, with the table of all shipped
+# policies and the training curves in out/.
+# Needs the suite from `make run`.
 SEEDS ?= 0 1 2 3
-MODELS ?= mlp deepset social-attention midas
+MODELS ?= midas social-attention deepset mlp
+RUNS ?= runs
+JOBS ?= 2
+POLICIES ?= src/midas/learn/pretrained
 learned: $(STAMP)
-	mkdir -p out
-	for model in $(MODELS); do \
-	  for seed in $(SEEDS); do \
-	    $(VENV)/bin/midas train --model $$model --preset cpu --seed $$seed --threads 1 --quiet || exit 1; \
-	    for dataset in test test-interaction; do \
-	      for noise in 0 0.1; do \
-	        $(VENV)/bin/midas eval --planner checkpoint:runs/$$model-cpu-seed$$seed/best.pt \
-	          --dataset $$dataset --trials 1 --action-noise $$noise \
-	          --json out/eval-$$model-seed$$seed-$$dataset-$$noise.json || exit 1; \
-	      done; \
-	    done; \
-	  done; \
-	done
+	mkdir -p out $(RUNS) $(POLICIES)
+	printf '%s\n' $(foreach m,$(MODELS),$(foreach s,$(SEEDS),$(m)-cpu-seed$(s))) | \
+	  xargs -P $(JOBS) -I{} sh -c 'run=$$1; model=$${run%-cpu-seed*}; seed=$${run##*-seed}; \
+	    if [ ! -f $(RUNS)/$$run/run.json ]; then \
+	      resume=; [ -f $(RUNS)/$$run/last.pt ] && resume=--resume; \
+	      $(VENV)/bin/midas train --model $$model --preset cpu --seed $$seed --threads 1 \
+	        --quiet --out $(RUNS) $$resume || exit 255; \
+	    fi; \
+	    $(VENV)/bin/midas policies export --out $(POLICIES) $(RUNS)/$$run || exit 255' _ {}
+	$(VENV)/bin/midas policies table --dir $(POLICIES) > out/learned.md
+	$(VENV)/bin/midas plot curves --out out/curves \
+	  $(foreach m,$(MODELS),$(foreach s,$(SEEDS),$(RUNS)/$(m)-cpu-seed$(s)))
+	cat out/learned.md
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks

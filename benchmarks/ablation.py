@@ -1,6 +1,7 @@
 """Learner ablations on the validation set: rows of TrainConfig settings × seeds.
 
-Each row is the ``cpu`` preset with some settings replaced; every (row, seed) run is trained (two
+Each row is the ``cpu`` preset's learner before these ablations (:data:`BASE`) with some
+settings replaced; every (row, seed) run is trained (two
 at a time by default, one torch thread each) into ``OUT/<row>-<model>-seed<S>/`` and its final
 policy and its best checkpoint are evaluated on the whole validation set (200 episodes, 1 trial,
 action noise 0 and 0.1). Runs that finished before are not trained again (their ``run.json``
@@ -23,7 +24,14 @@ from typing import Any
 
 import numpy as np
 
-#: Named rows: settings over the ``cpu`` preset. Later rows stack on earlier ones where named so.
+#: The base of every row: the ``cpu`` preset as it was before these ablations chose its learner
+#: options (the paper's learner; validation on 100 episodes spread over the set).
+BASE: dict[str, Any] = {
+    "consistent_bellman": False,
+    "policy_ema": 0.0,
+    "validation_episodes": 100,
+}
+#: Named rows: settings over :data:`BASE`.
 ROWS: dict[str, dict[str, Any]] = {
     "base": {},
     "consistent": {"consistent_bellman": True},
@@ -34,6 +42,16 @@ ROWS: dict[str, dict[str, Any]] = {
     "consistent+ema+nstep3": {"consistent_bellman": True, "policy_ema": 0.995, "n_step": 3},
     "consistent+ema+cosine": {"consistent_bellman": True, "policy_ema": 0.995, "lr_end": 0.1},
     "consistent+ema+huber": {"consistent_bellman": True, "policy_ema": 0.995, "loss": "huber"},
+    "consistent+ema+target25": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "target_every": 25,
+    },
+    "consistent+ema+batch128": {"consistent_bellman": True, "policy_ema": 0.995, "batch_size": 128},
+    "consistent+ema+policy4": {"consistent_bellman": True, "policy_ema": 0.995, "policy_worlds": 4},
+    "consistent+policy4": {"consistent_bellman": True, "policy_worlds": 4},
+    "ema+policy4": {"policy_ema": 0.995, "policy_worlds": 4},
+    "fixedpoint+ema": {"consistent_bellman": True, "repeat_fixed_point": True, "policy_ema": 0.995},
     "consistent+ema+2xdata": {
         "consistent_bellman": True,
         "policy_ema": 0.995,
@@ -58,7 +76,7 @@ def _train_and_evaluate(job: tuple[str, str, int, str, str, dict[str, Any]]) -> 
 
     torch.set_num_threads(1)
     run_dir = Path(out) / f"{row}-{model}-seed{seed}"
-    config = preset("cpu", model, seed=seed, threads=1).with_settings(settings)
+    config = preset("cpu", model, seed=seed, threads=1).with_settings(BASE | settings)
     if not (run_dir / "run.json").is_file():
         resume = (run_dir / "last.pt").is_file()
         Trainer(config, run_dir, datasets_dir=datasets, resume=resume, progress=False).train()

@@ -35,17 +35,28 @@ def test_every_shipped_policy_scores_what_its_card_says(model: str, seed: int) -
     assert {f"{name}@{noise}" for name, noise in CARD_ROWS} <= set(card["scores"])
 
 
-def test_the_shipped_set_is_complete_and_small() -> None:
+def test_the_shipped_set_is_consistent_and_small() -> None:
+    """Every shipped model has seeds 0, 1, … without gaps (seed 0 is ``pretrained:MODEL``), every
+    policy has its three files, and all of them weigh at most 25 MB."""
     from midas.learn.networks import MODELS
     from midas.learn.pretrained import POLICY_DIR
 
     if not SHIPPED:
         pytest.skip("no policies shipped in this tree")
-    assert sorted(SHIPPED) == sorted((m, s) for m in MODELS for s in range(4))
-    total = sum(p.stat().st_size for p in POLICY_DIR.iterdir())
-    assert total <= 25 * 2**20
-    assert QNetworkPlanner.from_pretrained("midas", SimConfig()).name == "pretrained:midas/0"
-    assert QNetworkPlanner.from_pretrained("midas/2", SimConfig()).name == "pretrained:midas/2"
+    for model in {m for m, _ in SHIPPED}:
+        assert model in MODELS
+        seeds = sorted(s for m, s in SHIPPED if m == model)
+        assert seeds == list(range(len(seeds)))
+    files = sorted(p.name for p in POLICY_DIR.iterdir() if p.is_file())
+    expected = sorted(
+        f"{m}-seed{s}{suffix}" for m, s in SHIPPED for suffix in (".pt", ".json", ".check.json.gz")
+    )
+    assert files == expected
+    assert sum(p.stat().st_size for p in POLICY_DIR.iterdir()) <= 25 * 2**20
+    model, seed = SHIPPED[-1]
+    planner = QNetworkPlanner.from_pretrained(f"{model}/{seed}", SimConfig())
+    assert planner.name == f"pretrained:{model}/{seed}"
+    assert QNetworkPlanner.from_pretrained(model, SimConfig()).name == f"pretrained:{model}/0"
 
 
 def test_names() -> None:

@@ -160,3 +160,23 @@ def test_a_standing_still_fixed_point_is_r_over_one_minus_gamma() -> None:
         q = q.clone()
         q[0, :, 0] = y[0]
     assert_close(q[0, :, 0], torch.full((2,), -15.0), atol=1e-3, rtol=0)
+
+
+def test_the_fixed_point_target_of_a_repeat_by_hand() -> None:
+    """A repeat that does not terminate gets r / (1 − γᵐ); the others their usual target."""
+    reward = torch.tensor([-0.15, -1.65, 1.0])
+    repeat = torch.tensor([True, True, False])
+    terminated = torch.tensor([0.0, 0.0, 0.0])
+    discount = torch.tensor([0.99, 0.99**3, 0.5])
+    q = torch.zeros(3, 2, 2)
+    q[2] = torch.tensor([[1.0, 3.0], [4.0, 2.0]])
+    y = td_targets(
+        "dqn", q, q, reward, terminated, discount, repeat, torch.zeros(3, dtype=torch.long), True
+    )
+    assert_close(y[0], torch.full((2,), -15.0))
+    assert_close(y[1], torch.full((2,), -1.65 / (1 - 0.99**3)))
+    assert_close(y[2], torch.tensor([1.0 + 0.5 * 3.0, 1.0 + 0.5 * 4.0]))
+    ended = td_targets(
+        "dqn", q, q, reward, torch.ones(3), discount, repeat, torch.zeros(3, dtype=torch.long), True
+    )
+    assert_close(ended, reward[:, None].expand(-1, 2))

@@ -434,3 +434,63 @@ def test_learns_to_stop_where_going_always_collides(tmp_path: Path, must_stop_su
     final = trainer.train()["final_validation"]
     # An ego that always goes collides in all of them; the learned one stops in time.
     assert final["collision"] <= 25.0 and final["success"] >= 50.0, final
+
+
+def test_settings_from_the_command_line(
+    tmp_path: Path, suite: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["train", "--model", "mlp", "--preset", "smoke", "--steps", "40", "--quiet"]
+    argv += ["--out", str(tmp_path), "--datasets-dir", str(suite)]
+    sets = ["--set", "consistent_bellman=true", "--set", "loss=huber", "--set", "policy_ema=0.5"]
+    assert main([*argv, *sets]) == 0
+    config = json.loads((tmp_path / "mlp-smoke-seed0" / "run.json").read_text())["config"]
+    assert (config["consistent_bellman"], config["loss"], config["policy_ema"]) == (
+        True,
+        "huber",
+        0.5,
+    )
+    capsys.readouterr()
+    for bad, message in (
+        ("n_steps=3", "unknown training setting"),
+        ("policy_ema=2", "policy_ema"),
+        ("consistent_bellman=yes", "consistent_bellman"),
+    ):
+        assert main([*argv, "--name", "bad", "--set", bad]) == 2
+        assert message in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*argv, "--set", "novalue"])
+    assert main(["policies", "list"]) == 0
+
+
+def test_policy_worlds_act_greedily_with_the_evaluated_policy(tmp_path: Path, suite: Path) -> None:
+    """With ε = 1 every other world acts at random; the last ``policy_worlds`` take the
+    evaluated policy's greedy action (a network of its own here, as with ``policy_ema``)."""
+    from midas.learn.networks import greedy_actions
+
+    trainer = Trainer(
+        _config(policy_worlds=2, policy_ema=0.5, eps_start=1.0, eps_end=1.0),  # type: ignore[arg-type]
+        tmp_path / "run",
+        datasets_dir=suite,
+        progress=False,
+        tensorboard=False,
+    )
+    with torch.no_grad():  # make the evaluated policy differ from the online network: always stop
+        for p in trainer.policy.parameters():
+            p.zero_()
+        trainer.policy.heads[0][-1].bias.copy_(torch.tensor([1.0, 0.0]))
+        trainer.policy.heads[1][-1].bias.copy_(torch.tensor([1.0, 0.0]))
+    actions = []
+    for _ in range(30):
+        trainer._act()
+        actions.append(trainer.buffer.action[trainer.buffer.cursor - 4 : trainer.buffer.cursor])
+    taken = np.array(actions)  # (steps, 4 worlds), while no episode ended
+    assert np.all(taken[:, 2:] == 0), "the policy worlds follow the policy: stop"
+    assert 0 < taken[:, :2].mean() < 1, "the others explore"
+    q = trainer.policy(
+        torch.from_numpy(trainer.buffer.obs[:4]),
+        torch.from_numpy(trainer.buffer.mask[:4]),
+        torch.from_numpy(trainer.buffer.beta[:4]),
+    )
+    assert greedy_actions(q).tolist() == [0, 0, 0, 0]
+    with pytest.raises(ConfigError, match="policy_worlds"):
+        _config(policy_worlds=5)

@@ -54,10 +54,19 @@ class TrainConfig:
             observation from the lagged value of the action taken (Bellemare et al.'s consistent
             operator, :mod:`midas.learn.targets`), so that standing still with nothing moving
             is valued at r/(1 − γ). The paper: off.
+        repeat_fixed_point: With ``consistent_bellman``, a repeat's target is the operator's
+            fixed point r/(1 − γᵐ) (the value of standing still for good in a view that never
+            changes) instead of a bootstrap from Q̄(s, a), which reaches it only after some
+            1/(1 − γ) target updates. Off: the operator as published.
         policy_ema: The evaluated policy (validation, ``best.pt``, ``final.pt``) is a Polyak
             average of the online weights, policy ← d·policy + (1 − d)·online after every
             update, with this decay d (0: the online network itself, the paper). Acting during
             training stays with the online network.
+        policy_worlds: Worlds (of ``num_worlds``) in which the evaluated policy acts greedily
+            during training, without exploration, so that what it does wrong when nothing
+            perturbs it (a stall: standing still for good in an unchanging view) is in the replay
+            buffer and paid for; the other worlds act ε-greedily with the online network (0: all
+            of them, the paper).
         lr_warmup_steps: The learning rate rises linearly from 0 over this many environment
             steps (0: none).
         lr_end: After the warm-up the learning rate follows a cosine from ``lr`` down to
@@ -95,7 +104,9 @@ class TrainConfig:
     loss: str = "mse"
     n_step: int = 1
     consistent_bellman: bool = False
+    repeat_fixed_point: bool = False
     policy_ema: float = 0.0
+    policy_worlds: int = 0
     lr_warmup_steps: int = 0
     lr_end: float = 1.0
     threads: int = 0
@@ -119,6 +130,7 @@ class TrainConfig:
             "checkpoint_every": 0,
             "threads": 0,
             "n_step": 1,
+            "policy_worlds": 0,
             "lr_warmup_steps": 0,
         }
         for name, low in ints.items():
@@ -139,13 +151,20 @@ class TrainConfig:
         d = self.policy_ema
         if isinstance(d, bool) or not (isinstance(d, int | float) and 0.0 <= d < 1.0):
             raise ConfigError(f"policy_ema must lie in [0, 1), got {d!r}")
+        if self.policy_worlds > self.num_worlds:
+            raise ConfigError(
+                f"policy_worlds must be at most num_worlds ({self.num_worlds}), "
+                f"got {self.policy_worlds}"
+            )
+        if self.repeat_fixed_point and not self.consistent_bellman:
+            raise ConfigError("repeat_fixed_point needs consistent_bellman")
         if self.loss not in LOSSES:
             raise ConfigError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
         for name in ("lr", "eps_decay_steps", "updates_per_episode_step"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a positive number, got {v!r}")
-        for name in ("save_replay", "compile", "consistent_bellman"):
+        for name in ("save_replay", "compile", "consistent_bellman", "repeat_fixed_point"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not (isinstance(self.grad_clip, int | float) and self.grad_clip >= 0):
@@ -210,11 +229,13 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
     - ``paper``: the appendix hyper-parameters: 200k environment steps, batch 128, Adam 2e-5,
       buffer 200k, soft target updates τ = 0.2 every 100 updates, ε from 1 to 0.01 over the first
       500 steps, validation every 10k steps. A GPU job.
-    - ``cpu``: a budget for 2 CPU cores, at most about 30 minutes per run: 12k environment
-      steps, batch 64, Adam 3e-4 (a larger step to learn in fewer updates), buffer 50k, ε
-      decaying over 2k steps, validation on 100 episodes (half generic, half interaction) every
-      1k steps. The greedy policies' validation success swings by timeouts from one validation
-      to the next (README, "Why learned policies time out"): validating often keeps the best.
+    - ``cpu``: a budget for 2 CPU cores, at most about 25 minutes per MIDAS run: 12k
+      environment steps, batch 64, Adam 3e-4 (a larger step to learn in fewer updates), buffer
+      50k, ε decaying over 2k steps; the consistent Bellman operator on repeated observations
+      (greedy policies stalled for good where standing still leaves the view unchanged) and a
+      Polyak average of the online weights (decay 0.995) as the evaluated policy; validation on
+      all 200 validation episodes every 1k steps, the best kept. Chosen on the validation set
+      from the ablation rows in ``benchmarks/RESULTS.md`` (``benchmarks/ablation.py``).
     - ``smoke``: seconds, for tests: 600 steps, batch 16, 4 worlds, no validation until the end.
     """
     if name == "paper":
@@ -230,9 +251,11 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
             num_worlds=16,
             eps_decay_steps=2_000.0,
             validate_every=1_000,
-            validation_episodes=100,
+            validation_episodes=0,
             checkpoint_every=2_000,
             threads=2,
+            consistent_bellman=True,
+            policy_ema=0.995,
         )
     elif name == "smoke":
         cfg = TrainConfig(

@@ -21,6 +21,10 @@ stood still and nothing in its view moved) bootstraps from the lagged value of t
 took, Q̄(s, a), instead of the variant's next value. Standing still alone is then worth
 r/(1 − γ), not almost V(s), which widens the action gap exactly where a greedy policy stalls.
 For ``twin`` and ``clipped`` that value is the minimum over the lagged heads, minᵢ Q̄ᵢ(s, a).
+Bootstrapped so, a repeat's value reaches that fixed point only after some 1/(1 − γ) target
+updates; with ``fixed_point`` its target is the fixed point itself, r/(1 − γᵐ) for a transition
+of m rewards summing to r (the value of keeping the action for good in a view that never
+changes), unless the transition terminates.
 """
 
 from __future__ import annotations
@@ -69,15 +73,17 @@ def td_targets(
     discount: float | Tensor,
     repeat: Tensor | None = None,
     action: Tensor | None = None,
+    fixed_point: bool = False,
 ) -> Tensor:
     """y (B, 2) = r + γ (1 − terminated) · next value, one target per head (no gradient).
 
     ``discount`` is γ, or each transition's γᵐ (B,). With ``repeat`` (B,) bool and ``action``
-    (B,) int64, the repeats bootstrap by the consistent operator (module docstring).
+    (B,) int64, the repeats bootstrap by the consistent operator, or with ``fixed_point`` take
+    its fixed point as their target (module docstring).
     """
     with torch.no_grad():
         nxt = next_values(variant, q_next, q_next_lagged)
-        if repeat is not None:
+        if repeat is not None and not fixed_point:
             if action is None:
                 raise ConfigError("the consistent operator needs the actions taken")
             consistent = repeat_values(variant, q_next_lagged, action)
@@ -85,4 +91,8 @@ def td_targets(
         keep = (1.0 - terminated.to(nxt.dtype))[:, None]
         if isinstance(discount, Tensor):
             discount = discount[:, None]
-        return reward[:, None] + discount * keep * nxt
+        y = reward[:, None] + discount * keep * nxt
+        if repeat is not None and fixed_point:
+            still = (repeat & (terminated == 0))[:, None]
+            y = torch.where(still, reward[:, None] / (1.0 - discount), y)
+        return y

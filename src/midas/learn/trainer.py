@@ -236,6 +236,7 @@ class Trainer:
             online_next=self.online_next,
             loss=cfg.loss,
             consistent_bellman=cfg.consistent_bellman,
+            repeat_fixed_point=cfg.repeat_fixed_point,
         )
 
     def _act(self) -> None:
@@ -247,6 +248,13 @@ class Trainer:
         eps = cfg.epsilon(self.counters["env_steps"])
         rng = self.rngs["exploration"]
         explore = rng.random(B) < eps
+        if cfg.policy_worlds:
+            # The last worlds: the evaluated policy, greedy (TrainConfig.policy_worlds).
+            own = slice(B - cfg.policy_worlds, B)
+            if self.policy is not self.net:
+                q = q_values(self.policy, world, self.device)
+                greedy[own] = greedy_actions(q).cpu().numpy()[own]
+            explore[own] = False
         random_action = rng.integers(0, 2, size=B)
         actions = np.where(explore, random_action, greedy).astype(np.int64)
         obs, mask = world.obs.copy(), world.mask.copy()

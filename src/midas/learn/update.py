@@ -42,6 +42,7 @@ def dqn_update(
     online_next: Forward | None = None,
     loss: str = "mse",
     consistent_bellman: bool = False,
+    repeat_fixed_point: bool = False,
 ) -> tuple[float, float]:
     """Regress both heads' Q(s, a) on the variant's target; returns (loss, mean Q(s, a)).
 
@@ -50,7 +51,8 @@ def dqn_update(
     on s′, which needs no gradient (a forward compiled for inference, say). ``parameters`` are
     clipped to ``grad_clip`` (norm) when it is > 0. ``loss`` is mse or huber; each transition
     bootstraps with its own ``batch.discount`` (γᵐ), and with ``consistent_bellman`` its repeats
-    by the consistent operator (:func:`midas.learn.targets.td_targets`).
+    by the consistent operator, to its fixed point with ``repeat_fixed_point``
+    (:func:`midas.learn.targets.td_targets`).
     The forwards on s′ run under ``no_grad``: inference mode (no autograd bookkeeping at all),
     or ``torch.no_grad`` for tools that cannot follow inference tensors (``FlopCounterMode``).
     """
@@ -74,6 +76,7 @@ def dqn_update(
             batch.discount,
             batch.repeat if consistent_bellman else None,
             batch.action,
+            repeat_fixed_point,
         )
     y = y.clone()  # an ordinary tensor (the loss keeps its target for the backward pass)
     regression = F.mse_loss if loss == "mse" else F.smooth_l1_loss
