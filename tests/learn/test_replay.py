@@ -9,21 +9,10 @@ import pytest
 import torch
 
 from midas.errors import ConfigError
+from midas.learn.replay import TRANSITION_FIELDS as FIELDS
 from midas.learn.replay import ReplayBuffer
 
 N, F = 6, 3
-FIELDS = (
-    "obs",
-    "mask",
-    "beta",
-    "action",
-    "reward",
-    "next_obs",
-    "next_mask",
-    "terminated",
-    "discount",
-    "repeat",
-)
 
 
 def transitions(first: int, count: int) -> dict[str, np.ndarray]:

@@ -12,7 +12,8 @@ from torch import Tensor
 
 from midas.errors import ConfigError
 
-_FIELDS = (
+#: The fields of a stored transition (the arrays of the buffer, the tensors of a :class:`Batch`).
+TRANSITION_FIELDS = (
     "obs",
     "mask",
     "beta",
@@ -52,7 +53,9 @@ class Batch:
         """The batch on ``device``."""
         if device.type == "cpu":
             return self
-        return Batch(**{f: getattr(self, f).to(device, non_blocking=True) for f in _FIELDS})
+        return Batch(
+            **{f: getattr(self, f).to(device, non_blocking=True) for f in TRANSITION_FIELDS}
+        )
 
 
 class ReplayBuffer:
@@ -139,7 +142,7 @@ class ReplayBuffer:
     def state_dict(self) -> dict[str, Any]:
         """The filled part of the buffer as tensors (for checkpoints)."""
         out: dict[str, Any] = {"cursor": self.cursor, "size": self.size, "capacity": self.capacity}
-        for f in _FIELDS:
+        for f in TRANSITION_FIELDS:
             out[f] = torch.from_numpy(getattr(self, f)[: self.size].copy())
         return out
 
@@ -149,13 +152,13 @@ class ReplayBuffer:
             raise ConfigError(
                 f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"
             )
-        missing = [f for f in _FIELDS if f not in state]
+        missing = [f for f in TRANSITION_FIELDS if f not in state]
         if missing:
             raise ConfigError(
                 f"the saved replay buffer lacks {', '.join(missing)} (written by an older release)"
             )
         size = int(state["size"])
-        for f in _FIELDS:
+        for f in TRANSITION_FIELDS:
             getattr(self, f)[:size] = state[f].numpy()
         self.size = size
         self.cursor = int(state["cursor"])
