@@ -322,8 +322,9 @@ def _cmd_policies_list(args: argparse.Namespace) -> int:
     if not cards:
         print("no pretrained policies are shipped with this installation")
         return 0
-    print(f"{'policy':22s} {'steps':>6s}  success / collision / timeout (%), 1 trial, noise 0")
-    print(f"{'':22s} {'':6s}  {'validation':>20s}  {'test':>20s}  {'test-interaction':>20s}")
+    width = max(len(f"pretrained:{c['model']}/{c['seed']}") for c in cards)
+    print(f"{'policy':{width}s} {'steps':>6s}  success / collision / timeout (%), 1 trial, noise 0")
+    print(f"{'':{width}s} {'':6s}  {'validation':>20s}  {'test':>20s}  {'test-interaction':>20s}")
     for c in cards:
         cells = []
         for name in ("validation", "test", "test-interaction"):
@@ -334,7 +335,7 @@ def _cmd_policies_list(args: argparse.Namespace) -> int:
                 else f"{row['success']:6.1f} /{row['collision']:5.1f} /{row['timeout']:5.1f}"
             )
         name = f"pretrained:{c['model']}/{c['seed']}"
-        print(f"{name:22s} {c['best_env_steps']:>6d}  " + "  ".join(cells))
+        print(f"{name:{width}s} {c['best_env_steps']:>6d}  " + "  ".join(cells))
     return 0
 
 
