@@ -149,25 +149,32 @@ def export_policy(
         record = json.loads((run / "run.json").read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise CheckpointError(f"{run / 'run.json'}: not a finished run's record ({exc})") from None
+    config = data["train_config"]
+    model, seed = str(config["model"]), int(config["seed"])
+    state = data.get("policy", data["network"])  # the evaluated policy
+    network = make_network(model, int(data["num_rows"]), int(data["num_features"]))
+    try:
+        network.load_state_dict(state)
+    except RuntimeError as exc:
+        raise CheckpointError(
+            f"{run / 'best.pt'}: parameters do not fit a {model} network"
+        ) from exc
+    planner = QNetworkPlanner(network, name=f"checkpoint:{run / 'best.pt'}")
     sim = SimConfig.from_dict(data["sim_config"])
     road = builtin_map()
-    planner = QNetworkPlanner.from_checkpoint(run / "best.pt", sim)
+    datasets = {name: load_suite_dataset(name, road, datasets_dir, sim) for name, _ in CARD_ROWS}
     scores: dict[str, Any] = {}
     for name, noise in CARD_ROWS:
-        dataset = load_suite_dataset(name, road, datasets_dir, sim)
         options = EvalOptions(trials=1, action_noise=noise)
-        row = evaluate(road, sim, planner, dataset, options).result()
+        row = evaluate(road, sim, planner, datasets[name], options).result()
         scores[f"{name}@{noise}"] = {
             "dataset_hash": row["dataset_hash"],
             **{k: row[k]["mean"] for k in ("success", "collision", "timeout", "time_to_finish")},
         }
-    validation = load_suite_dataset("validation", road, datasets_dir, sim)
+    validation = datasets["validation"]
     check = validation.subset("check", spread_indices(len(validation), CHECK_EPISODES))
     rec = rollout(road, sim, planner, check.specs)
 
-    config = data["train_config"]
-    model, seed = str(config["model"]), int(config["seed"])
-    state = data.get("policy", data["network"])
     buffer = io.BytesIO()
     torch.save({k: v.detach().clone().contiguous() for k, v in state.items()}, buffer)
     weights = buffer.getvalue()
