@@ -48,6 +48,11 @@ ROWS: dict[str, dict[str, Any]] = {
         "target_every": 25,
     },
     "consistent+ema+batch128": {"consistent_bellman": True, "policy_ema": 0.995, "batch_size": 128},
+    "consistent+ema+steps": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "update_schedule": "steps",
+    },
     "consistent+ema+policy4": {"consistent_bellman": True, "policy_ema": 0.995, "policy_worlds": 4},
     "consistent+policy4": {"consistent_bellman": True, "policy_worlds": 4},
     "ema+policy4": {"policy_ema": 0.995, "policy_worlds": 4},

@@ -277,41 +277,62 @@ def _planner(name: str, sim: Any, device: str = "cpu") -> Any:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from midas.learn.config import preset
+    from midas.learn.group import TrainerGroup, check_group
     from midas.learn.trainer import Trainer
 
-    config = preset(args.preset, args.model, seed=args.seed, variant=args.variant)
-    if args.steps is not None:
-        config = dataclasses.replace(config, total_steps=args.steps)
-    if args.threads is not None:
-        config = dataclasses.replace(config, threads=args.threads)
-    if args.compile:
-        config = dataclasses.replace(config, compile=True)
-    if args.set:
-        config = config.with_settings(dict(args.set))
+    seeds = [args.seed] if args.seeds is None else args.seeds
+    if args.seeds is not None and args.name is not None:
+        raise MidasError("--name names one run; with --seeds every run is named MODEL-PRESET-seedS")
     variant = "" if args.variant == "twin" else f"-{args.variant}"
-    name = args.name or f"{args.model}-{args.preset}{variant}-seed{args.seed}"
-    run_dir = Path(args.out) / name
-    if not args.resume and (run_dir / "last.pt").exists():
-        raise MidasError(f"{run_dir} already holds a run; pass --resume to continue it or --name")
-    trainer = Trainer(
-        config,
-        run_dir,
-        network=_network(args.map),
-        datasets_dir=args.datasets_dir,
-        device=args.device,
-        resume=args.resume,
-        progress=not args.quiet,
-    )
-    record = trainer.train()
-    best = record["best_validation"]
-    timing = record["timing"]
-    print(
-        f"{name}: {record['counters']['env_steps']} steps, {record['counters']['updates']} updates "
-        f"({timing['updates_per_s']:.1f}/s; acting {100 * timing['acting_fraction']:.0f}% / updates "
-        f"{100 * timing['updates_fraction']:.0f}% of the time); best validation: success "
-        f"{best['success']:.1f}%, collision {best['collision']:.1f}%, timeout {best['timeout']:.1f}% "
-        f"at step {int(best['env_steps'])}; checkpoints in {run_dir}"
-    )
+    configs, run_dirs = [], []
+    for seed in seeds:
+        config = preset(args.preset, args.model, seed=seed, variant=args.variant)
+        if args.steps is not None:
+            config = dataclasses.replace(config, total_steps=args.steps)
+        if args.threads is not None:
+            config = dataclasses.replace(config, threads=args.threads)
+        if args.compile:
+            config = dataclasses.replace(config, compile=True)
+        if args.set:
+            config = config.with_settings(dict(args.set))
+        name = args.name or f"{args.model}-{args.preset}{variant}-seed{seed}"
+        run_dir = Path(args.out) / name
+        if not args.resume and (run_dir / "last.pt").exists():
+            raise MidasError(
+                f"{run_dir} already holds a run; pass --resume to continue it or --name"
+            )
+        configs.append(config)
+        run_dirs.append(run_dir)
+    if args.seeds is not None:
+        check_group(configs)  # before any run directory is made
+    network = _network(args.map)
+    trainers = [
+        Trainer(
+            config,
+            run_dir,
+            network=network,
+            datasets_dir=args.datasets_dir,
+            device=args.device,
+            resume=args.resume,
+            progress=not args.quiet and args.seeds is None,
+        )
+        for config, run_dir in zip(configs, run_dirs, strict=True)
+    ]
+    if args.seeds is None:
+        records = [trainers[0].train()]
+    else:
+        records = TrainerGroup(trainers, progress=not args.quiet).train()
+    for record, run_dir in zip(records, run_dirs, strict=True):
+        best = record["best_validation"]
+        timing = record["timing"]
+        print(
+            f"{run_dir.name}: {record['counters']['env_steps']} steps, "
+            f"{record['counters']['updates']} updates ({timing['updates_per_s']:.1f}/s; acting "
+            f"{100 * timing['acting_fraction']:.0f}% / updates "
+            f"{100 * timing['updates_fraction']:.0f}% of the time); best validation: success "
+            f"{best['success']:.1f}%, collision {best['collision']:.1f}%, timeout "
+            f"{best['timeout']:.1f}% at step {int(best['env_steps'])}; checkpoints in {run_dir}"
+        )
     return 0
 
 
@@ -539,6 +560,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--model", choices=("mlp", "deepset", "social-attention", "midas"), required=True
     )
     p.add_argument("--seed", type=_non_negative_int, default=0, help="root seed (default: 0)")
+    p.add_argument(
+        "--seeds",
+        type=_non_negative_int,
+        nargs="+",
+        default=None,
+        metavar="SEED",
+        help="train these seeds together in one process, their updates vectorized (one run "
+        "directory each; needs --set update_schedule=steps); instead of --seed",
+    )
     p.add_argument(
         "--preset",
         choices=("smoke", "cpu", "paper"),

@@ -23,7 +23,7 @@ from midas.roads import builtin_map
 from midas.scenarios.datasets import Dataset
 from midas.scenarios.suite import write_suite
 from midas.sim import SimConfig
-from tests.learn.test_trainer import _alone
+from tests.learn.scenes import alone_record
 
 SHIPPED = [(c["model"], c["seed"]) for c in list_policies()]
 
@@ -72,13 +72,13 @@ def _full_suite(out: Path) -> Path:
     net = builtin_map()
     sets = {
         "train-collision": [
-            dataclasses.replace(_alone(k), id=f"collision-05-{k:03d}", kind="collision")
+            dataclasses.replace(alone_record(k), id=f"collision-05-{k:03d}", kind="collision")
             for k in range(3)
         ],
-        "train-interaction": [_alone(k) for k in range(30)],
-        "validation": [_alone(100 + k) for k in range(12)],
-        "test": [_alone(200 + k) for k in range(8)],
-        "test-interaction": [_alone(300 + k) for k in range(6)],
+        "train-interaction": [alone_record(k) for k in range(30)],
+        "validation": [alone_record(100 + k) for k in range(12)],
+        "test": [alone_record(200 + k) for k in range(8)],
+        "test-interaction": [alone_record(300 + k) for k in range(6)],
     }
     datasets = {
         name: Dataset(name, net.name, net.content_hash(), 0, tuple(records))

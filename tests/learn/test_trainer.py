@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -16,46 +15,11 @@ from midas.evaluate import rollout
 from midas.learn import QNetworkPlanner, Trainer, preset
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
 from midas.learn.trainer import spread_indices
-from midas.roads import builtin_map
 from midas.scenarios.datasets import Dataset, EpisodeRecord
 from midas.scenarios.suite import write_suite
-from midas.sim import AgentSpec, EpisodeSpec, SimConfig
+from midas.sim import SimConfig
 from midas.sim import kernels as K
-
-NET = builtin_map()
-ROUTES = [("I0", "F5", "F6", "F0"), ("C0", "B5", "B6", "B0"), ("G2", "D1", "D7", "D4")]
-
-
-def _alone(k: int) -> EpisodeRecord:
-    """The ego alone on a straight road: going is always right."""
-    route = ROUTES[k % len(ROUTES)]
-    spec = EpisodeSpec(AgentSpec(route, 30.0 + k % 5, -0.5 + 0.1 * (k % 10), 0), (), 0.5, k)
-    inter = NET.intersection_of_lane[route[2]]
-    return EpisodeRecord(f"alone-{k:03d}", "interaction", spec, inter, NET.intersection(inter).kind)
-
-
-@pytest.fixture(scope="module")
-def suite(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("alone-suite")
-
-    def ds(name: str, records: list[EpisodeRecord]) -> Dataset:
-        return Dataset(name, NET.name, NET.content_hash(), 0, tuple(records))
-
-    collision = [
-        dataclasses.replace(_alone(k), id=f"collision-05-{k:03d}", kind="collision")
-        for k in range(3)
-    ]
-    write_suite(
-        out,
-        {
-            "train-collision": ds("train-collision", collision),
-            "train-interaction": ds("train-interaction", [_alone(k) for k in range(30)]),
-            "validation": ds("validation", [_alone(100 + k) for k in range(12)]),
-        },
-        0,
-        NET,
-    )
-    return out
+from tests.learn.scenes import NET, alone_record
 
 
 def _config(**overrides: object) -> object:
@@ -99,7 +63,9 @@ def test_learns_to_drive_when_driving_is_always_right(tmp_path: Path, suite: Pat
     for name in ("last.pt", "best.pt", "final.pt"):
         assert (tmp_path / "run" / name).is_file()
     planner = QNetworkPlanner.from_checkpoint(tmp_path / "run" / "final.pt", SimConfig())
-    rec = rollout(NET, SimConfig(), planner, [e.spec for e in [_alone(200), _alone(201)]])
+    rec = rollout(
+        NET, SimConfig(), planner, [e.spec for e in [alone_record(200), alone_record(201)]]
+    )
     assert np.all(rec.outcome == K.SUCCESS)
     assert trainer.counters["env_steps"] == 400
 
@@ -302,7 +268,35 @@ EVERY_OPTION = {
     "lr_warmup_steps": 60,
     "lr_end": 0.2,
     "loss": "huber",
+    "update_schedule": "steps",
 }
+
+
+class _KilledError(Exception):
+    """The run stops here, as if its process were killed."""
+
+    pass
+
+
+def _killed_at(step: int, run_dir: Path, suite: Path, **overrides: object) -> None:
+    """Train until the checkpoint at ``step`` is written, then stop as a killed run would."""
+    trainer = Trainer(
+        _config(checkpoint_every=step, **overrides),  # type: ignore[arg-type]
+        run_dir,
+        datasets_dir=suite,
+        progress=False,
+        tensorboard=False,
+    )
+    after_updates = trainer.after_updates
+
+    def then_die(loop: object) -> None:
+        after_updates(loop)  # type: ignore[arg-type]
+        if trainer.counters["env_steps"] >= step:
+            raise _KilledError
+
+    trainer.after_updates = then_die  # type: ignore[method-assign]
+    with pytest.raises(_KilledError):
+        trainer.train()
 
 
 def test_every_learner_option_same_seed_same_parameters_and_exact_resume(
@@ -312,8 +306,11 @@ def test_every_learner_option_same_seed_same_parameters_and_exact_resume(
     again = _train(tmp_path / "again", suite, **EVERY_OPTION)
     for x, y in zip(_params(whole), _params(again), strict=True):
         torch.testing.assert_close(x, y, rtol=0, atol=0)
-    _train(tmp_path / "split", suite, **(EVERY_OPTION | {"total_steps": 200}))
+    # Killed after its checkpoint at step 200 and resumed (the same total_steps: the cosine of
+    # the learning rate spans the run).
+    _killed_at(200, tmp_path / "split", suite, **EVERY_OPTION)
     resumed = _resumed(tmp_path / "split", suite, **EVERY_OPTION)
+    assert resumed.counters["env_steps"] == 200 and resumed.counters["updates"] > 0
     resumed.train()
     assert resumed.counters == whole.counters
     for a, b in ((whole.net, resumed.net), (whole.policy, resumed.policy)):
@@ -373,6 +370,7 @@ def test_bad_learner_options() -> None:
         ({"loss": "l1"}, "loss"),
         ({"consistent_bellman": 1}, "consistent_bellman"),
         ({"lr_warmup_steps": -1}, "lr_warmup_steps"),
+        ({"update_schedule": "updates"}, "update_schedule"),
     ):
         with pytest.raises(ConfigError, match=message):
             preset("smoke", "mlp").with_settings(settings)

@@ -187,6 +187,10 @@ class SAB(nn.Module):
 class ISAB(nn.Module):
     """Induced set attention block: ``m`` inducing points attend to the set, the set to them."""
 
+    #: Evaluated under ``torch.func.vmap`` (:mod:`midas.learn.group`): every row is computed,
+    #: since the count of present rows differs from member to member.
+    vectorized: bool = False
+
     def __init__(self, dim_in: int, dim: int, heads: int, inducing: int, layer_norm: bool) -> None:
         super().__init__()
         self.inducing = nn.Parameter(torch.empty(1, inducing, dim))
@@ -202,7 +206,12 @@ class ISAB(nn.Module):
         count would break the graph)."""
         H = self.mab0(self.inducing, X, mask)
         rows = None
-        if mask is not None and X.device.type == "cpu" and not torch.compiler.is_compiling():
+        if (
+            not self.vectorized
+            and mask is not None
+            and X.device.type == "cpu"
+            and not torch.compiler.is_compiling()
+        ):
             rows = mask.reshape(-1).nonzero().squeeze(1)
         out: Tensor = self.mab1(X, H, query_rows=rows)
         return out
@@ -229,6 +238,10 @@ class EgoAttention(nn.Module):
     Input ``ego`` (B, dim), ``X`` (B, N, dim), ``mask`` (B, N); output (B, dim).
     """
 
+    #: Evaluated under ``torch.func.vmap`` (:mod:`midas.learn.group`): the attention written
+    #: out, since vmap has no batching rule for the fused ``scaled_dot_product_attention``.
+    vectorized: bool = False
+
     def __init__(self, dim: int, heads: int) -> None:
         super().__init__()
         if dim % heads:
@@ -246,7 +259,10 @@ class EgoAttention(nn.Module):
         k = self.k(X).reshape(B, N, h, dh).transpose(1, 2)
         v = self.v(X).reshape(B, N, h, dh).transpose(1, 2)
         attn_mask = None if mask is None else mask[:, None, None, :]
-        a = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)
+        if self.vectorized:
+            a = attention_reference(q, k, v, None if mask is None else mask[:, None, :])
+        else:
+            a = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)
         out: Tensor = (q + a).transpose(1, 2).reshape(B, dim)
         return out
 
@@ -352,7 +368,8 @@ def use_plain_evaluation(module: nn.Module) -> None:
 
 
 def attention_reference(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None) -> Tensor:
-    """softmax(q kᵀ/√d) v written out, for tests: q (…, n, d), k, v (…, m, d), mask (…, m)."""
+    """softmax(q kᵀ/√d) v written out (the tests' reference; the vectorized
+    :class:`EgoAttention`): q (…, n, d), k, v (…, m, d), mask (…, m)."""
     scores = q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1])
     if mask is not None:
         scores = scores.masked_fill(~mask[..., None, :], float("-inf"))

@@ -13,6 +13,7 @@ from midas.learn.targets import VARIANTS
 
 PRESETS: tuple[str, ...] = ("paper", "cpu", "smoke")
 LOSSES: tuple[str, ...] = ("mse", "huber")
+SCHEDULES: tuple[str, ...] = ("episodes", "steps")
 
 
 @dataclass(frozen=True)
@@ -29,8 +30,15 @@ class TrainConfig:
         buffer_size: Replay capacity, transitions.
         total_steps: Environment steps (ego transitions) to collect.
         num_worlds: Worlds acting in parallel.
-        updates_per_episode_step: Gradient updates per step of each finished episode (paper: 1,
-            i.e. after each episode as many updates as it had steps).
+        updates_per_episode_step: Gradient updates per environment step (paper: 1), owed as
+            ``update_schedule`` says.
+        update_schedule: When the updates are owed: ``episodes`` (the paper: when an episode
+            ends, as many as it had steps, times ``updates_per_episode_step``) or ``steps``
+            (after every step of the worlds, ``num_worlds`` × ``updates_per_episode_step``, once
+            more than ``learning_starts`` transitions are sure to be stored, whatever the
+            episodes did). The same number of updates over a run; ``steps`` owes every seed
+            the same updates at the same time, which training seeds together
+            (:mod:`midas.learn.group`) needs.
         learning_starts: Updates begin once the buffer holds more than this many transitions.
         target_every: Soft-update the lagged copies every this many updates.
         tau: Soft-update rate: lagged ← τ·current + (1 − τ)·lagged.
@@ -89,6 +97,7 @@ class TrainConfig:
     total_steps: int = 200_000
     num_worlds: int = 16
     updates_per_episode_step: float = 1.0
+    update_schedule: str = "episodes"
     learning_starts: int = 128
     target_every: int = 100
     tau: float = 0.2
@@ -158,6 +167,11 @@ class TrainConfig:
             )
         if self.repeat_fixed_point and not self.consistent_bellman:
             raise ConfigError("repeat_fixed_point needs consistent_bellman")
+        if self.update_schedule not in SCHEDULES:
+            raise ConfigError(
+                f"update_schedule must be one of {', '.join(SCHEDULES)}, "
+                f"got {self.update_schedule!r}"
+            )
         if self.loss not in LOSSES:
             raise ConfigError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
         for name in ("lr", "eps_decay_steps", "updates_per_episode_step"):

@@ -58,6 +58,31 @@ class Batch:
         )
 
 
+#: The fields of a :class:`Batch` that hold rows (padded to the batch's largest row count).
+ROW_FIELDS = ("obs", "mask", "next_obs", "next_mask")
+
+
+def stack_batches(batches: list[Batch]) -> Batch:
+    """One batch of a group's members' batches (equal sizes): every field gains a leading member
+    dimension, the rows padded (absent, zeros) to the largest row count among them."""
+    n = max(b.obs.shape[1] for b in batches)
+
+    def padded(t: Tensor) -> Tensor:
+        missing = n - t.shape[1]
+        if missing == 0:
+            return t
+        return torch.cat([t, t.new_zeros((t.shape[0], missing, *t.shape[2:]))], dim=1)
+
+    return Batch(
+        **{
+            f: torch.stack(
+                [padded(getattr(b, f)) if f in ROW_FIELDS else getattr(b, f) for b in batches]
+            )
+            for f in TRANSITION_FIELDS
+        }
+    )
+
+
 class ReplayBuffer:
     """Ring buffer of (o, mask, β, a, r, o′, mask′, terminated, γᵐ, repeat); uniform sampling.
 

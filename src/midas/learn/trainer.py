@@ -24,6 +24,7 @@ import subprocess
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -156,6 +157,11 @@ class Trainer:
             self.online_next = torch.compile(self.net, dynamic=False)
         keep_freed_memory()
         self.optimizer = make_optimizer(self.net.parameters(), config.lr)
+        #: What checkpoints save as the optimizer's state (seeds trained together,
+        #: :class:`midas.learn.group.TrainerGroup`, supply their member's share of the group's).
+        self.optimizer_state: Callable[[], dict[str, Any]] = self.optimizer.state_dict
+        #: The seeds this run was trained with in one process (None: alone).
+        self.group_seeds: list[int] | None = None
         self.buffer = ReplayBuffer(config.buffer_size, N, Fdim)
         self.windows = NStepWindows(config.n_step, config.gamma, config.num_worlds, N, Fdim)
         # Serial kernels: acting is a small part of the work, and the parallel kernels' OpenMP
@@ -198,11 +204,28 @@ class Trainer:
         self.ep_kind[b] = kind
 
     # ------------------------------------------------------------------ learning
+    def updates_due(self) -> int:
+        """The updates the schedule owes now (``TrainConfig.update_schedule``): none until more
+        than ``learning_starts`` transitions are stored (under ``steps``, until that many are
+        sure to be, an n-step window holding back at most n − 1 steps of each world)."""
+        cfg = self.config
+        if cfg.update_schedule == "steps":
+            stored = self.counters["env_steps"] - (cfg.n_step - 1) * cfg.num_worlds
+            ready = stored > cfg.learning_starts
+        else:
+            ready = len(self.buffer) > cfg.learning_starts
+        return int(self.pending_updates) if ready else 0
+
+    def sample(self) -> Batch:
+        """The next update's batch, drawn by the run's replay stream, on the run's device."""
+        start = time.perf_counter()
+        batch = self.buffer.sample(self.config.batch_size, self.rngs["replay"]).to(self.device)
+        self.timing["sampling_s"] += time.perf_counter() - start
+        return batch
+
     def _update(self) -> None:
         cfg = self.config
-        start = time.perf_counter()
-        batch = self.buffer.sample(cfg.batch_size, self.rngs["replay"]).to(self.device)
-        self.timing["sampling_s"] += time.perf_counter() - start
+        batch = self.sample()
         try:
             self.last_loss, self.last_q = self._dqn_update(batch)
         except torch._dynamo.exc.TorchDynamoException as error:
@@ -216,11 +239,16 @@ class Trainer:
             )
             self.lagged_forward, self.online_next = self.lagged, self.net
             self.last_loss, self.last_q = self._dqn_update(batch)
-        self.counters["updates"] += 1
-        if self.counters["updates"] % cfg.target_every == 0:
+        if self.count_update():
             soft_update(self.lagged, self.net, cfg.tau)
         if self.policy is not self.net:
             soft_update(self.policy, self.net, 1.0 - cfg.policy_ema)
+
+    def count_update(self) -> bool:
+        """Count one update done; whether the lagged copies follow now (every ``target_every``)."""
+        self.counters["updates"] += 1
+        self.pending_updates -= 1.0
+        return self.counters["updates"] % self.config.target_every == 0
 
     def _dqn_update(self, batch: Batch) -> tuple[float, float]:
         cfg = self.config
@@ -276,12 +304,15 @@ class Trainer:
                 (outcome, int(self.ep_len[b]), self.ep_kind[b], float(self.ep_return[b]))
             )
             self.counters["episodes"] += 1
-            self.pending_updates += float(self.ep_len[b]) * cfg.updates_per_episode_step
+            if cfg.update_schedule == "episodes":
+                self.pending_updates += float(self.ep_len[b]) * cfg.updates_per_episode_step
             if self.writer is not None:
                 step = self.counters["env_steps"]
                 self.writer.add_scalar("train/episode_return", self.ep_return[b], step)
                 self.writer.add_scalar("train/episode_length", self.ep_len[b], step)
             self._start_episode(int(b))
+        if cfg.update_schedule == "steps":
+            self.pending_updates += B * cfg.updates_per_episode_step
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> dict[str, float]:
@@ -332,10 +363,10 @@ class Trainer:
             "sim_config": dataclasses.asdict(self.sim),
             "num_rows": self.sim.max_agents,
             "num_features": self.sim.num_features,
-            "network": self.net.state_dict(),
-            "lagged": self.lagged.state_dict(),
-            "policy": self.policy.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
+            "network": _owned(self.net.state_dict()),
+            "lagged": _owned(self.lagged.state_dict()),
+            "policy": _owned(self.policy.state_dict()),
+            "optimizer": self.optimizer_state(),
             "counters": dict(self.counters),
             "pending_updates": self.pending_updates,
             "rng": {name: rng.bit_generator.state for name, rng in self.rngs.items()},
@@ -430,34 +461,56 @@ class Trainer:
 
     def train(self) -> dict[str, Any]:
         """Run until ``total_steps`` environment steps; returns the run record."""
-        cfg = self.config
-        self._set_threads()
-        start = time.perf_counter()
-        last_print = 0.0
-        steps_at_start = self.counters["env_steps"]
-        next_validation = _next_multiple(self.counters["env_steps"], cfg.validate_every)
-        next_checkpoint = _next_multiple(self.counters["env_steps"], cfg.checkpoint_every)
-        while self.counters["env_steps"] < cfg.total_steps:
-            t0 = time.perf_counter()
-            self._act()
-            t1 = time.perf_counter()
-            self.timing["acting_s"] += t1 - t0
-            while self.pending_updates >= 1.0 and len(self.buffer) > cfg.learning_starts:
+        loop = self.start_loop()
+        while not self.done():
+            self.act()
+            start = time.perf_counter()
+            for _ in range(self.updates_due()):
                 self._update()
-                self.pending_updates -= 1.0
-            self.timing["updates_s"] += time.perf_counter() - t1
-            steps = self.counters["env_steps"]
-            if next_validation and steps >= next_validation:
-                self._validate_and_keep_best()
-                next_validation = _next_multiple(steps, cfg.validate_every)
-            if next_checkpoint and steps >= next_checkpoint:
-                self.save()
-                next_checkpoint = _next_multiple(steps, cfg.checkpoint_every)
-            self._log_scalars()
-            now = time.perf_counter()
-            if self.progress and now - last_print > 2.0:
-                last_print = now
-                self._print_progress(now - start, steps - steps_at_start)
+            self.timing["updates_s"] += time.perf_counter() - start
+            self.after_updates(loop)
+        return self.finish()
+
+    def start_loop(self) -> _Loop:
+        """Set the threads and the next validation and checkpoint steps: the loop's state."""
+        self._set_threads()
+        steps = self.counters["env_steps"]
+        return _Loop(
+            start=time.perf_counter(),
+            steps_at_start=steps,
+            next_validation=_next_multiple(steps, self.config.validate_every),
+            next_checkpoint=_next_multiple(steps, self.config.checkpoint_every),
+        )
+
+    def done(self) -> bool:
+        """Whether the run has its ``total_steps``."""
+        return self.counters["env_steps"] >= self.config.total_steps
+
+    def act(self) -> None:
+        """One step of every world (timed as acting)."""
+        start = time.perf_counter()
+        self._act()
+        self.timing["acting_s"] += time.perf_counter() - start
+
+    def after_updates(self, loop: _Loop) -> None:
+        """Validate, checkpoint, log and print progress where due."""
+        cfg = self.config
+        steps = self.counters["env_steps"]
+        if loop.next_validation and steps >= loop.next_validation:
+            self._validate_and_keep_best()
+            loop.next_validation = _next_multiple(steps, cfg.validate_every)
+        if loop.next_checkpoint and steps >= loop.next_checkpoint:
+            self.save()
+            loop.next_checkpoint = _next_multiple(steps, cfg.checkpoint_every)
+        self._log_scalars()
+        now = time.perf_counter()
+        if self.progress and now - loop.last_print > 2.0:
+            loop.last_print = now
+            self._print_progress(now - loop.start, steps - loop.steps_at_start)
+
+    def finish(self) -> dict[str, Any]:
+        """The last validation (unless this step had one), ``last.pt``, ``final.pt`` and
+        ``run.json``; returns the run record."""
         if (
             self.last_validation is not None
             and self.last_validation[0] == self.counters["env_steps"]
@@ -529,6 +582,7 @@ class Trainer:
             "device": str(self.device),
             "dataset_hashes": self.dataset_hashes,
             "compile_fallback": self.compile_fallback,
+            "trained_with_seeds": self.group_seeds,
             "counters": dict(self.counters),
             "final_validation": final,
             "best_validation": self.best,
@@ -545,6 +599,23 @@ class Trainer:
                 ),
             },
         }
+
+
+@dataclasses.dataclass
+class _Loop:
+    """The training loop's clock and its next validation and checkpoint steps (0: none)."""
+
+    start: float
+    steps_at_start: int
+    next_validation: int
+    next_checkpoint: int
+    last_print: float = 0.0
+
+
+def _owned(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """A state dict's tensors copied: a member of a group holds views of the group's stacked
+    parameters, and saving a view would save the whole stack."""
+    return {name: t.clone() for name, t in state.items()}
 
 
 def spread_indices(size: int, count: int) -> list[int]:

@@ -16,7 +16,7 @@ from midas.learn.targets import td_targets
 Forward = Callable[[Tensor, Tensor, Tensor], Tensor]
 
 
-def make_optimizer(parameters: Iterable[torch.nn.Parameter], lr: float) -> torch.optim.Adam:
+def make_optimizer(parameters: Iterable[Tensor], lr: float) -> torch.optim.Adam:
     """The learners' Adam: the fused implementation (one kernel for all parameters; on 2 CPU
     cores 2 ms per MIDAS step instead of the for-loop's 12 ms)."""
     return torch.optim.Adam(parameters, lr=lr, fused=True)
@@ -28,6 +28,79 @@ def soft_update(target: torch.nn.Module, source: torch.nn.Module, rate: float) -
     with torch.no_grad():
         for t, s in zip(target.parameters(), source.parameters(), strict=True):
             t.lerp_(s, rate)
+
+
+def taken_values(q: Tensor, action: Tensor) -> Tensor:
+    """Each head's Q(s, a) of the action taken: q (..., heads, actions), action (...) int64 →
+    (..., heads); the leading dimensions are the batch's (and a group's members')."""
+    index = action[..., None, None].expand(*action.shape, q.shape[-2], 1)
+    return q.gather(-1, index)[..., 0]
+
+
+def regression_loss(q_taken: Tensor, y: Tensor, loss: str) -> Tensor:
+    """Each head's mean ``loss`` (mse or huber) of Q(s, a) against its target over the batch,
+    summed over the heads: q_taken and y (B, heads) → a scalar, or (G, B, heads) → (G,), one
+    loss per member of a group (:mod:`midas.learn.group`)."""
+    regression = F.mse_loss if loss == "mse" else F.smooth_l1_loss
+    if q_taken.dim() == 2:
+        return regression(q_taken[:, 0], y[:, 0]) + regression(q_taken[:, 1], y[:, 1])
+    return regression(q_taken, y, reduction="none").mean(dim=-2).sum(dim=-1)
+
+
+def td_loss(
+    online: Forward,
+    lagged: Forward,
+    batch: Batch,
+    variant: str,
+    no_grad: Callable[[], AbstractContextManager[Any]] = torch.inference_mode,
+    online_next: Forward | None = None,
+    loss: str = "mse",
+    consistent_bellman: bool = False,
+    repeat_fixed_point: bool = False,
+) -> tuple[Tensor, Tensor]:
+    """The regression of both heads' Q(s, a) on the variant's target: (loss, Q(s, a)).
+
+    ``online`` and ``lagged`` map (obs, mask, beta) to Q-values (B, 2, 2); they may be compiled
+    forwards of the networks. ``online_next`` (default ``online``) is the online network's forward
+    on s′, which needs no gradient (a forward compiled for inference, say). ``loss`` is mse or
+    huber; each transition bootstraps with its own ``batch.discount`` (γᵐ), and with
+    ``consistent_bellman`` its repeats by the consistent operator, to its fixed point with
+    ``repeat_fixed_point`` (:func:`midas.learn.targets.td_targets`). The forwards on s′ run under
+    ``no_grad``: inference mode (no autograd bookkeeping at all), or ``torch.no_grad`` for tools
+    that cannot follow inference tensors (``FlopCounterMode``).
+
+    A group's batch (every field with a leading member dimension G, the forwards mapping it to
+    (G, B, 2, 2)) gives one loss per member (G,) and Q(s, a) (G, B, 2).
+    """
+    q = online(batch.obs, batch.mask, batch.beta)
+    q_taken = taken_values(q, batch.action)
+    with no_grad():
+        q_next_lagged = lagged(batch.next_obs, batch.next_mask, batch.beta)
+        # Only the double-Q variants pick the next action with the current parameters.
+        needs_online = variant in ("twin", "double")
+        if needs_online:
+            forward = online if online_next is None else online_next
+            q_next = forward(batch.next_obs, batch.next_mask, batch.beta)
+        else:
+            q_next = q_next_lagged
+        heads, actions = q.shape[-2:]
+
+        def flat(x: Tensor) -> Tensor:  # one batch of transitions (a no-op for one network)
+            return x.reshape(-1, *x.shape[batch.action.dim() :])
+
+        y = td_targets(
+            variant,
+            flat(q_next).view(-1, heads, actions),
+            flat(q_next_lagged).view(-1, heads, actions),
+            flat(batch.reward),
+            flat(batch.terminated),
+            flat(batch.discount),
+            flat(batch.repeat) if consistent_bellman else None,
+            flat(batch.action),
+            repeat_fixed_point,
+        ).view(q_taken.shape)
+    y = y.clone()  # an ordinary tensor (the loss keeps its target for the backward pass)
+    return regression_loss(q_taken, y, loss), q_taken
 
 
 def dqn_update(
@@ -44,43 +117,19 @@ def dqn_update(
     consistent_bellman: bool = False,
     repeat_fixed_point: bool = False,
 ) -> tuple[float, float]:
-    """Regress both heads' Q(s, a) on the variant's target; returns (loss, mean Q(s, a)).
-
-    ``online`` and ``lagged`` map (obs, mask, beta) to Q-values (B, 2, 2); they may be compiled
-    forwards of the networks. ``online_next`` (default ``online``) is the online network's forward
-    on s′, which needs no gradient (a forward compiled for inference, say). ``parameters`` are
-    clipped to ``grad_clip`` (norm) when it is > 0. ``loss`` is mse or huber; each transition
-    bootstraps with its own ``batch.discount`` (γᵐ), and with ``consistent_bellman`` its repeats
-    by the consistent operator, to its fixed point with ``repeat_fixed_point``
-    (:func:`midas.learn.targets.td_targets`).
-    The forwards on s′ run under ``no_grad``: inference mode (no autograd bookkeeping at all),
-    or ``torch.no_grad`` for tools that cannot follow inference tensors (``FlopCounterMode``).
-    """
-    q = online(batch.obs, batch.mask, batch.beta)
-    q_taken = q.gather(2, batch.action[:, None, None].expand(-1, 2, 1))[..., 0]
-    with no_grad():
-        q_next_lagged = lagged(batch.next_obs, batch.next_mask, batch.beta)
-        # Only the double-Q variants pick the next action with the current parameters.
-        needs_online = variant in ("twin", "double")
-        if needs_online:
-            forward = online if online_next is None else online_next
-            q_next = forward(batch.next_obs, batch.next_mask, batch.beta)
-        else:
-            q_next = q_next_lagged
-        y = td_targets(
-            variant,
-            q_next,
-            q_next_lagged,
-            batch.reward,
-            batch.terminated,
-            batch.discount,
-            batch.repeat if consistent_bellman else None,
-            batch.action,
-            repeat_fixed_point,
-        )
-    y = y.clone()  # an ordinary tensor (the loss keeps its target for the backward pass)
-    regression = F.mse_loss if loss == "mse" else F.smooth_l1_loss
-    value = regression(q_taken[:, 0], y[:, 0]) + regression(q_taken[:, 1], y[:, 1])
+    """One gradient step of :func:`td_loss` (the arguments are its own); returns (loss, mean
+    Q(s, a)). ``parameters`` are clipped to ``grad_clip`` (norm) when it is > 0."""
+    value, q_taken = td_loss(
+        online,
+        lagged,
+        batch,
+        variant,
+        no_grad,
+        online_next,
+        loss,
+        consistent_bellman,
+        repeat_fixed_point,
+    )
     optimizer.zero_grad(set_to_none=True)
     value.backward()  # type: ignore[no-untyped-call]
     if grad_clip > 0:

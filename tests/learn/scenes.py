@@ -1,0 +1,46 @@
+"""Small scenes for the learners' tests: the ego alone on a straight road (going is always right)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from midas.roads import builtin_map
+from midas.scenarios.datasets import Dataset, EpisodeRecord
+from midas.scenarios.suite import write_suite
+from midas.sim import AgentSpec, EpisodeSpec
+
+NET = builtin_map()
+ROUTES = [("I0", "F5", "F6", "F0"), ("C0", "B5", "B6", "B0"), ("G2", "D1", "D7", "D4")]
+
+
+def alone_record(k: int) -> EpisodeRecord:
+    """The ego alone on a straight road: going is always right."""
+    route = ROUTES[k % len(ROUTES)]
+    spec = EpisodeSpec(AgentSpec(route, 30.0 + k % 5, -0.5 + 0.1 * (k % 10), 0), (), 0.5, k)
+    inter = NET.intersection_of_lane[route[2]]
+    return EpisodeRecord(f"alone-{k:03d}", "interaction", spec, inter, NET.intersection(inter).kind)
+
+
+def write_alone_suite(out: Path) -> Path:
+    """A training suite of ``alone_record`` episodes (3 collision-kind, 30 interaction-kind)
+    and 12 validation episodes, written to ``out``."""
+
+    def ds(name: str, records: list[EpisodeRecord]) -> Dataset:
+        return Dataset(name, NET.name, NET.content_hash(), 0, tuple(records))
+
+    collision = [
+        dataclasses.replace(alone_record(k), id=f"collision-05-{k:03d}", kind="collision")
+        for k in range(3)
+    ]
+    write_suite(
+        out,
+        {
+            "train-collision": ds("train-collision", collision),
+            "train-interaction": ds("train-interaction", [alone_record(k) for k in range(30)]),
+            "validation": ds("validation", [alone_record(100 + k) for k in range(12)]),
+        },
+        0,
+        NET,
+    )
+    return out
