@@ -244,7 +244,7 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
       buffer 200k, soft target updates τ = 0.2 every 100 updates, ε from 1 to 0.01 over the first
       500 steps, validation every 10k steps. A GPU job.
     - ``cpu``: a budget for 2 CPU cores (a MIDAS run: 23–25 minutes on one core of the AMD
-      EPYC beside another run, 64 on the 2.0 GHz Xeon; minutes for the others): 12k
+      EPYC beside another run, 45–64 on the 2.0 GHz Xeon; minutes for the others): 12k
       environment steps, batch 64, Adam 3e-4 (a larger step to learn in fewer updates), buffer
       50k, ε decaying over 2k steps; the consistent Bellman operator on repeated observations
       (greedy policies stalled for good where standing still leaves the view unchanged) and a
