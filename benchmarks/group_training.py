@@ -10,7 +10,11 @@ train``, in the same run of this script:
 
 A run's time is its training loop's (acting and updates, from ``run.json``), not its start, its
 data sets' loading, its end-of-run validation or its files. Prints one JSON object (the
-throughputs, their ratio and the aim of issue 10: together ≥ 2.5× separate).
+throughputs, their ratio and the aim of issue 10: together ≥ 2.5× separate). It also puts the
+updates' arithmetic against the machine: the FLOPs of one update of one seed alone (the cpu preset's batch,
+:func:`midas.bench.train.update_flops`, the mean over 8 batches of real transitions) times the
+updates per second, against the fp32 GEMM peak at two threads measured in the same run (a
+member of a group computes an ISAB's padded rows too, so it does somewhat more than that count).
 
     python benchmarks/group_training.py --model midas --steps 640 [--seeds 0 1 2 3]
 """
@@ -81,6 +85,19 @@ def _record(out: Path, args: argparse.Namespace, seed: int) -> dict[str, Any]:
     return record
 
 
+def _flops_per_update(model: str, batch_size: int, samples: int = 8) -> float:
+    """Mean FLOPs of one alone update of ``model`` on batches of real transitions."""
+    import numpy as np
+
+    from midas.bench.train import TwinUpdate, collect_transitions, update_flops
+
+    buffer = collect_transitions()
+    rng = np.random.default_rng(0)
+    update = TwinUpdate(model, seed=0)
+    counts = [update_flops(update, buffer.sample(batch_size, rng)) for _ in range(samples)]
+    return float(sum(counts) / len(counts))
+
+
 def _loop_s(record: dict[str, Any]) -> float:
     return float(record["timing"]["acting_s"] + record["timing"]["updates_s"])
 
@@ -115,6 +132,15 @@ def main(argv: list[str] | None = None) -> int:
             records[0]["timing"]["updates_s"]
         )
         updates = records[0]["counters"]["updates"]
+    import torch
+
+    from midas.bench.train import gemm_peak_gflops
+
+    torch.set_num_threads(2)
+    peak = gemm_peak_gflops()
+    from midas.learn.config import preset
+
+    gflop = _flops_per_update(args.model, preset("cpu", args.model).batch_size) / 1e9
     total_steps = args.steps * len(seeds)
     separate_rate = total_steps / separate_s
     together_rate = total_steps / together_s
@@ -130,12 +156,16 @@ def main(argv: list[str] | None = None) -> int:
             "loop_s": separate_s,
             "env_steps_per_s": separate_rate,
             "updates_per_s": updates * len(seeds) / separate_s,
+            "gflops_per_s": gflop * updates * len(seeds) / separate_s,
         },
         "together": {
             "loop_s": together_s,
             "env_steps_per_s": together_rate,
             "updates_per_s": updates * len(seeds) / together_s,
+            "gflops_per_s": gflop * updates * len(seeds) / together_s,
         },
+        "gflop_per_update_alone": gflop,
+        "gemm_peak_gflops": peak,
         "ratio": together_rate / separate_rate,
         "aim": AIM,
         "met": together_rate / separate_rate >= AIM,
