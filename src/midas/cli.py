@@ -268,7 +268,9 @@ def _planner(name: str, sim: Any, device: str = "cpu") -> Any:
 
         kind, rest = name.split(":", 1)
         if kind == "pretrained":
-            return QNetworkPlanner.from_pretrained(rest, sim, device=device)
+            from midas.learn.pretrained import pretrained_planner
+
+            return pretrained_planner(rest, sim, device=device)
         return QNetworkPlanner.from_checkpoint(rest, sim, device=device)
     from midas.planners.base import make_planner
 

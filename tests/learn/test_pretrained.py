@@ -9,7 +9,7 @@ import pytest
 
 from midas.cli import main
 from midas.errors import CheckpointError
-from midas.learn import QNetworkPlanner, Trainer, preset
+from midas.learn import Trainer, preset
 from midas.learn.pretrained import (
     CARD_ROWS,
     check_policy,
@@ -17,6 +17,7 @@ from midas.learn.pretrained import (
     list_policies,
     load_policy,
     parse_policy_name,
+    pretrained_planner,
     results_table,
 )
 from midas.roads import builtin_map
@@ -54,9 +55,9 @@ def test_the_shipped_set_is_consistent_and_small() -> None:
     assert files == expected
     assert sum(p.stat().st_size for p in POLICY_DIR.iterdir()) <= 25 * 2**20
     model, seed = SHIPPED[-1]
-    planner = QNetworkPlanner.from_pretrained(f"{model}/{seed}", SimConfig())
+    planner = pretrained_planner(f"{model}/{seed}", SimConfig())
     assert planner.name == f"pretrained:{model}/{seed}"
-    assert QNetworkPlanner.from_pretrained(model, SimConfig()).name == f"pretrained:{model}/0"
+    assert pretrained_planner(model, SimConfig()).name == f"pretrained:{model}/0"
 
 
 def test_names() -> None:

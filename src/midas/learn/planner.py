@@ -65,26 +65,6 @@ class QNetworkPlanner:
             ) from None
         return cls(network.to(device), name=f"checkpoint:{path}", device=device)
 
-    @classmethod
-    def from_pretrained(cls, name: str, sim: SimConfig, device: str = "cpu") -> QNetworkPlanner:
-        """A shipped policy, ``MODEL`` (seed 0) or ``MODEL/SEED`` (:mod:`midas.learn.pretrained`).
-
-        Raises:
-            CheckpointError: if it is not shipped, is damaged, or takes observations of another
-                shape than ``sim`` gives.
-        """
-        from midas.learn.pretrained import load_policy, parse_policy_name
-
-        model, seed = parse_policy_name(name)
-        network, card = load_policy(model, seed)
-        shape = (int(card["num_rows"]), int(card["num_features"]))
-        if shape != (sim.max_agents, sim.num_features):
-            raise CheckpointError(
-                f"pretrained:{name} takes observations of {shape[0]} rows × {shape[1]} features, "
-                f"the simulator gives {sim.max_agents} × {sim.num_features}"
-            )
-        return cls(network.to(device), name=f"pretrained:{model}/{seed}", device=device)
-
     def act(self, world: World) -> NDArray[np.int8]:
         """(B,) greedy ego actions."""
         q = q_values(self.network, world, self.device)

@@ -29,7 +29,9 @@ from midas.errors import CheckpointError
 from midas.io import write_atomic
 from midas.learn.checkpoint import load_checkpoint
 from midas.learn.networks import MODELS, QNetwork, make_network
+from midas.learn.planner import QNetworkPlanner
 from midas.scenarios.suite import DEFAULT_DATASETS_DIR
+from midas.sim.config import SimConfig
 
 POLICY_DIR = Path(__file__).resolve().parent / "pretrained"
 CARD_FORMAT = "midas-policy-card"
@@ -123,6 +125,24 @@ CARD_ROWS: tuple[tuple[str, float], ...] = (
 )
 
 
+def pretrained_planner(name: str, sim: SimConfig, device: str = "cpu") -> QNetworkPlanner:
+    """The planner of a shipped policy, ``MODEL`` (seed 0) or ``MODEL/SEED``.
+
+    Raises:
+        CheckpointError: if it is not shipped, is damaged, or takes observations of another
+            shape than ``sim`` gives.
+    """
+    model, seed = parse_policy_name(name)
+    network, card = load_policy(model, seed)
+    shape = (int(card["num_rows"]), int(card["num_features"]))
+    if shape != (sim.max_agents, sim.num_features):
+        raise CheckpointError(
+            f"pretrained:{name} takes observations of {shape[0]} rows × {shape[1]} features, "
+            f"the simulator gives {sim.max_agents} × {sim.num_features}"
+        )
+    return QNetworkPlanner(network.to(device), name=f"pretrained:{model}/{seed}", device=device)
+
+
 def export_policy(
     run_dir: str | os.PathLike[str],
     datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
@@ -136,7 +156,6 @@ def export_policy(
     """
     from midas.evaluate.evaluation import EvalOptions, evaluate
     from midas.evaluate.runner import rollout
-    from midas.learn.planner import QNetworkPlanner
     from midas.learn.trainer import spread_indices
     from midas.roads.neighborhood import builtin_map
     from midas.scenarios.datasets import dataset_to_bytes
@@ -254,7 +273,6 @@ def check_policy(
     """Re-evaluate a shipped policy on its check episodes: (outcomes, lengths, card); a policy is
     intact when they equal the card's ``check``."""
     from midas.evaluate.runner import rollout
-    from midas.learn.planner import QNetworkPlanner
     from midas.roads.neighborhood import builtin_map
     from midas.scenarios.datasets import load_dataset
     from midas.sim.config import SimConfig

@@ -43,37 +43,14 @@ MAP_FORMAT = "midas-map"
 MAP_VERSION = 1
 
 
-def canonical_lanes(network: RoadNetwork) -> list[dict[str, Any]]:
-    """The lanes of ``network`` as map-file records, in map order."""
-    records: list[dict[str, Any]] = []
-    for lane in network.lanes:
-        rec: dict[str, Any] = {"id": lane.id}
-        if lane.is_straight:
-            rec["shape"] = "straight"
-        else:
-            rec["shape"] = "arc"
-        rec["start"] = [lane.start[0], lane.start[1]]
-        rec["end"] = list(lane.end)
-        if not lane.is_straight:
-            center = lane.center
-            assert center is not None
-            rec["center"] = [center[0], center[1]]
-            rec["turn"] = lane.turn
-        rec["successors"] = list(network.successors(lane.id))
-        records.append(rec)
-    return records
-
-
 def map_to_dict(network: RoadNetwork) -> dict[str, Any]:
     """The map-file form of ``network``, with its content hash."""
     return {
         "format": MAP_FORMAT,
         "version": MAP_VERSION,
         "name": network.name,
-        "lanes": canonical_lanes(network),
-        "intersections": [
-            {"id": it.id, "kind": it.kind, "lanes": list(it.lanes)} for it in network.intersections
-        ],
+        "lanes": network.lane_records(),
+        "intersections": network.intersection_records(),
         "content_hash": network.content_hash(),
     }
 

@@ -10,7 +10,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -289,18 +289,36 @@ class RoadNetwork:
             path.append(parent[path[-1]])
         return tuple(self.lanes[i].id for i in reversed(path))
 
-    def content_hash(self) -> str:
-        """SHA-256 of the map's canonical JSON form (see :mod:`midas.roads.mapfile`)."""
-        from midas.roads.mapfile import canonical_lanes
+    def lane_records(self) -> list[dict[str, Any]]:
+        """The lanes as map-file records (:mod:`midas.roads.mapfile`), in map order."""
+        records: list[dict[str, Any]] = []
+        for lane in self.lanes:
+            rec: dict[str, Any] = {"id": lane.id}
+            rec["shape"] = "straight" if lane.is_straight else "arc"
+            rec["start"] = [lane.start[0], lane.start[1]]
+            rec["end"] = list(lane.end)
+            if not lane.is_straight:
+                center = lane.center
+                assert center is not None
+                rec["center"] = [center[0], center[1]]
+                rec["turn"] = lane.turn
+            rec["successors"] = list(self.successors(lane.id))
+            records.append(rec)
+        return records
 
+    def intersection_records(self) -> list[dict[str, Any]]:
+        """The intersections as map-file records, in map order."""
+        return [
+            {"id": it.id, "kind": it.kind, "lanes": list(it.lanes)} for it in self.intersections
+        ]
+
+    def content_hash(self) -> str:
+        """SHA-256 of the map's canonical JSON form (its name, lane and intersection records)."""
         payload = json.dumps(
             {
                 "name": self.name,
-                "lanes": canonical_lanes(self),
-                "intersections": [
-                    {"id": it.id, "kind": it.kind, "lanes": list(it.lanes)}
-                    for it in self.intersections
-                ],
+                "lanes": self.lane_records(),
+                "intersections": self.intersection_records(),
             },
             sort_keys=True,
             separators=(",", ":"),
