@@ -10,7 +10,7 @@ from gymnasium.utils.env_checker import check_env
 import midas.envs
 from midas.envs import ENV_ID, NeighborhoodEnv, NeighborhoodVectorEnv
 from midas.errors import ConfigError
-from tests.sim.scenes import EAST_STRAIGHT, make_spec
+from tests.sim.scenes import EAST_STRAIGHT, go, make_spec, world_with
 
 
 def test_registered_env_passes_the_gymnasium_checker() -> None:
@@ -53,7 +53,8 @@ def test_same_seed_same_episode() -> None:
 
 def test_info_reports_outcome_and_reward_terms() -> None:
     env = NeighborhoodEnv()
-    env.reset(options={"episode": make_spec((("F0", "C3"), 30.0, 0.0))})
+    spec = make_spec((("F0", "C3"), 30.0, 0.0))
+    env.reset(options={"episode": spec})
     total = 0.0
     done = False
     while not done:
@@ -64,6 +65,12 @@ def test_info_reports_outcome_and_reward_terms() -> None:
         done = terminated or truncated
     assert info["outcome"] == 1 and terminated and not truncated
     assert info["num_agents"] == 0 and info["background_collisions"] == 0
+    # The episode's return is the simulator's for the same episode and actions.
+    world, expected = world_with(spec), 0.0
+    while not world.done[0]:
+        world.step(go(world))
+        expected += float(world.reward[0])
+    assert total == pytest.approx(expected)
 
 
 def test_reset_options_are_validated() -> None:

@@ -153,10 +153,10 @@ def test_ego_priority_decides_ties_with_the_ego() -> None:
     for d in decisions:
         assert d.sum() == 1
     t = world.state.ttc[0]
-    if t[K.HYP_STOP_GO, 0, 1] == t[K.HYP_GO_STOP, 0, 1]:
-        # A tie: the ego yields exactly when it ranks after the agent.
-        np.testing.assert_array_equal(decisions[0], [False, True])
-        np.testing.assert_array_equal(decisions[1], [True, False])
+    assert t[K.HYP_STOP_GO, 0, 1] == t[K.HYP_GO_STOP, 0, 1]  # the scene is a genuine tie
+    # The ego yields exactly when it ranks after the agent.
+    np.testing.assert_array_equal(decisions[0], [False, True])
+    np.testing.assert_array_equal(decisions[1], [True, False])
 
 
 def test_stalemate_breaker_forces_the_heaviest_edge_of_a_cycle() -> None:

@@ -66,7 +66,7 @@ def test_rows_are_sorted_nearest_first_and_bounded() -> None:
     for _ in range(30):
         world.step(go(world))
         assert np.all(np.abs(world.obs) <= 1.0)
-        assert world.mask[:, 0].all() | world.done.any()
+        assert world.mask[~world.done, 0].all()  # the ego's row, in every world still running
         for b in range(16):
             n = int(world.mask[b].sum())
             assert world.mask[b, :n].all() and not world.mask[b, n:].any()

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 from midas.sim import REWARD_TERMS, RewardConfig, SimConfig
@@ -75,4 +74,4 @@ def test_custom_coefficients_are_used() -> None:
     world.step(go(world))
     assert world.reward_terms[0, T["time"]] == pytest.approx(BETA + 2.0)
     assert world.reward_terms[0, T["speed"]] == 0.0
-    assert np.isfinite(world.reward).all()
+    assert world.reward[0] == pytest.approx(world.reward_terms[0].sum())
