@@ -48,6 +48,13 @@ ROWS: dict[str, dict[str, Any]] = {
         "target_every": 25,
     },
     "consistent+ema+batch128": {"consistent_bellman": True, "policy_ema": 0.995, "batch_size": 128},
+    "consistent+ema+updates2": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "updates_per_episode_step": 2.0,
+    },
+    "consistent+ema+lr1e-4": {"consistent_bellman": True, "policy_ema": 0.995, "lr": 1e-4},
+    "consistent+ema+gamma0.95": {"consistent_bellman": True, "policy_ema": 0.995, "gamma": 0.95},
     "consistent+ema+steps": {
         "consistent_bellman": True,
         "policy_ema": 0.995,

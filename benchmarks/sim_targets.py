@@ -1,4 +1,4 @@
-"""Run the simulator benchmark and compare it with the performance budget (DESIGN.md).
+"""Run the simulator benchmark and compare it with the performance budget (``TARGETS``).
 
 Prints one JSON object: the benchmark's result and, for each target, the measured value and
 whether it is met. highway-env is measured in the same run, as the baseline of the speed-up.

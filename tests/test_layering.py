@@ -1,5 +1,6 @@
 """Modules import only downward: the import graph of ``midas``, lazy imports inside functions
-included, has no cycle."""
+included, has no cycle, and each package imports only the layers below it (``midas``'s
+docstring)."""
 
 from __future__ import annotations
 
@@ -68,6 +69,36 @@ def test_the_import_graph_has_no_cycle() -> None:
     graph = import_graph()
     assert "midas.learn.trainer" in graph and "midas.sim.kernels" in graph["midas.sim.world"]
     assert find_cycles(graph) == []
+
+
+#: The layers, lowest first, as ``midas/__init__.py`` states them.
+LAYERS = (
+    "errors",
+    "io",
+    "roads",
+    "sim",
+    "planners",
+    "scenarios",
+    "viz",
+    "envs",
+    "evaluate",
+    "learn",
+    "bench",
+    "cli",
+)
+
+
+def test_each_layer_imports_only_the_layers_below_it() -> None:
+    upward = []
+    for module, targets in import_graph().items():
+        if module == "midas":
+            continue
+        layer = LAYERS.index(module.split(".")[1])
+        upward += [(module, t) for t in targets if LAYERS.index(t.split(".")[1]) > layer]
+    assert upward == []
+    assert " ← ".join(f"``{name}``" for name in LAYERS[2:]) in " ".join(
+        (midas.__doc__ or "").split()
+    )
 
 
 def test_a_cycle_is_found() -> None:

@@ -10,7 +10,7 @@ from midas.errors import ConfigError
 
 #: Observation feature groups, in row order, with their widths (``waypoints`` is 2 per waypoint).
 FEATURE_GROUPS: tuple[str, ...] = ("position", "velocity", "heading", "waypoints", "ttc", "gap")
-#: Names of the reward terms, in the order of ``StepResult.reward_terms``' last axis.
+#: Names of the reward terms, in the order of ``World.reward_terms``' last axis.
 REWARD_TERMS: tuple[str, ...] = ("time", "speed", "timeout", "stalemate", "collision", "follow")
 
 CollisionShape = Literal["circle", "rectangle"]

@@ -578,8 +578,9 @@ def observe_world(
 ) -> None:
     """The ego's observation: rows of the ego (row 0) and the agents in range, nearest first.
 
-    Features are in the ego's frame (x forward, y left), scaled and clipped to [−1, 1]; see
-    :mod:`midas.sim.observation` for the layout.
+    Features are in the ego's frame (x forward, y left), scaled and clipped to [−1, 1]; their
+    groups are :data:`midas.sim.config.FEATURE_GROUPS` (the columns of each:
+    ``World.feature_slices``).
     """
     n_slots = active.shape[0]
     n_feat = obs.shape[1]
