@@ -75,6 +75,7 @@ def test_the_import_graph_has_no_cycle() -> None:
 LAYERS = (
     "errors",
     "io",
+    "names",
     "roads",
     "sim",
     "planners",
@@ -96,7 +97,7 @@ def test_each_layer_imports_only_the_layers_below_it() -> None:
         layer = LAYERS.index(module.split(".")[1])
         upward += [(module, t) for t in targets if LAYERS.index(t.split(".")[1]) > layer]
     assert upward == []
-    assert " ← ".join(f"``{name}``" for name in LAYERS[2:]) in " ".join(
+    assert " ← ".join(f"``{name}``" for name in LAYERS[3:]) in " ".join(
         (midas.__doc__ or "").split()
     )
 

@@ -1,9 +1,9 @@
 """MIDAS: interaction-aware decision making in urban driving.
 
-The package is layered; each layer imports only the ones before it (``errors`` and ``io``
-serve all): ``roads`` ← ``sim`` ← ``planners`` ← ``scenarios`` ← ``viz`` ← ``envs`` ←
-``evaluate`` ← ``learn`` ← ``bench`` ← ``cli``. ``tests/test_layering.py`` checks that the
-imports have no cycle.
+The package is layered; each layer imports only the ones before it (``errors``, ``io`` and
+``names``, the project's names in one place, serve all): ``roads`` ← ``sim`` ← ``planners`` ←
+``scenarios`` ← ``viz`` ← ``envs`` ← ``evaluate`` ← ``learn`` ← ``bench`` ← ``cli``.
+``tests/test_layering.py`` checks it, and that the imports have no cycle.
 """
 
 __version__ = "0.1.0"

@@ -22,6 +22,15 @@ from typing import Any
 
 from midas.errors import MidasError
 from midas.io import write_atomic
+from midas.names import (
+    DEFAULT_DATASETS_DIR,
+    DEVICES,
+    INTERSECTION_KINDS,
+    MODELS,
+    PRESETS,
+    RULE_PLANNERS,
+    TD_VARIANTS,
+)
 
 
 def _positive_int(text: str) -> int:
@@ -102,11 +111,10 @@ def _planner_name(text: str) -> str:
 
 def _model_names(text: str) -> tuple[str, ...]:
     names = tuple(n.strip() for n in text.split(","))
-    allowed = ("mlp", "deepset", "social-attention", "midas")
-    bad = [n for n in names if n not in allowed]
+    bad = [n for n in names if n not in MODELS]
     if bad or not names:
         raise argparse.ArgumentTypeError(
-            f"unknown model(s) {', '.join(bad)}; choose from {', '.join(allowed)}"
+            f"unknown model(s) {', '.join(bad)}; choose from {', '.join(MODELS)}"
         )
     return names
 
@@ -449,7 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
     def rules(p: argparse.ArgumentParser) -> None:
         p.add_argument(
             "--ego",
-            choices=("oracle", "car-follower"),
+            choices=RULE_PLANNERS,
             default="oracle",
             help="planner driving the ego (default: oracle)",
         )
@@ -481,7 +489,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--intersection-kind",
-        choices=("t-intersection", "roundabout", "corner"),
+        choices=INTERSECTION_KINDS,
         default=None,
         help="only episodes whose ego crosses this kind of intersection",
     )
@@ -504,7 +512,9 @@ def build_parser() -> argparse.ArgumentParser:
     ds = p.add_subparsers(dest="datasets", required=True)
     b = ds.add_parser("build", help="build the suite reproducibly from a seed")
     b.add_argument("--seed", type=_non_negative_int, default=0, help="root seed (default: 0)")
-    b.add_argument("--out", default="datasets", help="output directory (default: datasets)")
+    b.add_argument(
+        "--out", default=DEFAULT_DATASETS_DIR, help="output directory (default: datasets)"
+    )
     b.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
     b.set_defaults(func=_cmd_datasets_build)
 
@@ -518,7 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--device",
-        choices=("cpu", "cuda"),
+        choices=DEVICES,
         default="cpu",
         help="device of a checkpoint's network (default: cpu)",
     )
@@ -530,7 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--datasets-dir",
-        default="datasets",
+        default=DEFAULT_DATASETS_DIR,
         help="where `midas datasets build` wrote the suite (default: datasets)",
     )
     p.add_argument("--trials", type=_positive_int, default=4, help="trials (default: 4)")
@@ -558,9 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("train", help="train a Q-network with the paper's twin double DQN")
-    p.add_argument(
-        "--model", choices=("mlp", "deepset", "social-attention", "midas"), required=True
-    )
+    p.add_argument("--model", choices=MODELS, required=True)
     p.add_argument("--seed", type=_non_negative_int, default=0, help="root seed (default: 0)")
     p.add_argument(
         "--seeds",
@@ -573,7 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--preset",
-        choices=("smoke", "cpu", "paper"),
+        choices=PRESETS,
         default="cpu",
         help="budget and hyper-parameters (default: cpu)",
     )
@@ -582,17 +590,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--variant",
-        choices=("twin", "double", "clipped", "dqn"),
+        choices=TD_VARIANTS,
         default="twin",
         help="TD target: twin (the paper's eq. 6), double, clipped or dqn (default: twin)",
     )
     p.add_argument("--out", default="runs", help="parent of the run directory (default: runs)")
     p.add_argument("--name", default=None, help="run name (default: MODEL-PRESET-seedS)")
     p.add_argument("--resume", action="store_true", help="continue the run from its last.pt")
-    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device")
+    p.add_argument("--device", choices=DEVICES, default="cpu", help="torch device")
     p.add_argument(
         "--datasets-dir",
-        default="datasets",
+        default=DEFAULT_DATASETS_DIR,
         help="where `midas datasets build` wrote the suite (default: datasets)",
     )
     p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
@@ -627,7 +635,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--out", default=None, help="where to write (default: the package's policy directory)"
     )
-    q.add_argument("--datasets-dir", default="datasets", help="the suite (default: datasets)")
+    q.add_argument(
+        "--datasets-dir", default=DEFAULT_DATASETS_DIR, help="the suite (default: datasets)"
+    )
     q.set_defaults(func=_cmd_policies_export)
     q = pol.add_parser("table", help="the Markdown table of the shipped policies' scores")
     q.add_argument("--dir", default=None, help="policy directory (default: the package's)")
@@ -673,7 +683,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--models",
         type=_model_names,
-        default=("mlp", "deepset", "social-attention", "midas"),
+        default=MODELS,
         help="comma-separated models (default: all four)",
     )
     b.add_argument("--batch", type=_positive_int, default=128, help="batch size (default: 128)")

@@ -16,7 +16,7 @@ from midas.learn import Trainer, preset
 from midas.learn.checkpoint import load_checkpoint
 from midas.learn.config import TrainConfig
 from midas.learn.group import TrainerGroup, check_group
-from midas.learn.networks import MODELS
+from midas.names import MODELS
 
 OPTIONS = {"consistent_bellman": True, "policy_ema": 0.9, "grad_clip": 5.0}
 

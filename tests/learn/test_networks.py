@@ -14,7 +14,8 @@ from torch.testing import assert_close
 
 from midas.errors import ConfigError
 from midas.learn.attention import use_plain_evaluation
-from midas.learn.networks import MODELS, QNetwork, _add_beta_to_ego, make_network
+from midas.learn.networks import QNetwork, _add_beta_to_ego, make_network
+from midas.names import MODELS
 
 N, F = 26, 31  # the simulator's default rows and features
 SET_MODELS = ("deepset", "social-attention", "midas")

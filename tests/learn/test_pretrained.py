@@ -39,8 +39,8 @@ def test_every_shipped_policy_scores_what_its_card_says(model: str, seed: int) -
 def test_the_shipped_set_is_consistent_and_small() -> None:
     """Every shipped model has seeds 0, 1, … without gaps (seed 0 is ``pretrained:MODEL``), every
     policy has its three files, and all of them weigh at most 25 MB."""
-    from midas.learn.networks import MODELS
     from midas.learn.pretrained import POLICY_DIR
+    from midas.names import MODELS
 
     if not SHIPPED:
         pytest.skip("no policies shipped in this tree")

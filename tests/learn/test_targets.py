@@ -8,7 +8,8 @@ from torch.testing import assert_close
 
 from midas.errors import ConfigError
 from midas.learn.networks import greedy_actions
-from midas.learn.targets import VARIANTS, next_values, td_targets
+from midas.learn.targets import next_values, td_targets
+from midas.names import TD_VARIANTS
 
 # Two next observations; Q[b, head, action].
 #   b = 0: current heads  Q₀ = [1, 3] (greedy 1), Q₁ = [4, 2] (greedy 0)
@@ -33,10 +34,10 @@ NEXT_VALUES = {
 
 
 def test_every_variant_is_covered() -> None:
-    assert set(NEXT_VALUES) == set(VARIANTS)
+    assert set(NEXT_VALUES) == set(TD_VARIANTS)
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("variant", TD_VARIANTS)
 def test_next_values_by_hand(variant: str) -> None:
     assert_close(next_values(variant, Q_NEXT, Q_NEXT_LAGGED), torch.tensor(NEXT_VALUES[variant]))
 
@@ -64,13 +65,13 @@ TARGETS = {
 }
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("variant", TD_VARIANTS)
 def test_td_targets_by_hand(variant: str) -> None:
     y = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA)
     assert_close(y, torch.tensor(TARGETS[variant]))
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("variant", TD_VARIANTS)
 def test_termination_may_be_bool_and_stops_bootstrapping_only_where_set(variant: str) -> None:
     as_bool = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED.bool(), GAMMA)
     assert_close(as_bool, torch.tensor(TARGETS[variant]))
@@ -81,7 +82,7 @@ def test_termination_may_be_bool_and_stops_bootstrapping_only_where_set(variant:
     assert_close(always, REWARD[:, None].expand(-1, 2))
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("variant", TD_VARIANTS)
 def test_targets_carry_no_gradient(variant: str) -> None:
     q_next = Q_NEXT.clone().requires_grad_(True)
     lagged = Q_NEXT_LAGGED.clone().requires_grad_(True)
@@ -120,7 +121,7 @@ ACTION = torch.tensor([1, 0])
 CONSISTENT_B0 = {"dqn": [3.0, 7.0], "double": [3.0, 7.0], "clipped": [3.0, 3.0], "twin": [3.0, 3.0]}
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("variant", TD_VARIANTS)
 def test_consistent_operator_by_hand(variant: str) -> None:
     y = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, REPEAT, ACTION)
     b0 = [1.0 + GAMMA * v for v in CONSISTENT_B0[variant]]

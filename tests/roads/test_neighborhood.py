@@ -287,7 +287,7 @@ def test_intersection_membership_matches_reference_groups(neighborhood: RoadNetw
 
 
 def test_lane_intersection_kind_table(neighborhood: RoadNetwork) -> None:
-    from midas.roads.network import INTERSECTION_KINDS
+    from midas.names import INTERSECTION_KINDS
 
     kinds = neighborhood.lane_intersection_kind
     assert kinds.shape == (96,) and kinds.dtype == np.int8

@@ -55,9 +55,10 @@ from midas.errors import ConfigError
 from midas.learn.attention import use_plain_evaluation
 from midas.learn.config import TrainConfig
 from midas.learn.memory import keep_freed_memory
-from midas.learn.networks import MODELS, QNetwork, make_network
+from midas.learn.networks import QNetwork, make_network
 from midas.learn.replay import Batch, ReplayBuffer
 from midas.learn.update import Forward, dqn_update, make_optimizer
+from midas.names import MODELS
 from midas.planners.oracle import Oracle
 from midas.roads.neighborhood import builtin_map
 from midas.scenarios.generic import GenericEpisodes

@@ -16,8 +16,9 @@ from midas.errors import ConfigError
 from midas.evaluate.metrics import episode_metrics, mean_std
 from midas.evaluate.runner import rollout
 from midas.io import write_atomic
+from midas.names import INTERSECTION_KINDS
 from midas.planners.base import Planner
-from midas.roads.network import INTERSECTION_KINDS, RoadNetwork
+from midas.roads.network import RoadNetwork
 from midas.scenarios.datasets import Dataset
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec

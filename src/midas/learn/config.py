@@ -8,10 +8,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from midas.errors import ConfigError
-from midas.learn.networks import MODELS
-from midas.learn.targets import VARIANTS
+from midas.names import MODELS, PRESETS, TD_VARIANTS
 
-PRESETS: tuple[str, ...] = ("paper", "cpu", "smoke")
 LOSSES: tuple[str, ...] = ("mse", "huber")
 SCHEDULES: tuple[str, ...] = ("episodes", "steps")
 
@@ -124,8 +122,10 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise ConfigError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
-        if self.variant not in VARIANTS:
-            raise ConfigError(f"variant must be one of {', '.join(VARIANTS)}, got {self.variant!r}")
+        if self.variant not in TD_VARIANTS:
+            raise ConfigError(
+                f"variant must be one of {', '.join(TD_VARIANTS)}, got {self.variant!r}"
+            )
         ints = {
             "seed": 0,
             "batch_size": 1,

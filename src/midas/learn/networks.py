@@ -28,8 +28,8 @@ from midas.learn.attention import (
     stack_modules,
     use_plain_evaluation,
 )
+from midas.names import MODELS
 
-MODELS: tuple[str, ...] = ("mlp", "deepset", "social-attention", "midas")
 NUM_ACTIONS = 2
 NUM_HEADS = 2
 

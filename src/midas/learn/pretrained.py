@@ -28,9 +28,9 @@ import torch
 from midas.errors import CheckpointError
 from midas.io import write_atomic
 from midas.learn.checkpoint import load_checkpoint
-from midas.learn.networks import MODELS, QNetwork, make_network
+from midas.learn.networks import QNetwork, make_network
 from midas.learn.planner import QNetworkPlanner
-from midas.scenarios.suite import DEFAULT_DATASETS_DIR
+from midas.names import DEFAULT_DATASETS_DIR, MODEL_DISPLAY_NAMES, MODELS
 from midas.sim.config import SimConfig
 
 POLICY_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -236,12 +236,6 @@ def results_table(cards: list[dict[str, Any]]) -> str:
     and action noise (the README's learned rows are this table of the shipped policies)."""
     import statistics
 
-    names = {
-        "mlp": "MLP",
-        "deepset": "DeepSet",
-        "social-attention": "SocialAttention",
-        "midas": "MIDAS",
-    }
     lines = [
         "| Model | Data set | Action noise | Seeds | Time-to-finish | Collision % | Timeout % "
         "| Success % |",
@@ -263,7 +257,9 @@ def results_table(cards: list[dict[str, Any]]) -> str:
                 continue
             metrics = ("time_to_finish", "collision", "timeout", "success")
             cells = " | ".join(cell([r[m] for r in rows]) for m in metrics)
-            lines.append(f"| {names[model]} | {name} | {noise:g} | {len(rows)} | {cells} |")
+            lines.append(
+                f"| {MODEL_DISPLAY_NAMES[model]} | {name} | {noise:g} | {len(rows)} | {cells} |"
+            )
     return "\n".join(lines)
 
 

@@ -33,8 +33,7 @@ import torch
 from torch import Tensor
 
 from midas.errors import ConfigError
-
-VARIANTS: tuple[str, ...] = ("twin", "double", "clipped", "dqn")
+from midas.names import TD_VARIANTS
 
 
 def next_values(variant: str, q_next: Tensor, q_next_lagged: Tensor) -> Tensor:
@@ -52,7 +51,7 @@ def next_values(variant: str, q_next: Tensor, q_next_lagged: Tensor) -> Tensor:
         # Head 0's lagged copy evaluates head 1's action and vice versa.
         cross = q_next_lagged.gather(2, a.flip(1)[..., None])[..., 0]
         return cross.min(dim=1, keepdim=True).values.expand(-1, 2)
-    raise ConfigError(f"unknown TD variant {variant!r}; choose one of: {', '.join(VARIANTS)}")
+    raise ConfigError(f"unknown TD variant {variant!r}; choose one of: {', '.join(TD_VARIANTS)}")
 
 
 def repeat_values(variant: str, q_next_lagged: Tensor, action: Tensor) -> Tensor:

@@ -44,9 +44,10 @@ from midas.learn.nstep import NStepWindows
 from midas.learn.planner import QNetworkPlanner, q_values
 from midas.learn.replay import Batch, ReplayBuffer
 from midas.learn.update import Forward, dqn_update, make_optimizer, soft_update
+from midas.names import DEFAULT_DATASETS_DIR
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
-from midas.scenarios.suite import DEFAULT_DATASETS_DIR, TrainingMix, load_suite_dataset
+from midas.scenarios.suite import TrainingMix, load_suite_dataset
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 from midas.sim.world import World

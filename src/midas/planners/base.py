@@ -8,10 +8,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from midas.errors import ConfigError
+from midas.names import RULE_PLANNERS
 from midas.sim.world import World
-
-#: Names accepted by :func:`make_planner`.
-PLANNERS: tuple[str, ...] = ("oracle", "car-follower")
 
 
 class Planner(Protocol):
@@ -27,7 +25,7 @@ class Planner(Protocol):
 
 
 def make_planner(name: str) -> Planner:
-    """The planner called ``name`` (one of :data:`PLANNERS`)."""
+    """The planner called ``name`` (one of :data:`midas.names.RULE_PLANNERS`)."""
     from midas.planners.car_follower import CarFollower
     from midas.planners.oracle import Oracle
 
@@ -35,4 +33,4 @@ def make_planner(name: str) -> Planner:
         return Oracle()
     if name == "car-follower":
         return CarFollower()
-    raise ConfigError(f"unknown planner {name!r}; choose one of: {', '.join(PLANNERS)}")
+    raise ConfigError(f"unknown planner {name!r}; choose one of: {', '.join(RULE_PLANNERS)}")

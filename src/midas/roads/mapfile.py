@@ -36,8 +36,9 @@ from typing import Any
 
 from midas.errors import MapError, MidasError
 from midas.io import write_atomic
+from midas.names import INTERSECTION_KINDS
 from midas.roads.geometry import Lane
-from midas.roads.network import INTERSECTION_KINDS, Intersection, RoadNetwork
+from midas.roads.network import Intersection, RoadNetwork
 
 MAP_FORMAT = "midas-map"
 MAP_VERSION = 1

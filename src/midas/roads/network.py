@@ -16,10 +16,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from midas.errors import MapError
+from midas.names import INTERSECTION_KINDS
 from midas.roads.geometry import Lane, wrap_angle
 
 IntersectionKind = Literal["t-intersection", "roundabout", "corner"]
-INTERSECTION_KINDS: tuple[str, ...] = ("t-intersection", "roundabout", "corner")
 
 #: Largest allowed distance (metres) between the end of a lane and the start of its successor.
 JOIN_TOLERANCE_M = 1e-3

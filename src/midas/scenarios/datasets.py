@@ -42,14 +42,14 @@ from typing import Any
 
 from midas.errors import DatasetError, MidasError, SpecError
 from midas.io import write_atomic
-from midas.roads.network import INTERSECTION_KINDS, RoadNetwork
+from midas.names import INTERACTION_VARIANTS, INTERSECTION_KINDS
+from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
 
 DATASET_FORMAT = "midas-episodes"
 DATASET_VERSION = 1
 EPISODE_KINDS: tuple[str, ...] = ("generic", "collision", "interaction")
-VARIANTS: tuple[str, ...] = ("essential", "basic")
 
 
 @dataclass(frozen=True)
@@ -188,8 +188,10 @@ def _record(
     if setting is not None and setting not in (1, 2, 3):
         raise DatasetError(f"{where}: field 'setting' must be 1, 2, 3 or null")
     variant = _field(rec, "variant", (str, type(None)), where)
-    if variant is not None and variant not in VARIANTS:
-        raise DatasetError(f"{where}: field 'variant' must be one of {', '.join(VARIANTS)} or null")
+    if variant is not None and variant not in INTERACTION_VARIANTS:
+        raise DatasetError(
+            f"{where}: field 'variant' must be one of {', '.join(INTERACTION_VARIANTS)} or null"
+        )
     addon = _field(rec, "addon", bool, where)
     spec_data = _field(rec, "spec", dict, where)
     try:

@@ -27,8 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from midas.errors import ConfigError
+from midas.names import INTERSECTION_KINDS
 from midas.roads.geometry import LANE_LENGTH
-from midas.roads.network import INTERSECTION_KINDS, RoadNetwork
+from midas.roads.network import RoadNetwork
 from midas.scenarios.placement import conflict_free, go_horizon, start_is_clear
 from midas.sim.config import SimConfig
 from midas.sim.spec import AgentSpec, EpisodeSpec

@@ -46,12 +46,13 @@ import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from midas.errors import ConfigError, SpecError
+from midas.names import INTERACTION_VARIANTS
 from midas.roads.network import IntersectionKind, RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
 from midas.sim.config import SimConfig
@@ -60,7 +61,6 @@ from midas.sim.world import World
 
 Variant = Literal["essential", "basic"]
 #: The variants, in build order.
-VARIANTS: tuple[Variant, ...] = ("essential", "basic")
 #: A block of the interaction set: (setting, variant).
 Block = tuple[int, Variant]
 
@@ -268,7 +268,11 @@ class InteractionEpisodes:
         wanted = self._resolve_counts(counts)
         drafts: list[tuple[InteractionEpisode, tuple[int, ...]]] = []
         for setting in (1, 2, 3):
-            blocks: list[Block] = [(setting, v) for v in VARIANTS if wanted[(setting, v)] > 0]
+            blocks: list[Block] = [
+                (setting, v)
+                for v in cast(tuple[Variant, ...], INTERACTION_VARIANTS)
+                if wanted[(setting, v)] > 0
+            ]
             if not blocks:
                 continue
             sequence = self._case_sequence(rng, setting)

@@ -32,6 +32,7 @@ import numpy as np
 
 from midas.errors import ConfigError, DatasetError
 from midas.io import write_atomic
+from midas.names import DEFAULT_DATASETS_DIR
 from midas.roads.network import RoadNetwork
 from midas.scenarios.collision import collision_episodes
 from midas.scenarios.datasets import (
@@ -55,7 +56,6 @@ SUITE_NAMES: tuple[str, ...] = (
     "test-interaction",
 )
 #: Default directory of `midas datasets build` and of suite look-ups.
-DEFAULT_DATASETS_DIR = "datasets"
 COLLISION_AGENT_COUNTS: tuple[int, ...] = (5, 10, 15, 20, 25)
 #: The validation set's 100 interaction episodes, in the proportions of the paper's 1917 (basic
 #: blocks rounded to whole sign patterns).

@@ -17,6 +17,7 @@ import numpy as np
 
 from midas.errors import MidasError
 from midas.io import write_atomic
+from midas.names import MODEL_DISPLAY_NAMES
 
 #: Panels: (title, section of a history entry, metric).
 PANELS: tuple[tuple[str, str, str], ...] = (
@@ -25,12 +26,6 @@ PANELS: tuple[tuple[str, str, str], ...] = (
     ("Validation timeout %", "validation", "timeout"),
     ("Training return (last 100 episodes)", "training", "return"),
 )
-_LABELS = {
-    "mlp": "MLP",
-    "deepset": "DeepSet",
-    "social-attention": "SocialAttention",
-    "midas": "MIDAS",
-}
 
 
 def read_history(run_dir: str | os.PathLike[str]) -> tuple[str, list[dict[str, Any]]]:
@@ -82,14 +77,16 @@ def plot_curves(runs: list[str | os.PathLike[str]], out: str | os.PathLike[str])
 
     data = curves(runs)
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 3.4), squeeze=False)
-    order = [m for m in _LABELS if m in data] + sorted(set(data) - set(_LABELS))
+    order = [m for m in MODEL_DISPLAY_NAMES if m in data] + sorted(
+        set(data) - set(MODEL_DISPLAY_NAMES)
+    )
     for ax, (title, section, metric) in zip(axes[0], PANELS, strict=True):
         for model in order:
             entry = data[model]
             values = entry[f"{section}/{metric}"]
             mean = np.nanmean(values, axis=0)
             std = np.nanstd(values, axis=0, ddof=1) if len(values) > 1 else np.zeros_like(mean)
-            label = f"{_LABELS.get(model, model)} ({entry['seeds']} seeds)"
+            label = f"{MODEL_DISPLAY_NAMES.get(model, model)} ({entry['seeds']} seeds)"
             (line,) = ax.plot(entry["steps"], mean, label=label)
             ax.fill_between(
                 entry["steps"], mean - std, mean + std, alpha=0.2, color=line.get_color()
