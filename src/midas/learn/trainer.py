@@ -4,7 +4,8 @@ One iteration: the Q-network picks ε-greedy actions for the egos of all worlds 
 the average of the two heads); the worlds step; every transition goes to the replay buffer (as an
 n-step transition once its window is complete, :mod:`midas.learn.nstep`); each finished episode
 is replaced by a new one from the training mix and adds as many updates as it had steps (the
-paper's schedule); the updates run; the lagged copies follow softly every ``target_every``
+paper's schedule; under ``update_schedule`` ``steps`` every step of the worlds adds
+``num_worlds`` instead); the updates run; the lagged copies follow softly every ``target_every``
 updates, and a Polyak average of the online weights (the evaluated policy) after every update
 where ``policy_ema`` asks for one. Validation runs on the validation set every
 ``validate_every`` environment steps and keeps the best policy in ``best.pt``.
