@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 import torch
@@ -13,9 +15,17 @@ from torch import Tensor
 from torch.testing import assert_close
 
 from midas.errors import ConfigError
+from midas.learn import QNetworkPlanner, preset
 from midas.learn.attention import use_plain_evaluation
+from midas.learn.checkpoint import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    load_checkpoint,
+    save_checkpoint,
+)
 from midas.learn.networks import QNetwork, _add_beta_to_ego, make_network
 from midas.names import MODELS
+from midas.sim import SimConfig
 
 N, F = 26, 31  # the simulator's default rows and features
 SET_MODELS = ("deepset", "social-attention", "midas")
@@ -205,10 +215,8 @@ def test_midas_optimized_evaluation_is_the_plain_one() -> None:
     assert_close(net(obs, mask, beta), optimized, atol=1e-5, rtol=1e-4)
 
 
-def test_midas_loads_a_state_dict_with_one_entry_per_head() -> None:
-    """Checkpoints written before the heads' parameters were stacked still load, to the same
-    network."""
-    net = make_network("midas", N, F)
+def _one_entry_per_head(net: QNetwork) -> dict[str, Tensor]:
+    """MIDAS's state dict laid out as before its heads were stacked (checkpoint version 1)."""
     old_layout = {}
     for key, value in net.state_dict().items():
         if key.startswith("heads.stacked."):
@@ -216,8 +224,39 @@ def test_midas_loads_a_state_dict_with_one_entry_per_head() -> None:
             old_layout.update({f"heads.{g}.{name}": value[g].clone() for g in range(len(value))})
         else:
             old_layout[key] = value.clone()
+    return old_layout
+
+
+def test_midas_loads_a_state_dict_with_one_entry_per_head() -> None:
+    """Checkpoints written before the heads' parameters were stacked still load, to the same
+    network."""
+    net = make_network("midas", N, F)
     torch.manual_seed(5)
     other = make_network("midas", N, F)
-    other.load_state_dict(old_layout)
+    other.load_state_dict(_one_entry_per_head(net))
     obs, mask, beta = observation(3, [1, 4, 26])
     assert torch.equal(other(obs, mask, beta), net(obs, mask, beta))
+
+
+def test_a_version_1_checkpoint_is_a_planner_and_version_2_is_written(tmp_path: Path) -> None:
+    net = make_network("midas", N, F)
+    state = _one_entry_per_head(net)
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": 1,
+        "train_config": preset("smoke", "midas").to_dict(),
+        "sim_config": dataclasses.asdict(SimConfig()),
+        "num_rows": N,
+        "num_features": F,
+        "network": state,
+        "lagged": state,
+        "counters": {"env_steps": 0, "updates": 0, "episodes": 0},
+    }
+    torch.save(payload, tmp_path / "v1.pt")
+    planner = QNetworkPlanner.from_checkpoint(tmp_path / "v1.pt", SimConfig())
+    obs, mask, beta = observation(3, [1, 4, 26])
+    assert torch.equal(planner.network(obs, mask, beta), net(obs, mask, beta))
+    save_checkpoint(
+        {k: v for k, v in payload.items() if k not in ("format", "version")}, tmp_path / "v2.pt"
+    )
+    assert load_checkpoint(tmp_path / "v2.pt")["version"] == CHECKPOINT_VERSION == 2

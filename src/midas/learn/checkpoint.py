@@ -15,7 +15,12 @@ from midas.errors import CheckpointError, MidasError
 from midas.io import atomic_writer
 
 CHECKPOINT_FORMAT = "midas-checkpoint"
-CHECKPOINT_VERSION = 1
+#: The version written. 2: MIDAS's Q-value heads stored stacked (``heads.stacked.…``).
+CHECKPOINT_VERSION = 2
+#: The versions read. 1: MIDAS's heads one entry per head (``heads.0.…``), which their
+#: load-state-dict hook stacks; its networks load, its optimizer state (laid out per head) does not
+#: fit, so a version-1 run cannot be resumed (the trainer says so).
+READABLE_VERSIONS: tuple[int, ...] = (1, 2)
 #: Keys every checkpoint has.
 REQUIRED_KEYS: tuple[str, ...] = (
     "format",
@@ -60,10 +65,10 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         ) from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{p}: not a MIDAS checkpoint (field 'format')")
-    if data.get("version") != CHECKPOINT_VERSION:
+    if data.get("version") not in READABLE_VERSIONS:
         raise CheckpointError(
-            f"{p}: checkpoint version {data.get('version')!r}; this release reads version "
-            f"{CHECKPOINT_VERSION}"
+            f"{p}: checkpoint version {data.get('version')!r}; this release reads versions "
+            f"{', '.join(map(str, READABLE_VERSIONS))}"
         )
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
