@@ -449,6 +449,22 @@ def _cmd_bench_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _map_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+
+
+def _datasets_dir_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--datasets-dir",
+        default=DEFAULT_DATASETS_DIR,
+        help=f"where `midas datasets build` wrote the suite (default: {DEFAULT_DATASETS_DIR})",
+    )
+
+
+def _device_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--device", choices=DEVICES, default="cpu", help=f"{what} (default: cpu)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``midas`` argument parser."""
     parser = argparse.ArgumentParser(prog="midas", description=__doc__.split("\n")[0])
@@ -474,7 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
             default=0.0,
             help="probability that an agent's action is flipped each step (default: 0)",
         )
-        p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+        _map_option(p)
 
     p = sub.add_parser("simulate", help="run generic episodes with a rule-based ego")
     rules(p)
@@ -515,7 +531,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--out", default=DEFAULT_DATASETS_DIR, help="output directory (default: datasets)"
     )
-    b.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+    _map_option(b)
     b.set_defaults(func=_cmd_datasets_build)
 
     p = sub.add_parser("eval", help="evaluate a planner on a data set (Table-1 rows)")
@@ -526,23 +542,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="oracle, car-follower, checkpoint:PATH (a trained policy), or pretrained:MODEL[/SEED] "
         "(a shipped one: `midas policies list`)",
     )
-    p.add_argument(
-        "--device",
-        choices=DEVICES,
-        default="cpu",
-        help="device of a checkpoint's network (default: cpu)",
-    )
+    _device_option(p, "device of a checkpoint's network")
     p.add_argument(
         "--dataset",
         required=True,
         help="suite name (test, test-interaction, validation, train-collision, "
         "train-interaction) or a data-set file",
     )
-    p.add_argument(
-        "--datasets-dir",
-        default=DEFAULT_DATASETS_DIR,
-        help="where `midas datasets build` wrote the suite (default: datasets)",
-    )
+    _datasets_dir_option(p)
     p.add_argument("--trials", type=_positive_int, default=4, help="trials (default: 4)")
     p.add_argument(
         "--action-noise",
@@ -560,7 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the ego's exploration probability (default: 0)",
     )
     p.add_argument("--worlds", type=_positive_int, default=256, help="worlds stepped at once")
-    p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+    _map_option(p)
     p.add_argument("--json", default=None, metavar="PATH", help="write the result as JSON")
     p.add_argument(
         "--records", default=None, metavar="PATH", help="write the per-episode records as CSV"
@@ -597,13 +604,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs", help="parent of the run directory (default: runs)")
     p.add_argument("--name", default=None, help="run name (default: MODEL-PRESET-seedS)")
     p.add_argument("--resume", action="store_true", help="continue the run from its last.pt")
-    p.add_argument("--device", choices=DEVICES, default="cpu", help="torch device")
-    p.add_argument(
-        "--datasets-dir",
-        default=DEFAULT_DATASETS_DIR,
-        help="where `midas datasets build` wrote the suite (default: datasets)",
-    )
-    p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+    _device_option(p, "torch device")
+    _datasets_dir_option(p)
+    _map_option(p)
     p.add_argument(
         "--threads", type=_positive_int, default=None, help="torch threads (default: the preset's)"
     )
@@ -635,9 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--out", default=None, help="where to write (default: the package's policy directory)"
     )
-    q.add_argument(
-        "--datasets-dir", default=DEFAULT_DATASETS_DIR, help="the suite (default: datasets)"
-    )
+    _datasets_dir_option(q)
     q.set_defaults(func=_cmd_policies_export)
     q = pol.add_parser("table", help="the Markdown table of the shipped policies' scores")
     q.add_argument("--dir", default=None, help="policy directory (default: the package's)")
