@@ -198,3 +198,12 @@ def test_bad_inputs_raise_project_errors() -> None:
         world.load(0, make_spec((("I0",), 99.0, 0.0)))
     with pytest.raises(ConfigError, match="out of range"):
         world.load(5, make_spec((EAST_STRAIGHT, 0.0, 0.0)))
+
+
+def test_a_world_without_an_episode_is_over_but_neither_terminated_nor_truncated() -> None:
+    world = World(NET, num_worlds=3)
+    assert (world.state.outcome == K.EMPTY).all()
+    assert world.done.all() and not world.terminated.any() and not world.truncated.any()
+    world.load(1, make_spec((EAST_STRAIGHT, 0.0, 0.5)))
+    np.testing.assert_array_equal(world.done, [True, False, True])
+    np.testing.assert_array_equal(world.truncated, [False, False, False])

@@ -125,7 +125,7 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
 
     **Termination**: ``terminated`` when the ego reaches the end of its route (success) or
     collides; ``truncated`` at 200 steps (timeout). ``info`` holds ``outcome`` (0 running,
-    1 success, 2 collision, 3 timeout), ``t``, ``num_agents``, ``background_collisions`` (agents
+    1 success, 2 collision, 3 timeout; 4, no episode, only before the first reset), ``t``, ``num_agents``, ``background_collisions`` (agents
     removed by collisions among themselves) and the reward terms.
 
     **Reset** ``options``: ``{"episode": EpisodeSpec | dict}`` starts that episode; otherwise a

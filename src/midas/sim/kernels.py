@@ -29,8 +29,8 @@ HYP_CURRENT, HYP_STOP_GO, HYP_GO_STOP, HYP_GO_GO = 0, 1, 2, 3
 # Reward term columns (order of midas.sim.config.REWARD_TERMS).
 R_TIME, R_SPEED, R_TIMEOUT, R_STALEMATE, R_COLLISION, R_FOLLOW = range(6)
 
-# Outcomes.
-RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
+# Outcomes (EMPTY: no episode loaded in the world; over, but neither terminated nor truncated).
+RUNNING, SUCCESS, COLLISION, TIMEOUT, EMPTY = 0, 1, 2, 3, 4
 
 # Geometry parameters (``geom`` array): shape, reach², half length, half width, footprint radius.
 G_SHAPE, G_REACH2, G_HALF_L, G_HALF_W, G_RADIUS = range(5)

@@ -65,7 +65,7 @@ class WorldState:
         front_gap: (B,) float64, metres: footprint gap from the ego to the car ahead (inf: none).
         seed: (B,) uint64: seed of the world's action noise.
         t: (B,) int64, steps taken.
-        outcome: (B,) int8: 0 running, 1 success, 2 collision, 3 timeout.
+        outcome: (B,) int8: 0 running, 1 success, 2 collision, 3 timeout, 4 no episode loaded.
         bg_collisions: (B,) int64: agents removed by collisions between agents.
         stalemate_count: (B,) int64: consecutive steps the ego and its neighbours stood still.
         num_agents: (B,) int32: agents (besides the ego) the episode started with.
@@ -120,7 +120,7 @@ class WorldState:
             front_gap=np.full(B, np.inf, np.float64),
             seed=np.zeros(B, np.uint64),
             t=np.zeros(B, np.int64),
-            outcome=np.full(B, K.TIMEOUT, np.int8),
+            outcome=np.full(B, K.EMPTY, np.int8),
             bg_collisions=np.zeros(B, np.int64),
             stalemate_count=np.zeros(B, np.int64),
             num_agents=np.zeros(B, np.int32),
