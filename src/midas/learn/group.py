@@ -51,11 +51,13 @@ Parameters = dict[str, Tensor]
 def _stacked(modules: Sequence[nn.Module], requires_grad: bool) -> Parameters:
     """The modules' parameters stacked along a new first dimension; each module's parameters
     become views of their slice, so that what changes the stack changes the modules."""
-    names = [name for name, _ in modules[0].named_parameters()]
-    stacked: Parameters = {}
-    for name in names:
-        value = torch.stack([dict(m.named_parameters())[name].detach() for m in modules])
-        stacked[name] = value.requires_grad_(requires_grad)
+    members = [dict(m.named_parameters()) for m in modules]
+    stacked: Parameters = {
+        name: torch.stack([params[name].detach() for params in members]).requires_grad_(
+            requires_grad
+        )
+        for name in members[0]
+    }
     for k, module in enumerate(modules):
         for name, p in module.named_parameters():
             p.data = stacked[name].data[k]
