@@ -269,6 +269,7 @@ EVERY_OPTION = {
     "lr_end": 0.2,
     "loss": "huber",
     "update_schedule": "steps",
+    "explore_repeat": 4.0,
 }
 
 
@@ -458,6 +459,45 @@ def test_settings_from_the_command_line(
     with pytest.raises(SystemExit):
         main([*argv, "--set", "novalue"])
     assert main(["policies", "list"]) == 0
+
+
+def test_exploratory_actions_are_kept_for_their_drawn_runs(tmp_path: Path, suite: Path) -> None:
+    """εz-greedy by hand: with ε = 1 each world draws a random action and a geometric run
+    length when its run is over, and keeps that action for the run; the draws replayed from a
+    copy of the exploration stream give every action taken."""
+    trainer = Trainer(
+        _config(explore_repeat=3.0, eps_start=1.0, eps_end=1.0),  # type: ignore[arg-type]
+        tmp_path / "run",
+        datasets_dir=suite,
+        progress=False,
+        tensorboard=False,
+    )
+    rng = np.random.Generator(np.random.PCG64())
+    rng.bit_generator.state = trainer.rngs["exploration"].bit_generator.state
+    left, action = np.zeros(4, np.int64), np.zeros(4, np.int64)
+    taken, expected, lengths = [], [], []
+    for _ in range(30):
+        assert not trainer.world.done.any()
+        rng.random(4)  # everyone explores (ε = 1)
+        coin = rng.integers(0, 2, size=4)
+        runs = rng.geometric(1 / 3.0, size=4)
+        for b in range(4):
+            if left[b] == 0:
+                left[b], action[b] = runs[b], coin[b]
+                lengths.append(int(runs[b]))
+        expected.append(action.copy())
+        left -= 1
+        trainer._act()
+        taken.append(trainer.buffer.action[trainer.buffer.cursor - 4 : trainer.buffer.cursor])
+        if trainer.world.done.any():
+            break
+    np.testing.assert_array_equal(np.array(taken), np.array(expected))
+    assert np.mean(lengths) > 1.5, "runs longer than one step"
+    np.testing.assert_array_equal(trainer.explore_left, left)
+    with pytest.raises(ConfigError, match="explore_repeat"):
+        _config(explore_repeat=0.5)
+    with pytest.raises(ConfigError, match="explore_repeat"):
+        _config(explore_repeat=float("inf"))
 
 
 def test_policy_worlds_act_greedily_with_the_evaluated_policy(tmp_path: Path, suite: Path) -> None:

@@ -73,6 +73,11 @@ class TrainConfig:
             perturbs it (a stall: standing still for good in an unchanging view) is in the replay
             buffer and paid for; the other worlds act ε-greedily with the online network (0: all
             of them, the paper).
+        explore_repeat: Mean length, in steps, of an exploratory action (Dabney et al.'s
+            εz-greedy, ICLR 2021): a world that starts exploring (with probability ε) draws a
+            random action and keeps it for a geometric number of steps with this mean, so that
+            exploration stands still or drives on for a while instead of flickering between the
+            two (1: one step, the paper's ε-greedy).
         lr_warmup_steps: The learning rate rises linearly from 0 over this many environment
             steps (0: none).
         lr_end: After the warm-up the learning rate follows a cosine from ``lr`` down to
@@ -114,6 +119,7 @@ class TrainConfig:
     repeat_fixed_point: bool = False
     policy_ema: float = 0.0
     policy_worlds: int = 0
+    explore_repeat: float = 1.0
     lr_warmup_steps: int = 0
     lr_end: float = 1.0
     threads: int = 0
@@ -160,6 +166,9 @@ class TrainConfig:
         d = self.policy_ema
         if isinstance(d, bool) or not (isinstance(d, int | float) and 0.0 <= d < 1.0):
             raise ConfigError(f"policy_ema must lie in [0, 1), got {d!r}")
+        r = self.explore_repeat
+        if isinstance(r, bool) or not (isinstance(r, int | float) and 1.0 <= r < math.inf):
+            raise ConfigError(f"explore_repeat must be a finite number ≥ 1, got {r!r}")
         if self.policy_worlds > self.num_worlds:
             raise ConfigError(
                 f"policy_worlds must be at most num_worlds ({self.num_worlds}), "

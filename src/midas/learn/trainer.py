@@ -173,6 +173,9 @@ class Trainer:
         self.ep_len = np.zeros(B, np.int64)
         self.ep_return = np.zeros(B)
         self.ep_kind = [""] * B
+        # εz-greedy (TrainConfig.explore_repeat): steps left of each world's exploratory run.
+        self.explore_left = np.zeros(B, np.int64)
+        self.explore_action = np.zeros(B, np.int64)
         self.counters = {"env_steps": 0, "updates": 0, "episodes": 0}
         self.pending_updates = 0.0
         # The last 100 training episodes: (outcome, length, kind, return).
@@ -204,6 +207,7 @@ class Trainer:
         self.ep_len[b] = 0
         self.ep_return[b] = 0.0
         self.ep_kind[b] = kind
+        self.explore_left[b] = 0
 
     # ------------------------------------------------------------------ learning
     def updates_due(self) -> int:
@@ -287,6 +291,15 @@ class Trainer:
                 greedy[own] = greedy_actions(q).cpu().numpy()[own]
             explore[own] = False
         random_action = rng.integers(0, 2, size=B)
+        if cfg.explore_repeat > 1.0:
+            # εz-greedy: a world exploring keeps its random action for its drawn run of steps.
+            start = explore & (self.explore_left == 0)
+            runs = rng.geometric(1.0 / cfg.explore_repeat, size=B)
+            self.explore_left[start] = runs[start]
+            self.explore_action[start] = random_action[start]
+            explore = self.explore_left > 0
+            random_action = self.explore_action
+            self.explore_left[explore] -= 1
         actions = np.where(explore, random_action, greedy).astype(np.int64)
         obs, mask = world.obs.copy(), world.mask.copy()
         beta = world.ego_beta.astype(np.float32)
@@ -378,6 +391,8 @@ class Trainer:
                 "length": torch.from_numpy(self.ep_len.copy()),
                 "return": torch.from_numpy(self.ep_return.copy()),
                 "kind": list(self.ep_kind),
+                "explore_left": torch.from_numpy(self.explore_left.copy()),
+                "explore_action": torch.from_numpy(self.explore_action.copy()),
             },
             "nstep": self.windows.state_dict(),
             "recent": [list(r) for r in self.recent],
@@ -442,6 +457,9 @@ class Trainer:
         self.ep_len[:] = data["episodes"]["length"].numpy()
         self.ep_return[:] = data["episodes"]["return"].numpy()
         self.ep_kind = list(data["episodes"]["kind"])
+        if "explore_left" in data["episodes"]:  # absent before explore_repeat existed (all 0)
+            self.explore_left[:] = data["episodes"]["explore_left"].numpy()
+            self.explore_action[:] = data["episodes"]["explore_action"].numpy()
         self.recent = deque(
             ((int(o), int(n), str(k), float(g)) for o, n, k, g in data["recent"]), maxlen=100
         )
