@@ -23,6 +23,10 @@ RULE_PLANNERS: tuple[str, ...] = ("oracle", "car-follower")
 INTERSECTION_KINDS: tuple[str, ...] = ("t-intersection", "roundabout", "corner")
 #: Variants of an interaction episode (:mod:`midas.scenarios.interaction`).
 INTERACTION_VARIANTS: tuple[str, ...] = ("essential", "basic")
+#: Tie-breaks between the ego and an agent (:meth:`midas.scenarios.datasets.Dataset.with_tie_break`):
+#: ``uniform`` (the suite's: the ego's rank drawn among the agents') or ``original`` (the authors'
+#: rule: the ego outranks agents 1 … P − 1 for a pseudo-id P uniform in 0 … 25).
+TIE_BREAKS: tuple[str, ...] = ("uniform", "original")
 #: torch devices a run may ask for.
 DEVICES: tuple[str, ...] = ("cpu", "cuda")
 #: Where ``midas datasets build`` writes the standard suite, and where every command looks.

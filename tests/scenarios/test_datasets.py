@@ -175,3 +175,35 @@ def test_from_bytes_accepts_both_encodings() -> None:
     ds = _dataset()
     assert dataset_from_bytes(dataset_to_bytes(ds, True), NET) == ds
     assert dataset_from_bytes(copy.copy(dataset_to_bytes(ds, False)), NET) == ds
+
+
+def test_the_original_tie_break_ranks_the_ego_as_the_authors_did() -> None:
+    """``original``: the ego outranks min(n, max(P − 1, 0)) of its n agents, those with the
+    largest ids, for a pseudo-id P uniform in 0 … 25 drawn from the episode's seed; ``uniform``
+    leaves the episode alone."""
+    from midas.errors import ConfigError
+    from midas.scenarios.datasets import with_tie_break
+    from midas.scenarios.generic import GenericEpisodes
+    from midas.sim import SimConfig
+
+    net = builtin_map()
+    gen = GenericEpisodes(net)
+    rng = np.random.default_rng(2)
+    outranked_all = []
+    for n in (1, 3, 12, 25):
+        for _ in range(10):
+            spec = gen.draw(rng, num_agents=n)
+            assert with_tie_break(spec, "uniform") is spec
+            ranked = with_tie_break(spec, "original")
+            assert ranked.agents == spec.agents and ranked.seed == spec.seed
+            ranked.validate(net, SimConfig())
+            pseudo_id = int(np.random.default_rng([spec.seed, 0x71E]).integers(0, 26))
+            outranked = [a.agent_id for a in spec.agents if ranked.ego_priority < a.agent_id]
+            assert len(outranked) == min(n, max(pseudo_id - 1, 0))
+            assert sorted(outranked) == list(range(n - len(outranked) + 1, n + 1))
+            assert with_tie_break(spec, "original") == ranked  # deterministic
+            outranked_all.append(len(outranked) / n)
+    # In sparse episodes the ego nearly always has priority.
+    assert np.mean(outranked_all[:10]) >= 0.8
+    with pytest.raises(ConfigError, match="tie-break"):
+        with_tie_break(spec, "ego-last")

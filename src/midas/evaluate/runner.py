@@ -14,7 +14,7 @@ from midas.roads.network import RoadNetwork
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
-from midas.sim.world import World
+from midas.sim.world import World, WorldState
 
 #: Hash slots of the ego's exploration draws (beyond any vehicle slot).
 _EXPLORE_SLOT, _EXPLORE_ACTION_SLOT = 1001, 1002
@@ -44,6 +44,20 @@ class EpisodeRecords:
     min_ttc: NDArray[np.float64]
     agents_in_range_mean: NDArray[np.float64]
     agents_in_range_max: NDArray[np.int64]
+
+
+def agents_in_range(st: WorldState, worlds: NDArray[np.intp], reach: float) -> NDArray[np.bool_]:
+    """(W, N − 1) bool: the agents of ``worlds`` whose centre lies within ``reach`` metres of the
+    ego's (the ego's observation range, widened by two footprint radii)."""
+    poses = st.horizon[worlds, :, 0, :2]
+    d = np.hypot(*(poses[:, 1:] - poses[:, :1]).transpose(2, 0, 1))
+    in_range: NDArray[np.bool_] = (d <= reach) & st.active[worlds, 1:]
+    return in_range
+
+
+def observation_reach(config: SimConfig) -> float:
+    """Centre distance within which an agent counts as in the ego's range, metres."""
+    return config.observation_range + 2.0 * config.footprint_radius
 
 
 def rollout(
@@ -85,15 +99,13 @@ def rollout(
     live = np.ones(B, np.bool_)
     observe = bool(getattr(planner, "needs_observation", False))
     st = world.state
-    reach = config.observation_range + 2.0 * config.footprint_radius
+    reach = observation_reach(config)
     explore = np.zeros(B)
     explore_action = np.zeros(B)
     while live.any():
         running = np.flatnonzero(live & (st.outcome == K.RUNNING))
         e_run = slot_episode[running]
-        poses = st.horizon[running, :, 0, :2]
-        d = np.hypot(*(poses[:, 1:] - poses[:, :1]).transpose(2, 0, 1))
-        count = ((d <= reach) & st.active[running, 1:]).sum(axis=1)
+        count = agents_in_range(st, running, reach).sum(axis=1)
         in_range_sum[e_run] += count
         np.maximum.at(in_range_max, e_run, count)
         ttc_now = st.ttc[running, K.HYP_CURRENT, 0, 1:].min(axis=1, initial=np.inf)

@@ -11,18 +11,28 @@ from numpy.typing import NDArray
 from midas.errors import CheckpointError
 from midas.learn.checkpoint import load_checkpoint
 from midas.learn.networks import QNetwork, greedy_actions, make_network
+from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 from midas.sim.world import World
 
 
-def q_values(network: QNetwork, world: World, device: torch.device) -> torch.Tensor:
-    """(B, 2, 2) Q-values of every world's ego observation, padded to the largest row count."""
-    n = max(1, int(world.mask.sum(axis=1).max()))
-    obs = torch.from_numpy(world.obs[:, :n]).to(device)
-    mask = torch.from_numpy(np.ascontiguousarray(world.mask[:, :n])).to(device)
-    beta = torch.from_numpy(world.ego_beta.astype(np.float32)).to(device)
+def q_values(
+    network: QNetwork,
+    world: World,
+    device: torch.device,
+    worlds: NDArray[np.intp] | None = None,
+) -> torch.Tensor:
+    """(W, 2, 2) Q-values of the ego observations of ``worlds`` (indices; None: all B), padded
+    to their largest row count."""
+    obs, mask, beta = world.obs, world.mask, world.ego_beta
+    if worlds is not None:
+        obs, mask, beta = obs[worlds], mask[worlds], beta[worlds]
+    n = max(1, int(mask.sum(axis=1).max(initial=0)))
+    obs_t = torch.from_numpy(np.ascontiguousarray(obs[:, :n])).to(device)
+    mask_t = torch.from_numpy(np.ascontiguousarray(mask[:, :n])).to(device)
+    beta_t = torch.from_numpy(beta.astype(np.float32)).to(device)
     with torch.no_grad():
-        q: torch.Tensor = network(obs, mask, beta)
+        q: torch.Tensor = network(obs_t, mask_t, beta_t)
     return q
 
 
@@ -66,6 +76,11 @@ class QNetworkPlanner:
         return cls(network.to(device), name=f"checkpoint:{path}", device=device)
 
     def act(self, world: World) -> NDArray[np.int8]:
-        """(B,) greedy ego actions."""
-        q = q_values(self.network, world, self.device)
-        return greedy_actions(q).cpu().numpy().astype(np.int8)
+        """(B,) greedy ego actions; the network runs on the worlds whose episode is still
+        running only (the others' actions, 0, are never applied)."""
+        running = np.flatnonzero(world.state.outcome == K.RUNNING)
+        actions = np.zeros(world.num_worlds, np.int8)
+        if running.size:
+            q = q_values(self.network, world, self.device, running)
+            actions[running] = greedy_actions(q).cpu().numpy()
+        return actions

@@ -7,7 +7,8 @@ Each policy is three files in ``midas/learn/pretrained/``, named ``<model>-seed<
 - ``.json``: its model card (format ``midas-policy-card``): model, seed, the training recipe
   (the full :class:`~midas.learn.config.TrainConfig`), the commit it was trained at, the hashes of
   the data sets it was trained and chosen on, its validation and test rows, the SHA-256 of the
-  weights file, and the outcomes and lengths of its check episodes;
+  weights file, the run's validation history (the training curves; cards exported before it
+  was recorded lack it), and the outcomes and lengths of its check episodes;
 - ``.check.json.gz``: those check episodes (a data-set file: a few validation episodes spread
   over the set), which the test suite re-evaluates to prove that the shipped weights still score
   what the card says.
@@ -31,6 +32,7 @@ from midas.learn.checkpoint import load_checkpoint
 from midas.learn.networks import QNetwork, make_network
 from midas.learn.planner import QNetworkPlanner
 from midas.names import DEFAULT_DATASETS_DIR, MODEL_DISPLAY_NAMES, MODELS
+from midas.planners.base import Planner, make_planner
 from midas.sim.config import SimConfig
 
 POLICY_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -143,6 +145,23 @@ def pretrained_planner(name: str, sim: SimConfig, device: str = "cpu") -> QNetwo
     return QNetworkPlanner(network.to(device), name=f"pretrained:{model}/{seed}", device=device)
 
 
+def planner_by_name(name: str, sim: SimConfig, device: str = "cpu") -> Planner:
+    """A planner by name: a rule-based one (:data:`midas.names.RULE_PLANNERS`),
+    ``checkpoint:PATH`` for a network trained by ``midas train``, or ``pretrained:MODEL[/SEED]``
+    for a shipped one.
+
+    Raises:
+        ConfigError: for an unknown name.
+        CheckpointError: for a checkpoint or shipped policy that does not load.
+    """
+    kind, _, rest = name.partition(":")
+    if kind == "pretrained" and rest:
+        return pretrained_planner(rest, sim, device=device)
+    if kind == "checkpoint" and rest:
+        return QNetworkPlanner.from_checkpoint(rest, sim, device=device)
+    return make_planner(name)
+
+
 def export_policy(
     run_dir: str | os.PathLike[str],
     datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
@@ -218,6 +237,7 @@ def export_policy(
         "train_wall_s": sum(record["timing"][k] for k in ("acting_s", "updates_s", "validation_s")),
         "dataset_hashes": data.get("dataset_hashes", {}),
         "scores": scores,
+        "history": record["history"],
         "check": {
             "outcome": [int(v) for v in rec.outcome],
             "steps": [int(v) for v in rec.steps],

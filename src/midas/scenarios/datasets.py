@@ -36,13 +36,15 @@ import io
 import json
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from midas.errors import DatasetError, MidasError, SpecError
+import numpy as np
+
+from midas.errors import ConfigError, DatasetError, MidasError, SpecError
 from midas.io import write_atomic
-from midas.names import INTERACTION_VARIANTS, INTERSECTION_KINDS
+from midas.names import INTERACTION_VARIANTS, INTERSECTION_KINDS, TIE_BREAKS
 from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
@@ -50,6 +52,8 @@ from midas.sim.spec import EpisodeSpec
 DATASET_FORMAT = "midas-episodes"
 DATASET_VERSION = 1
 EPISODE_KINDS: tuple[str, ...] = ("generic", "collision", "interaction")
+#: Stream of the episode seed's draws of the ``original`` tie-break (apart from the episode's).
+_TIE_BREAK_STREAM = 0x71E
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,29 @@ class EpisodeRecord:
         }
 
 
+def with_tie_break(spec: EpisodeSpec, mode: str) -> EpisodeSpec:
+    """``spec`` under tie-break ``mode`` (:data:`midas.names.TIE_BREAKS`).
+
+    ``uniform`` is the episode as built (the ego's rank drawn among the agents'). ``original``
+    re-ranks the ego as the authors' implementation did: a pseudo-id P uniform in 0 … 25 (drawn
+    from the episode's seed), and agent k yields to the ego in a tie iff k < P, so that in
+    sparse episodes the ego nearly always has priority. Our ranks give the ego priority over the
+    agents whose ids exceed its rank, and the ids are a random permutation, so the ego is ranked
+    to outrank as many agents, min(n, max(P − 1, 0)) of its n: the ones with the largest ids.
+
+    Raises:
+        ConfigError: for an unknown mode.
+    """
+    if mode == "uniform":
+        return spec
+    if mode != "original":
+        raise ConfigError(f"tie-break must be one of {', '.join(TIE_BREAKS)}, got {mode!r}")
+    n = len(spec.agents)
+    pseudo_id = int(np.random.default_rng([spec.seed, _TIE_BREAK_STREAM]).integers(0, 26))
+    outranked = min(n, max(pseudo_id - 1, 0))
+    return replace(spec, ego_priority=n - outranked + 0.5)
+
+
 @dataclass(frozen=True)
 class Dataset:
     """A named list of episodes on one map."""
@@ -107,6 +134,13 @@ class Dataset:
     def specs(self) -> list[EpisodeSpec]:
         """The episodes' specs, in order."""
         return [e.spec for e in self.episodes]
+
+    def with_tie_break(self, mode: str) -> Dataset:
+        """The data set with every episode under tie-break ``mode`` (:func:`with_tie_break`)."""
+        if mode == "uniform":
+            return self
+        episodes = tuple(replace(r, spec=with_tie_break(r.spec, mode)) for r in self.episodes)
+        return replace(self, episodes=episodes)
 
     def content_hash(self) -> str:
         """SHA-256 of the canonical JSON of the episodes (independent of name and compression)."""

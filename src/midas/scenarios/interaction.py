@@ -86,6 +86,11 @@ SITE_TOLERANCE_M = 1e-6
 SITE_KINDS: tuple[str, ...] = ("t-intersection", "roundabout")
 #: Extra generic agents of an add-on episode (inclusive range).
 ADDON_AGENTS: tuple[int, int] = (5, 20)
+#: The influence experiment's shifts of the agent's arrival: −3 s … +3 s in steps of 0.1 s.
+INFLUENCE_SHIFTS: tuple[int, ...] = tuple(range(-30, 31))
+#: Step at which the ego reaches the site in the influence experiment (4 s: room for an agent
+#: 3 s earlier).
+INFLUENCE_EGO_ARRIVAL = 40
 #: Worlds stepped together when measuring arrivals.
 ROLLOUT_WORLDS = 256
 
@@ -129,6 +134,28 @@ class ConflictSite:
     point: tuple[float, float]
     lanes: tuple[str, ...]
     s: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class InfluenceEpisode:
+    """One episode of the influence experiment (:meth:`InteractionEpisodes.influence`).
+
+    Attributes:
+        spec: The ego and one agent B, nothing else.
+        site: Id of the :class:`ConflictSite` they meet at.
+        intersection: Id of the site's intersection.
+        intersection_kind: Its kind.
+        lanes: The site lanes of the ego and of B.
+        shift: B's arrival step at the site minus the ego's, each driving alone and always
+            going (negative: B arrives first).
+    """
+
+    spec: EpisodeSpec
+    site: str
+    intersection: str
+    intersection_kind: IntersectionKind
+    lanes: tuple[str, str]
+    shift: int
 
 
 @dataclass(frozen=True)
@@ -476,6 +503,109 @@ class InteractionEpisodes:
                 )
             verified.append(replace(episode, arrival_offsets=measured))
         return verified
+
+    # ------------------------------------------------------------------ influence
+    def influence(
+        self,
+        rng: np.random.Generator,
+        shifts: Sequence[int] = INFLUENCE_SHIFTS,
+        ego_arrival: int = INFLUENCE_EGO_ARRIVAL,
+        beta: float = 0.0,
+    ) -> list[InfluenceEpisode]:
+        """The episodes of the paper's experiment 3: the ego and one agent B meet at a site.
+
+        For every site, one ordered pair of its lanes (the ego's, B's; drawn), and for every
+        shift k of ``shifts`` one episode: both vehicles of driver type ``beta`` (at their nominal speed),
+        no other agent; driving alone and always going, the ego reaches the site point at step
+        ``ego_arrival`` and B at step ``ego_arrival + k`` (k < 0: B arrives first, by −k steps).
+        Routes, agent ids, the ego's tie-break rank and the seed are drawn from ``rng``, once
+        per site, so that the episodes of one site differ in B's start only.
+
+        Raises:
+            ConfigError: if a shift would start B at or past the site (``ego_arrival + k`` < 1),
+                or the map has no site.
+            RuntimeError: if an episode's arrivals, measured by rollout, differ from their design.
+        """
+        if not self.sites:
+            raise ConfigError(
+                f"map {self.network.name!r} has no conflict site at a T-intersection or roundabout"
+            )
+        bad = [k for k in shifts if isinstance(k, bool) or not isinstance(k, int | np.integer)]
+        if bad or not shifts or ego_arrival + min(shifts) < 1:
+            raise ConfigError(
+                f"influence shifts must be integers (steps) with ego_arrival + shift ≥ 1; got "
+                f"ego_arrival {ego_arrival} and shifts {list(shifts)[:5]}…"
+            )
+        speed = self.sim.speed(beta)
+        drafts: list[InfluenceEpisode] = []
+        for site in self.sites:
+            pairs = list(itertools.permutations(site.lanes, 2))
+            for ego_lane, b_lane in (pairs[int(rng.integers(len(pairs)))],):
+                ego_route, ego_s = self._route_through(
+                    rng, site, ego_lane, ego_arrival * speed * self.sim.dt
+                )
+                ego = AgentSpec(ego_route, ego_s, beta, 0)
+                base = self._route_through(rng, site, b_lane, 0.0)[0]
+                template = self.generic.populate(rng, ego, [AgentSpec(base, 0.0, beta, -1)], 0)
+                # One route for every shift: long enough for the latest arrival.
+                longest = (ego_arrival + max(shifts)) * speed * self.sim.dt
+                route, start = self._extend_back(rng, site, base, b_lane, longest)
+                for k in shifts:
+                    lead = (ego_arrival + int(k)) * speed * self.sim.dt
+                    agent = replace(template.agents[0], route=route, start_s=start + longest - lead)
+                    drafts.append(
+                        InfluenceEpisode(
+                            spec=replace(template, agents=(agent,)),
+                            site=site.id,
+                            intersection=site.intersection,
+                            intersection_kind=site.intersection_kind,
+                            lanes=(ego_lane, b_lane),
+                            shift=int(k),
+                        )
+                    )
+        arrivals = self.nominal_arrivals(
+            [
+                InteractionEpisode(
+                    d.spec,
+                    1,
+                    "essential",
+                    d.site,
+                    d.intersection,
+                    d.intersection_kind,
+                    False,
+                    (d.spec.agents[0].agent_id,),
+                    (),
+                )
+                for d in drafts
+            ]
+        )
+        for d, arrival in zip(drafts, arrivals, strict=True):
+            if arrival[0] != ego_arrival or arrival[1] - arrival[0] != d.shift:
+                raise RuntimeError(
+                    f"influence episode at {d.site} (shift {d.shift}): arrival steps "
+                    f"{arrival[:2].tolist()}, designed {[ego_arrival, ego_arrival + d.shift]}"
+                )
+        return drafts
+
+    def _extend_back(
+        self,
+        rng: np.random.Generator,
+        site: ConflictSite,
+        route: tuple[str, ...],
+        lane: str,
+        lead: float,
+    ) -> tuple[tuple[str, ...], float]:
+        """``route`` (through ``lane`` of ``site``) with the start ``lead`` before the site point,
+        predecessors prepended where the route is too short."""
+        at = route.index(lane)
+        start = self.network.route_length(route[:at]) + site.s[site.lanes.index(lane)]
+        start += ARRIVAL_SLACK_M - lead
+        lanes = list(route)
+        while start < START_MARGIN_M:
+            first = _choice(rng, self.network.predecessors(lanes[0]))
+            lanes.insert(0, first)
+            start += self.network.lane(first).length
+        return tuple(lanes), start
 
     # ------------------------------------------------------------------ measuring
     def nominal_arrivals(self, episodes: Sequence[InteractionEpisode]) -> NDArray[np.int64]:
