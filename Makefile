@@ -12,7 +12,7 @@ TORCH ?= torch==2.13.0
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check $(TORCH)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,peers,learn]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,peers,learn,ray]'
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -85,6 +85,7 @@ LAYERS = (
     "evaluate",
     "learn",
     "bench",
+    "reproduce",
     "cli",
 )
 

@@ -2,7 +2,8 @@
 
 The package is layered; each layer imports only the ones before it (``errors``, ``io`` and
 ``names``, the project's names in one place, serve all): ``roads`` ← ``sim`` ← ``planners`` ←
-``scenarios`` ← ``viz`` ← ``envs`` ← ``evaluate`` ← ``learn`` ← ``bench`` ← ``cli``.
+``scenarios`` ← ``viz`` ← ``envs`` ← ``evaluate`` ← ``learn`` ← ``bench`` ← ``reproduce`` ←
+``cli``.
 ``tests/test_layering.py`` checks it, and that the imports have no cycle.
 """
 

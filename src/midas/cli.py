@@ -30,6 +30,7 @@ from midas.names import (
     PRESETS,
     RULE_PLANNERS,
     TD_VARIANTS,
+    TIE_BREAKS,
 )
 
 
@@ -234,6 +235,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     network = _network(args.map)
     sim = SimConfig()
     dataset = load_suite_dataset(args.dataset, network, args.datasets_dir, sim)
+    dataset = dataset.with_tie_break(args.tie_break)
     options = EvalOptions(
         trials=args.trials,
         action_noise=args.action_noise,
@@ -242,10 +244,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         num_worlds=args.worlds,
     )
     evaluation = evaluate(network, sim, _planner(args.planner, sim, args.device), dataset, options)
-    result = evaluation.result()
+    result = {**evaluation.result(), "tie_break": args.tie_break}
     print(
         f"{result['planner']} on {result['dataset']} ({result['episodes']} episodes, "
         f"{result['trials']} trials, action noise {result['action_noise']}, "
+        f"tie-break {result['tie_break']}, "
         f"hash {result['dataset_hash'][:12]})"
     )
     header = f"{'':16s} {'time-to-finish':>16s} {'collision %':>14s} {'timeout %':>14s} {'success %':>14s}"
@@ -269,17 +272,12 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _planner(name: str, sim: Any, device: str = "cpu") -> Any:
-    """A rule-based planner by name, ``checkpoint:PATH`` for a trained Q-network, or
-    ``pretrained:MODEL[/SEED]`` for a shipped one."""
+    """A planner by name (:func:`midas.learn.pretrained.planner_by_name`); rule-based ones
+    without importing torch."""
     if name.startswith(("checkpoint:", "pretrained:")):
-        from midas.learn.planner import QNetworkPlanner
+        from midas.learn.pretrained import planner_by_name
 
-        kind, rest = name.split(":", 1)
-        if kind == "pretrained":
-            from midas.learn.pretrained import pretrained_planner
-
-            return pretrained_planner(rest, sim, device=device)
-        return QNetworkPlanner.from_checkpoint(rest, sim, device=device)
+        return planner_by_name(name, sim, device=device)
     from midas.planners.base import make_planner
 
     return make_planner(name)
@@ -397,6 +395,30 @@ def _cmd_plot_curves(args: argparse.Namespace) -> int:
     for path in plot_curves(args.runs, args.out):
         print(f"wrote {path}")
     return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from midas.reproduce.command import reproduce
+
+    out, report = reproduce(
+        args.out,
+        policies=args.policies,
+        budget=args.budget,
+        datasets_dir=args.datasets_dir,
+        map_path=args.map,
+        workers=args.workers,
+        backend="ray" if args.ray or args.ray_address else "local",
+        ray_address=args.ray_address,
+        progress=not args.quiet,
+        argv=sys.argv[1:] if args.argv is None else args.argv,
+    )
+    print(
+        f"wrote {out / 'index.html'}: {len(report.results)} jobs "
+        f"({len(report.cached)} from the cache), {len(report.failures)} failed"
+    )
+    for name, failure in report.failures.items():
+        print(f"  failed after {failure.tries} tries: {name}: {failure.error}", file=sys.stderr)
+    return 1 if report.failures else 0
 
 
 def _cmd_bench_sim(args: argparse.Namespace) -> int:
@@ -567,6 +589,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="the ego's exploration probability (default: 0)",
     )
     p.add_argument("--worlds", type=_positive_int, default=256, help="worlds stepped at once")
+    p.add_argument(
+        "--tie-break",
+        choices=TIE_BREAKS,
+        default="uniform",
+        help="ego-agent ties: uniform (the ego's rank drawn among the agents', the default) or "
+        "original (the authors' rule: the ego nearly always has priority)",
+    )
     _map_option(p)
     p.add_argument("--json", default=None, metavar="PATH", help="write the result as JSON")
     p.add_argument(
@@ -654,6 +683,37 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", default="curves", help="output path without suffix: writes .png and .svg"
     )
     q.set_defaults(func=_cmd_plot_curves)
+
+    p = sub.add_parser(
+        "reproduce", help="the paper's section 4: every experiment, table and figure"
+    )
+    p.add_argument(
+        "--budget",
+        choices=PRESETS,
+        default=None,
+        help="train the policies first with this preset (default: use --policies)",
+    )
+    p.add_argument(
+        "--policies",
+        default="pretrained",
+        metavar="pretrained|RUNS_DIR",
+        help="the shipped policies (default) or a directory of `midas train` runs",
+    )
+    p.add_argument("--out", default="results", help="report directory (default: results)")
+    _datasets_dir_option(p)
+    _map_option(p)
+    p.add_argument(
+        "--workers",
+        type=_non_negative_int,
+        default=None,
+        help="local processes (default: one per core; 0: in this process)",
+    )
+    p.add_argument("--ray", action="store_true", help="run the jobs as Ray tasks (local Ray)")
+    p.add_argument(
+        "--ray-address", default=None, metavar="ADDR", help="run them on this Ray cluster"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_reproduce, argv=None)
 
     p = sub.add_parser("bench", help="throughput benchmarks")
     bench = p.add_subparsers(dest="bench", required=True)

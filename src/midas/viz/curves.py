@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from midas.errors import MidasError
 from midas.io import write_atomic
@@ -26,6 +28,20 @@ PANELS: tuple[tuple[str, str, str], ...] = (
     ("Validation timeout %", "validation", "timeout"),
     ("Training return (last 100 episodes)", "training", "return"),
 )
+
+
+def mean_std_over_runs(rows: ArrayLike) -> tuple[list[float], list[float]]:
+    """Per column of ``rows`` (runs × points): the mean and sample std of the runs that have a
+    value there (NaN marks none); std 0 with one such run, NaN with none."""
+    a = np.asarray(rows, np.float64)
+    have = np.isfinite(a)
+    n = have.sum(axis=0)
+    total = np.where(have, a, 0.0).sum(axis=0)
+    mean = np.divide(total, n, out=np.full(a.shape[1], np.nan), where=n > 0)
+    dev = np.where(have, a - mean, 0.0)
+    var = np.divide((dev**2).sum(axis=0), n - 1, out=np.zeros(a.shape[1]), where=n > 1)
+    std = np.where(n > 0, np.sqrt(var), np.nan)
+    return mean.tolist(), std.tolist()
 
 
 def read_history(run_dir: str | os.PathLike[str]) -> tuple[str, list[dict[str, Any]]]:
@@ -46,12 +62,25 @@ def read_history(run_dir: str | os.PathLike[str]) -> tuple[str, list[dict[str, A
     return model, history
 
 
-def curves(runs: list[str | os.PathLike[str]]) -> dict[str, dict[str, Any]]:
-    """Per model: the shared steps, and per panel the (seeds, steps) values."""
-    by_model: dict[str, list[list[dict[str, Any]]]] = {}
+Histories = dict[str, list[list[dict[str, Any]]]]
+
+
+def read_histories(runs: Sequence[str | os.PathLike[str]]) -> Histories:
+    """Model → the histories of its runs (:func:`read_history`)."""
+    by_model: Histories = {}
     for run in runs:
         model, history = read_history(run)
         by_model.setdefault(model, []).append(history)
+    return by_model
+
+
+def curves(runs: list[str | os.PathLike[str]]) -> dict[str, dict[str, Any]]:
+    """Per model: the shared steps, and per panel the (seeds, steps) values."""
+    return curves_of(read_histories(runs))
+
+
+def curves_of(by_model: Histories) -> dict[str, dict[str, Any]]:
+    """:func:`curves` from the histories themselves (model → one history per seed)."""
     out: dict[str, dict[str, Any]] = {}
     for model, histories in by_model.items():
         steps = sorted(set.intersection(*({h["env_steps"] for h in hs} for hs in histories)))
@@ -68,6 +97,11 @@ def curves(runs: list[str | os.PathLike[str]]) -> dict[str, dict[str, Any]]:
 
 def plot_curves(runs: list[str | os.PathLike[str]], out: str | os.PathLike[str]) -> list[Path]:
     """Draw the training curves of ``runs`` into ``out``.png and ``out``.svg; returns the paths."""
+    return plot_histories(read_histories(runs), out)
+
+
+def plot_histories(by_model: Histories, out: str | os.PathLike[str]) -> list[Path]:
+    """:func:`plot_curves` from the histories themselves (model → one history per seed)."""
     import io
 
     import matplotlib
@@ -75,7 +109,7 @@ def plot_curves(runs: list[str | os.PathLike[str]], out: str | os.PathLike[str])
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = curves(runs)
+    data = curves_of(by_model)
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 3.4), squeeze=False)
     order = [m for m in MODEL_DISPLAY_NAMES if m in data] + sorted(
         set(data) - set(MODEL_DISPLAY_NAMES)
@@ -84,8 +118,7 @@ def plot_curves(runs: list[str | os.PathLike[str]], out: str | os.PathLike[str])
         for model in order:
             entry = data[model]
             values = entry[f"{section}/{metric}"]
-            mean = np.nanmean(values, axis=0)
-            std = np.nanstd(values, axis=0, ddof=1) if len(values) > 1 else np.zeros_like(mean)
+            mean, std = (np.array(x) for x in mean_std_over_runs(values))
             label = f"{MODEL_DISPLAY_NAMES.get(model, model)} ({entry['seeds']} seeds)"
             (line,) = ax.plot(entry["steps"], mean, label=label)
             ax.fill_between(

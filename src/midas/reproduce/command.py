@@ -1,0 +1,210 @@
+"""``midas reproduce``: train (with a budget) or take the policies, run every job, write the
+report."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from midas.errors import ConfigError, DatasetError
+from midas.names import MODELS
+from midas.reproduce.jobs import Job, JobReport, run_jobs
+from midas.reproduce.pipeline import (
+    TABLE_SETS,
+    TASKS,
+    Policy,
+    assemble,
+    plan,
+    pretrained_policies,
+    rule_policies,
+    run_policies,
+)
+from midas.reproduce.report import write_report
+
+#: ``--budget``: the training preset and the seeds of each model.
+BUDGETS: dict[str, tuple[str, tuple[int, ...]]] = {
+    "smoke": ("smoke", (0,)),
+    "cpu": ("cpu", (0, 1, 2, 3)),
+    "paper": ("paper", (0, 1, 2, 3)),
+}
+
+
+def suite_hashes(datasets_dir: str | os.PathLike[str], names: Sequence[str]) -> dict[str, str]:
+    """Content hash of each named data set of the suite in ``datasets_dir`` (its manifest's).
+
+    Raises:
+        DatasetError: if there is no suite there or it lacks one of ``names``.
+    """
+    path = Path(datasets_dir) / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+        return {name: str(manifest["datasets"][name]["content_hash"]) for name in names}
+    except FileNotFoundError:
+        raise DatasetError(
+            f"no suite in {datasets_dir} (missing manifest.json): run `midas datasets build "
+            f"--out {datasets_dir}` first"
+        ) from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise DatasetError(f"{path}: malformed manifest or a data set missing ({exc!r})") from None
+
+
+def train_jobs(budget: str, runs_dir: Path, datasets_dir: str, hashes: dict[str, str]) -> list[Job]:
+    """The training jobs of a budget: each model × the budget's seeds."""
+    if budget not in BUDGETS:
+        raise ConfigError(f"budget must be one of {', '.join(BUDGETS)}, got {budget!r}")
+    preset_name, seeds = BUDGETS[budget]
+    jobs = []
+    for model in MODELS:
+        for seed in seeds:
+            name = f"{model}-{preset_name}-seed{seed}"
+            config = {
+                "model": model,
+                "preset": preset_name,
+                "seed": seed,
+                "name": name,
+                "out": str(runs_dir),
+                "datasets_dir": datasets_dir,
+            }
+            jobs.append(Job(f"train/{name}", f"{TASKS}:train_task", config, hashes))
+    return jobs
+
+
+def reproduce(
+    out: str | os.PathLike[str] = "results",
+    *,
+    policies: str = "pretrained",
+    budget: str | None = None,
+    datasets_dir: str = "datasets",
+    map_path: str | None = None,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+    sets: dict[str, str] | None = None,
+    influence_shifts: Sequence[int] | None = None,
+    argv: Sequence[str] | None = None,
+) -> tuple[Path, JobReport]:
+    """Write the report of the paper's section 4 into ``out``; returns it and the job report.
+
+    Args:
+        out: The report's directory; its ``cache/`` holds every job's result, so a rerun skips
+            finished jobs.
+        policies: ``pretrained`` (the shipped policies) or a directory of ``midas train`` runs.
+        budget: Train the policies first (``smoke``, ``cpu`` or ``paper``) into ``out/runs``;
+            then ``policies`` must be ``pretrained`` (it is not used).
+        datasets_dir: The suite.
+        map_path: A map file (None: the built-in neighborhood).
+        workers, backend, ray_address: How the jobs run (:func:`midas.reproduce.jobs.run_jobs`).
+        progress: Show the jobs' progress on stderr.
+        sets: Role → data set, for smaller suites in tests.
+        influence_shifts: Experiment 3's shifts (steps; default: −3 s … 3 s by 0.1 s).
+        argv: The command line, recorded in the report.
+    """
+    start = time.perf_counter()
+    out_dir = Path(out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"--out {str(out_dir)!r} exists and is not a directory")
+    roles = dict(sets or {r: r for r in TABLE_SETS})
+    wanted = sorted(set(roles.values()))
+    if budget is not None:
+        wanted = sorted({*wanted, "train-collision", "train-interaction", "validation"})
+    hashes = suite_hashes(datasets_dir, wanted)
+    chosen: list[Policy]
+    cache = out_dir / "cache"
+    train_report = None
+    runs_dir: Path | None = None
+    if budget is not None:
+        if policies != "pretrained":
+            raise ConfigError("--budget trains the policies itself: leave --policies out")
+        runs_dir = out_dir / "runs"
+        runs_dir.mkdir(parents=True, exist_ok=True)
+        train_report = run_jobs(
+            train_jobs(budget, runs_dir, datasets_dir, hashes),
+            cache,
+            workers=workers,
+            backend=backend,
+            ray_address=ray_address,
+            progress=progress,
+        )
+        chosen = run_policies(runs_dir)
+    elif policies == "pretrained":
+        chosen = pretrained_policies()
+    else:
+        runs_dir = Path(policies)
+        chosen = run_policies(runs_dir)
+    every = rule_policies() + chosen
+    jobs = plan(every, hashes, datasets_dir, map_path, roles, influence_shifts)
+    report = run_jobs(
+        jobs, cache, workers=workers, backend=backend, ray_address=ray_address, progress=progress
+    )
+    if train_report is not None:
+        report.failures.update(train_report.failures)
+    data = assemble(every, report.results)
+    extra: dict[str, str] = {}
+    if _plot_training_curves(runs_dir, out_dir / "training-curves"):
+        extra["training-curves"] = (
+            "Training curves: validation success, collision and timeout of the evaluated policy "
+            "and the training return, against environment steps (mean ± std over seeds)"
+        )
+    provenance = _provenance(argv, every, hashes, report, time.perf_counter() - start)
+    provenance["budget"] = budget
+    provenance["policies"] = policies if budget is None else f"trained: {budget}"
+    write_report(out_dir, data, provenance, extra)
+    return out_dir, report
+
+
+def _plot_training_curves(runs_dir: Path | None, out: Path) -> bool:
+    """The training curves of the runs under ``runs_dir``, or (None) of the shipped policies,
+    from the histories on their cards; False where there is none."""
+    from midas.viz.curves import Histories, plot_histories, read_histories
+
+    by_model: Histories
+    if runs_dir is not None:
+        by_model = read_histories(sorted(p.parent for p in runs_dir.glob("*/run.json")))
+    else:
+        from midas.learn.pretrained import list_policies
+
+        by_model = {}
+        for card in list_policies():
+            if card.get("history"):
+                by_model.setdefault(card["model"], []).append(card["history"])
+    if not by_model:
+        return False
+    plot_histories(by_model, out)
+    return True
+
+
+def _provenance(
+    argv: Sequence[str] | None,
+    policies: Sequence[Policy],
+    hashes: dict[str, str],
+    report: JobReport,
+    wall_s: float,
+) -> dict[str, Any]:
+    from importlib import metadata
+
+    versions = {"python": sys.version.split()[0]}
+    for package in ("midas", "numpy", "numba", "torch"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    return {
+        "command": "midas " + shlex.join(argv) if argv is not None else "midas reproduce",
+        "dataset_hashes": hashes,
+        "policies": {p.label: {"planner": p.planner, "sha256": p.sha256} for p in policies},
+        "jobs": len(report.results) + len(report.failures),
+        "jobs_cached": len(report.cached),
+        "jobs_failed": {n: f.error for n, f in report.failures.items()},
+        "wall_s": round(wall_s, 1),
+        "job_wall_s": round(sum(report.wall_s.values()), 1),
+        "versions": versions,
+        "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
+    }

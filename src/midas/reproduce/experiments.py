@@ -1,0 +1,196 @@
+"""The computations of the paper's experiments on recorded steps and results: plain functions of
+arrays, tested on hand-made records.
+
+Conventions: an action is 0 (stop) or 1 (go); percentages are in [0, 100]; a bin or group with
+no step gives NaN.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from midas.evaluate.metrics import METRICS
+from midas.viz.curves import mean_std_over_runs
+
+#: The paper's regions of the influence figure (fig. 5), by how long x the agent precedes the
+#: ego (seconds): ambiguous (|x| < 0.3), the agent first and a collision likely (0.3 ≤ x ≤ 1.5),
+#: the site clear before the ego arrives (x > 1.5).
+INFLUENCE_REGIONS: tuple[str, ...] = ("ambiguous", "agent first", "site clear")
+
+
+def influence_region_masks(precedes_s: ArrayLike) -> dict[str, NDArray[np.bool_]]:
+    """Which values of x (seconds the agent precedes the ego) lie in each of
+    :data:`INFLUENCE_REGIONS` (rounded to 1e-9 s, so that 0.3 s is 0.3 s)."""
+    x = np.round(np.asarray(precedes_s, np.float64), 9)
+    return {
+        "ambiguous": np.abs(x) < 0.3,
+        "agent first": (x >= 0.3) & (x <= 1.5),
+        "site clear": x > 1.5,
+    }
+
+
+#: τ thresholds (seconds) of the agreement sweep of experiment 4 (the TTC tables look 2 s ahead:
+#: a τ₁₀ beyond is none; inf takes every step).
+AGREEMENT_THRESHOLDS: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, np.inf)
+#: Bin edges of the TTC axis of fig. 6 (seconds; the last bin holds "none within the horizon").
+TTC_BINS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, np.inf)
+
+
+def go_percentage(actions: ArrayLike) -> float:
+    """% of the steps at which the ego goes (NaN for no step)."""
+    a = np.asarray(actions)
+    return float(100.0 * np.mean(a == 1)) if a.size else float("nan")
+
+
+def influence_curve(
+    shift: ArrayLike, go_steps: ArrayLike, length: ArrayLike, dt: float
+) -> dict[str, list[float]]:
+    """The influence curve (fig. 5): % of ego steps that go, per arrival shift of the agent.
+
+    Args:
+        shift: (E,) each episode's arrival shift of the agent (steps; negative: the agent first).
+        go_steps: (E,) steps at which the ego went.
+        length: (E,) the episode's steps.
+        dt: Step length, seconds.
+
+    Returns:
+        ``precedes_s``: by how long the agent precedes the ego (−shift·dt, ascending), and
+        ``go_pct``: the % of the steps of those episodes at which the ego went.
+    """
+    shift = np.asarray(shift)
+    go = np.asarray(go_steps, np.float64)
+    n = np.asarray(length, np.float64)
+    values = np.unique(shift)[::-1]  # descending shift = ascending precedence
+    pct = []
+    for k in values:
+        total = n[shift == k].sum()
+        pct.append(float(100.0 * go[shift == k].sum() / total) if total else float("nan"))
+    return {"precedes_s": [round(float(-k * dt), 10) for k in values], "go_pct": pct}
+
+
+def influence_regions(curve: Mapping[str, Sequence[float]]) -> dict[str, float]:
+    """Mean of the curve's go % over each of :data:`INFLUENCE_REGIONS`."""
+    y = np.asarray(curve["go_pct"], np.float64)
+    return {
+        name: mean_std_over_runs(y[inside][:, None])[0][0] if inside.any() else float("nan")
+        for name, inside in influence_region_masks(curve["precedes_s"]).items()
+    }
+
+
+def go_by_ttc(
+    ttc: ArrayLike, action: ArrayLike, edges: Sequence[float] = TTC_BINS
+) -> dict[str, list[Any]]:
+    """% of steps that go, per bin of a TTC (fig. 6: the smallest τ₁₁ over the agents in range).
+
+    Steps with no TTC within the horizon (inf) fall into the last bin when it is open-ended;
+    steps with no agent in range are expected to be left out by the caller.
+
+    Returns:
+        ``lower``, ``upper``: each bin's edges; ``go_pct`` and ``steps`` per bin.
+    """
+    t = np.asarray(ttc, np.float64)
+    a = np.asarray(action)
+    lower, upper, pct, steps = [], [], [], []
+    for lo, hi in itertools.pairwise(edges):
+        inside = (t >= lo) & ((t < hi) if np.isfinite(hi) else np.ones_like(t, np.bool_))
+        lower.append(float(lo))
+        upper.append(float(hi))
+        pct.append(go_percentage(a[inside]))
+        steps.append(int(inside.sum()))
+    return {"lower": lower, "upper": upper, "go_pct": pct, "steps": steps}
+
+
+def agreement(
+    tau10: ArrayLike,
+    reference: ArrayLike,
+    other: ArrayLike,
+    thresholds: Sequence[float] = AGREEMENT_THRESHOLDS,
+) -> dict[str, list[Any]]:
+    """Experiment 4: % of the steps with τ₁₀ below each threshold at which ``other`` takes the
+    action of ``reference`` (the Oracle), and how many such steps there are."""
+    t = np.asarray(tau10, np.float64)
+    same = np.asarray(reference) == np.asarray(other)
+    pct, steps = [], []
+    for limit in thresholds:
+        inside = t < limit if np.isfinite(limit) else np.ones_like(t, np.bool_)
+        steps.append(int(inside.sum()))
+        pct.append(float(100.0 * same[inside].mean()) if inside.any() else float("nan"))
+    return {"threshold_s": [float(x) for x in thresholds], "agree_pct": pct, "steps": steps}
+
+
+def reward_by_agents(
+    in_range: ArrayLike, reward: ArrayLike, largest: int = 6
+) -> dict[str, dict[str, float]]:
+    """Appendix A.1: the reward per step grouped by the number of agents in range (the last
+    group holds ``largest`` and more): quartiles, whiskers (5th and 95th percentiles), mean
+    and count."""
+    n = np.minimum(np.asarray(in_range), largest)
+    r = np.asarray(reward, np.float64)
+    out: dict[str, dict[str, float]] = {}
+    for k in range(largest + 1):
+        values = r[n == k]
+        label = f"{k}+" if k == largest else str(k)
+        if values.size == 0:
+            continue
+        q = np.percentile(values, [5, 25, 50, 75, 95])
+        out[label] = {
+            "p5": float(q[0]),
+            "q1": float(q[1]),
+            "median": float(q[2]),
+            "q3": float(q[3]),
+            "p95": float(q[4]),
+            "mean": float(values.mean()),
+            "steps": int(values.size),
+        }
+    return out
+
+
+def over_runs(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Mean ± std of every metric over runs (the seeds of a learned model; sample std, 0 for
+    one run), with each run's value, from :meth:`midas.evaluate.Evaluation.result` dicts."""
+    out: dict[str, Any] = {"runs": len(results)}
+    for name in METRICS:
+        values = np.array([r[name]["mean"] for r in results], np.float64)
+        out[name] = {
+            "mean": float(values.mean()),
+            "std": float(values.std(ddof=1)) if len(values) > 1 else 0.0,
+            "values": values.tolist(),
+        }
+    return out
+
+
+def over_runs_by_intersection(results: Sequence[Mapping[str, Any]], kind: str) -> dict[str, Any]:
+    """:func:`over_runs` of the rows of one intersection kind."""
+    return over_runs([r["by_intersection"][kind] for r in results if kind in r["by_intersection"]])
+
+
+def rule_row(result: Mapping[str, Any]) -> dict[str, Any]:
+    """A rule-based planner's row: its result over trials, in the shape of :func:`over_runs`."""
+    out: dict[str, Any] = {"runs": int(result["trials"])}
+    for name in METRICS:
+        out[name] = {"mean": result[name]["mean"], "std": result[name]["std"], "values": []}
+    return out
+
+
+def typical_episodes(
+    episode: NDArray[np.int64],
+    tau10: NDArray[np.float64],
+    reference: NDArray[np.int8],
+    other: NDArray[np.int8],
+    episode_kinds: Sequence[str],
+    count: int = 2,
+) -> list[int]:
+    """Experiment 4's illustrations: the episodes of kind ``interaction`` (else any) with the
+    most steps at which ``other`` and ``reference`` disagree while τ₁₀ < 2 s; ties by index."""
+    disagree = (reference != other) & (tau10 < 2.0)
+    counts = np.bincount(episode[disagree], minlength=len(episode_kinds))
+    order = sorted(
+        range(len(episode_kinds)),
+        key=lambda e: (episode_kinds[e] != "interaction", -int(counts[e]), e),
+    )
+    return [e for e in order if counts[e] > 0][:count]

@@ -1,0 +1,416 @@
+"""Jobs: named, cached, retried units of work, run in a local process pool or on Ray.
+
+A :class:`Job` names a module-level function (``"package.module:function"``) and the JSON-ready
+config it is called with, and the content hashes of the inputs it reads (data sets, policies),
+so that its :meth:`Job.key` changes whenever anything it depends on does. :func:`run_jobs` runs
+a list of jobs and caches each result under ``cache_dir`` by that key: a rerun skips finished
+jobs, an interrupted run resumes where it stopped. A job that raises is run once more, then
+reported as failed while the others go on.
+
+A job function takes the config (a dict) and returns a dict of JSON values and NumPy arrays;
+the arrays are stored beside the JSON in an ``.npz`` file. Jobs run in ``workers`` processes of
+their own (spawned, one torch and one numba thread each), in this process when ``workers`` is 0,
+or as Ray tasks (one CPU each) when Ray is installed and chosen: on a local Ray instance sized to
+the machine, or on the cluster at ``ray_address``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import importlib
+import io
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+import traceback
+import zipfile
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from midas.errors import ConfigError, MidasError
+from midas.io import write_atomic
+
+#: Bump when the layout of cached results changes: older entries are then ignored.
+CACHE_VERSION = 1
+#: Backends of :func:`run_jobs`.
+BACKENDS: tuple[str, ...] = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One unit of work.
+
+    Attributes:
+        name: Unique among the jobs of a run, e.g. ``"eval/test/midas-2/noise-0.1"``.
+        function: ``"package.module:function"``: a module-level function of one argument, the
+            config, returning a dict (JSON values and NumPy arrays).
+        config: Its JSON-ready argument.
+        inputs: Name → content hash of every file the job reads.
+    """
+
+    name: str
+    function: str
+    config: Mapping[str, Any]
+    inputs: Mapping[str, str] = field(default_factory=dict)
+
+    def key(self) -> str:
+        """SHA-256 of the function, the config and the inputs' hashes (hex)."""
+        text = json.dumps(
+            {
+                "cache_version": CACHE_VERSION,
+                "function": self.function,
+                "config": self.config,
+                "inputs": dict(self.inputs),
+            },
+            sort_keys=True,
+            allow_nan=False,
+        )
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class JobFailure:
+    """A job that raised on every try: the last error's type, message and traceback."""
+
+    name: str
+    error: str
+    traceback: str
+    tries: int
+
+
+@dataclass
+class JobReport:
+    """What :func:`run_jobs` did.
+
+    Attributes:
+        results: Job name → its result (finished jobs, cached or run now).
+        failures: Job name → :class:`JobFailure`.
+        cached: Names of the jobs whose results came from the cache.
+        wall_s: Job name → seconds its successful run took (cached jobs: as recorded).
+    """
+
+    results: dict[str, dict[str, Any]] = field(default_factory=dict)
+    failures: dict[str, JobFailure] = field(default_factory=dict)
+    cached: list[str] = field(default_factory=list)
+    wall_s: dict[str, float] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------- the cache
+def _entry_paths(cache_dir: Path, job: Job) -> tuple[Path, Path]:
+    key = job.key()
+    return cache_dir / f"{key}.json", cache_dir / f"{key}.npz"
+
+
+def load_cached(cache_dir: Path, job: Job) -> tuple[dict[str, Any], float] | None:
+    """The cached result of ``job`` and its recorded wall time, or None (not there, written by
+    another cache version, or unreadable: the job is then simply run again)."""
+    meta_path, arrays_path = _entry_paths(cache_dir, job)
+    try:
+        meta = json.loads(meta_path.read_text())
+        if meta.get("cache_version") != CACHE_VERSION or meta.get("key") != job.key():
+            return None
+        result = dict(meta["result"])
+        if meta.get("arrays"):
+            with np.load(arrays_path, allow_pickle=False) as arrays:
+                for name in meta["arrays"]:
+                    result[name] = arrays[name]
+        return result, float(meta.get("wall_s", 0.0))
+    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile):
+        return None
+
+
+def store(cache_dir: Path, job: Job, result: Mapping[str, Any], wall_s: float) -> None:
+    """Write ``result`` into the cache (arrays first, so that a JSON entry is never without
+    them)."""
+    if not isinstance(result, Mapping):
+        raise MidasError(f"job {job.name!r} returned {type(result).__name__}, not a dict")
+    meta_path, arrays_path = _entry_paths(cache_dir, job)
+    arrays = {k: v for k, v in result.items() if isinstance(v, np.ndarray)}
+    plain = {k: v for k, v in result.items() if not isinstance(v, np.ndarray)}
+    if arrays:
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, allow_pickle=False, **arrays)
+        write_atomic(arrays_path, buffer.getvalue())
+    meta = {
+        "cache_version": CACHE_VERSION,
+        "key": job.key(),
+        "name": job.name,
+        "function": job.function,
+        "config": job.config,
+        "inputs": dict(job.inputs),
+        "wall_s": wall_s,
+        "arrays": sorted(arrays),
+        "result": plain,
+    }
+    write_atomic(meta_path, (json.dumps(meta, indent=1, allow_nan=True) + "\n").encode())
+
+
+# ---------------------------------------------------------------------------------- running
+def resolve(function: str) -> Callable[[dict[str, Any]], dict[str, Any]]:
+    """The function named ``"package.module:function"``."""
+    module, _, name = function.partition(":")
+    if not module or not name:
+        raise ConfigError(f"job function must be 'package.module:function', got {function!r}")
+    target = getattr(importlib.import_module(module), name, None)
+    if not callable(target):
+        raise ConfigError(f"job function {function!r} does not exist")
+    return target  # type: ignore[no-any-return]
+
+
+def execute(function: str, config: dict[str, Any]) -> tuple[dict[str, Any], float]:
+    """Run one job here; its result and wall time."""
+    start = time.perf_counter()
+    result = resolve(function)(config)
+    return result, time.perf_counter() - start
+
+
+def _init_worker() -> None:
+    """A pool worker: one thread for torch and for numba (the pool has a process per core)."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+
+
+def _worker_execute(function: str, config: dict[str, Any]) -> tuple[dict[str, Any], float]:
+    if "torch" not in sys.modules:
+        try:
+            import torch
+        except ImportError:
+            pass
+        else:
+            torch.set_num_threads(1)
+    return execute(function, config)
+
+
+class _Progress:
+    """Jobs done / running / left with an ETA, on one line (tqdm when installed)."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.enabled, self.start = total, enabled, time.perf_counter()
+        self.done = self.failed = 0
+        self.bar: Any = None
+        if enabled:
+            try:
+                from tqdm import tqdm
+            except ImportError:
+                pass
+            else:
+                self.bar = tqdm(total=total, unit="job", file=sys.stderr, dynamic_ncols=True)
+
+    def update(self, running: int, finished: int = 0, failed: int = 0) -> None:
+        self.done += finished
+        self.failed += failed
+        if not self.enabled:
+            return
+        left = self.total - self.done - self.failed - running
+        status = f"{running} running, {left} left" + (f", {self.failed} failed" if failed else "")
+        if self.bar is not None:
+            self.bar.update(finished + failed)
+            self.bar.set_postfix_str(status, refresh=True)
+            return
+        elapsed = time.perf_counter() - self.start
+        finished_all = self.done + self.failed
+        eta = elapsed / finished_all * (self.total - finished_all) if finished_all else math.nan
+        eta_text = f"{eta / 60:.1f} min" if math.isfinite(eta) else "?"
+        print(f"jobs {finished_all}/{self.total} done, {status}, ETA {eta_text}", file=sys.stderr)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_jobs(
+    jobs: Sequence[Job],
+    cache_dir: str | os.PathLike[str],
+    *,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    retries: int = 1,
+    progress: bool = True,
+) -> JobReport:
+    """Run every job not yet in the cache; each result is stored as soon as it is there.
+
+    Args:
+        jobs: Jobs with distinct names.
+        cache_dir: Directory of the cache (made if missing).
+        workers: Processes (``local``; default: the machine's cores, at most the jobs left);
+            0 runs the jobs one after another in this process.
+        backend: ``local`` (a process pool) or ``ray``.
+        ray_address: With ``ray``: the cluster to join (None: start a local instance sized to
+            the machine).
+        retries: Further tries of a job that raised before it counts as failed.
+        progress: Show jobs done / running / left with an ETA on stderr.
+    """
+    names = [job.name for job in jobs]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ConfigError(f"job names must be unique; repeated: {', '.join(dup)}")
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if workers is not None and (isinstance(workers, bool) or workers < 0):
+        raise ConfigError(f"workers must be an integer ≥ 0, got {workers!r}")
+    cache = Path(cache_dir)
+    cache.mkdir(parents=True, exist_ok=True)
+    report = JobReport()
+    todo: list[Job] = []
+    for job in jobs:
+        hit = load_cached(cache, job)
+        if hit is None:
+            todo.append(job)
+        else:
+            report.results[job.name], report.wall_s[job.name] = hit
+            report.cached.append(job.name)
+    shown = _Progress(len(jobs), progress)
+    shown.update(0, finished=len(report.cached))
+    try:
+        if not todo:
+            return report
+        if backend == "ray":
+            _run_ray(todo, cache, report, shown, ray_address, retries)
+        elif workers == 0:
+            _run_here(todo, cache, report, shown, retries)
+        else:
+            n = min(workers or os.cpu_count() or 1, len(todo))
+            _run_pool(todo, cache, report, shown, n, retries)
+    finally:
+        shown.close()
+    return report
+
+
+def _finish(
+    job: Job,
+    outcome: tuple[dict[str, Any], float],
+    cache: Path,
+    report: JobReport,
+) -> None:
+    result, wall = outcome
+    store(cache, job, result, wall)
+    report.results[job.name] = dict(result)
+    report.wall_s[job.name] = wall
+
+
+def _failure(job: Job, error: BaseException, tries: int) -> JobFailure:
+    text = "".join(traceback.format_exception(type(error), error, error.__traceback__))
+    return JobFailure(job.name, f"{type(error).__name__}: {error}", text, tries)
+
+
+def _run_here(
+    todo: Sequence[Job], cache: Path, report: JobReport, shown: _Progress, retries: int
+) -> None:
+    for job in todo:
+        for attempt in range(retries + 1):
+            shown.update(1)
+            try:
+                outcome = execute(job.function, dict(job.config))
+            except Exception as error:
+                if attempt == retries:
+                    report.failures[job.name] = _failure(job, error, attempt + 1)
+                    shown.update(0, failed=1)
+                continue
+            _finish(job, outcome, cache, report)
+            shown.update(0, finished=1)
+            break
+
+
+def _run_pool(
+    todo: Sequence[Job],
+    cache: Path,
+    report: JobReport,
+    shown: _Progress,
+    workers: int,
+    retries: int,
+) -> None:
+    """A spawned pool; a worker that dies (a crash, the OOM killer) breaks the pool: the jobs it
+    held count a try each and go to a new pool."""
+    context = mp.get_context("spawn")
+    tries: dict[str, int] = {}
+    waiting = list(todo)
+    while waiting:
+        with cf.ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+            running: dict[cf.Future[tuple[dict[str, Any], float]], Job] = {}
+            for job in waiting:
+                tries[job.name] = tries.get(job.name, 0) + 1
+                running[pool.submit(_worker_execute, job.function, dict(job.config))] = job
+            waiting = []
+            broken = False
+            shown.update(min(workers, len(running)))
+            while running:
+                done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+                for future in done:
+                    job = running.pop(future)
+                    try:
+                        outcome = future.result()
+                    except Exception as error:
+                        broken = broken or isinstance(error, cf.process.BrokenProcessPool)
+                        if tries[job.name] <= retries:
+                            if broken:
+                                waiting.append(job)
+                            else:
+                                tries[job.name] += 1
+                                running[
+                                    pool.submit(_worker_execute, job.function, dict(job.config))
+                                ] = job
+                        else:
+                            report.failures[job.name] = _failure(job, error, tries[job.name])
+                            shown.update(min(workers, len(running)), failed=1)
+                        continue
+                    _finish(job, outcome, cache, report)
+                    shown.update(min(workers, len(running)), finished=1)
+
+
+def _run_ray(
+    todo: Sequence[Job],
+    cache: Path,
+    report: JobReport,
+    shown: _Progress,
+    address: str | None,
+    retries: int,
+) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError(
+            "the ray backend needs Ray: pip install 'midas[ray]' (or run without --ray)"
+        ) from None
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(_worker_execute)
+        tries: dict[str, int] = {}
+        running: dict[Any, Job] = {}
+
+        def submit(job: Job) -> None:
+            tries[job.name] = tries.get(job.name, 0) + 1
+            running[remote.remote(job.function, dict(job.config))] = job
+
+        for job in todo:
+            submit(job)
+        shown.update(len(running))
+        while running:
+            done, _ = ray.wait(list(running), num_returns=1)
+            for ref in done:
+                job = running.pop(ref)
+                try:
+                    outcome = ray.get(ref)
+                except Exception as error:
+                    cause = getattr(error, "cause", None) or error
+                    if tries[job.name] <= retries:
+                        submit(job)
+                    else:
+                        report.failures[job.name] = _failure(job, cause, tries[job.name])
+                        shown.update(len(running), failed=1)
+                    continue
+                _finish(job, outcome, cache, report)
+                shown.update(len(running), finished=1)
+    finally:
+        if started:
+            ray.shutdown()

@@ -1,0 +1,384 @@
+"""``midas reproduce``: the jobs of the paper's section 4 and appendix D, and their results.
+
+:func:`plan` lists the jobs for a set of policies; :func:`assemble` turns their results into the
+tables and series of every experiment (plain data, JSON-ready); :mod:`midas.reproduce.report`
+draws and writes them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from midas.errors import ConfigError
+from midas.evaluate.metrics import METRICS, episode_metrics
+from midas.names import INTERSECTION_KINDS, MODELS, RULE_PLANNERS, TIE_BREAKS
+from midas.reproduce import experiments as X
+from midas.reproduce.jobs import Job
+from midas.sim.config import SimConfig
+from midas.viz.curves import mean_std_over_runs
+
+TASKS = "midas.reproduce.tasks"
+#: Action noise on the other agents: Table 1 (0), experiment 2 (0.1) and the sweep beyond it.
+NOISE_SWEEP: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.3)
+#: The ego's driver types of experiment 5.
+BETA_SWEEP: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
+#: Trials of the rule-based planners (the paper's 4); a learned policy runs once per seed.
+RULE_TRIALS = 4
+#: Seed of the influence episodes.
+INFLUENCE_SEED = 0
+#: The data sets of Table 1.
+TABLE_SETS: tuple[str, ...] = ("test", "test-interaction")
+
+
+@dataclass(frozen=True)
+class Policy:
+    """A planner of the experiments: a rule-based one (``seed`` None) or a learned policy."""
+
+    model: str
+    seed: int | None
+    planner: str
+    sha256: str = ""
+
+    @property
+    def label(self) -> str:
+        return self.model if self.seed is None else f"{self.model}-{self.seed}"
+
+
+def rule_policies() -> list[Policy]:
+    return [Policy(name, None, name) for name in RULE_PLANNERS]
+
+
+def pretrained_policies() -> list[Policy]:
+    """The shipped policies (``pretrained:MODEL/SEED``)."""
+    from midas.learn.pretrained import list_policies
+
+    return [
+        Policy(
+            c["model"], int(c["seed"]), f"pretrained:{c['model']}/{c['seed']}", c["weights_sha256"]
+        )
+        for c in list_policies()
+    ]
+
+
+def run_policies(runs_dir: str | os.PathLike[str]) -> list[Policy]:
+    """The best checkpoints of the finished training runs under ``runs_dir`` (each directory
+    with a ``run.json`` and a ``best.pt``; ``checkpoint:PATH``).
+
+    Raises:
+        ConfigError: if ``runs_dir`` holds no finished run, or a run's record is unreadable.
+    """
+    root = Path(runs_dir)
+    if not root.is_dir():
+        raise ConfigError(f"--policies {str(root)!r}: not a directory of training runs")
+    policies = []
+    for record_path in sorted(root.glob("*/run.json")):
+        best = record_path.parent / "best.pt"
+        if not best.is_file():
+            continue
+        try:
+            config = json.loads(record_path.read_text())["config"]
+            model, seed = str(config["model"]), int(config["seed"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ConfigError(f"{record_path}: not the record of a training run ({exc})") from None
+        if model not in MODELS:
+            raise ConfigError(f"{record_path}: unknown model {model!r}")
+        digest = hashlib.sha256(best.read_bytes()).hexdigest()
+        policies.append(Policy(model, seed, f"checkpoint:{best}", digest))
+    if not policies:
+        raise ConfigError(f"--policies {str(root)!r}: no finished run (run.json and best.pt)")
+    labels = [p.label for p in policies]
+    if len(set(labels)) != len(labels):
+        dup = sorted({x for x in labels if labels.count(x) > 1})
+        raise ConfigError(f"--policies {str(root)!r}: more than one run of {', '.join(dup)}")
+    return sorted(policies, key=lambda p: (MODELS.index(p.model), p.seed))
+
+
+def plan(
+    policies: Sequence[Policy],
+    dataset_hashes: Mapping[str, str],
+    datasets_dir: str,
+    map_path: str | None = None,
+    sets: Mapping[str, str] | None = None,
+    influence_shifts: Sequence[int] | None = None,
+) -> list[Job]:
+    """Every job of the experiments for ``policies`` (rule-based and learned).
+
+    Args:
+        policies: The planners.
+        dataset_hashes: Content hash of every data set read (keys of the cache).
+        datasets_dir: Where the suite lies.
+        map_path: A map file (None: the built-in neighborhood).
+        sets: Role → data set name: ``test``, ``test-interaction`` (default: the suite's names;
+            tests give smaller ones).
+        influence_shifts: The agent's arrival shifts of experiment 3, steps (default:
+            :data:`midas.scenarios.interaction.INFLUENCE_SHIFTS`, −3 s … 3 s by 0.1 s).
+    """
+    influence: dict[str, Any] = {"name": "influence", "influence": INFLUENCE_SEED, "trials": 1}
+    if influence_shifts is not None:
+        influence["shifts"] = [int(k) for k in influence_shifts]
+    sets = dict(sets or {"test": "test", "test-interaction": "test-interaction"})
+    common = {"datasets_dir": datasets_dir, "map": map_path}
+    inputs = {f"dataset:{sets[r]}": dataset_hashes[sets[r]] for r in TABLE_SETS}
+    jobs: list[Job] = []
+
+    def block(role: str, trials: int, **extra: Any) -> dict[str, Any]:
+        return {"name": role, "dataset": sets[role], "trials": trials, **extra}
+
+    for policy in policies:
+        trials = RULE_TRIALS if policy.seed is None else 1
+        own = {**inputs, f"policy:{policy.label}": policy.sha256}
+        base = {**common, "planner": policy.planner, "tie_break": "uniform"}
+        for noise in NOISE_SWEEP:
+            if noise == 0.0:
+                blocks = [block("test", trials), block("test-interaction", trials)]
+                blocks += [
+                    {**block("test", 1, ego_beta=beta), "name": f"beta={beta:g}"}
+                    for beta in BETA_SWEEP
+                ]
+                blocks.append(influence)
+                extra: dict[str, Any] = {"trace_block": "test"}
+            elif noise == 0.1:
+                blocks, extra = [block("test", trials), block("test-interaction", trials)], {}
+            else:
+                blocks, extra = [block("test", trials)], {}
+            config = {**base, "action_noise": noise, "blocks": blocks, **extra}
+            jobs.append(
+                Job(f"run/{policy.label}/noise={noise:g}", f"{TASKS}:run_task", config, own)
+            )
+        if policy.seed is None:
+            for noise in (0.0, 0.1):
+                config = {
+                    **base,
+                    "tie_break": "original",
+                    "action_noise": noise,
+                    "blocks": [block("test", trials), block("test-interaction", trials)],
+                }
+                jobs.append(
+                    Job(
+                        f"run/{policy.label}/noise={noise:g}/tie-break=original",
+                        f"{TASKS}:run_task",
+                        config,
+                        own,
+                    )
+                )
+    learned = [p for p in policies if p.seed is not None]
+    for model in MODELS:
+        seeds = [p for p in learned if p.model == model]
+        if not seeds:
+            continue
+        config = {
+            **common,
+            "driver": "oracle",
+            "shadows": [p.planner for p in seeds],
+            "dataset": sets["test"],
+            "tie_break": "uniform",
+        }
+        own = {**inputs, **{f"policy:{p.label}": p.sha256 for p in seeds}}
+        jobs.append(Job(f"shadow/{model}", f"{TASKS}:shadow_task", config, own))
+    return jobs
+
+
+# ---------------------------------------------------------------------------------- assembly
+def _block_metrics(
+    result: Mapping[str, Any], name: str, trial: int | None = None
+) -> dict[str, float]:
+    b = result["blocks"].index(name)
+    keep = result["block"] == b
+    if trial is not None:
+        keep &= result["trial"] == trial
+    return episode_metrics(result["outcome"][keep], result["length"][keep])
+
+
+def _over_trials(result: Mapping[str, Any], name: str, kind: int | None = None) -> dict[str, Any]:
+    """Mean ± std over the block's trials (one trial: std 0), as Evaluation.result does."""
+    b = result["blocks"].index(name)
+    rows = []
+    for t in np.unique(result["trial"][result["block"] == b]):
+        keep = (result["block"] == b) & (result["trial"] == t)
+        if kind is not None:
+            keep &= result["intersection_kind"] == kind
+        rows.append(episode_metrics(result["outcome"][keep], result["length"][keep]))
+    out: dict[str, Any] = {}
+    for m in METRICS:
+        v = np.array([r[m] for r in rows])
+        out[m] = {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0}
+    return out
+
+
+def _row(
+    policies: Sequence[Policy],
+    results: Mapping[str, Any],
+    job: str,
+    block: str,
+    kind: int | None = None,
+) -> dict[str, Any] | None:
+    """One model's row: over the trials of a rule-based planner, or over a learned model's
+    seeds (each seed's value kept)."""
+    found = [
+        (p, results[job.format(label=p.label)])
+        for p in policies
+        if job.format(label=p.label) in results
+    ]
+    if not found:
+        return None
+    first, result = found[0]
+    if first.seed is None:
+        trials = int(
+            np.unique(result["trial"][result["block"] == result["blocks"].index(block)]).size
+        )
+        return X.rule_row({**_over_trials(result, block, kind), "trials": trials})
+    return X.over_runs([_over_trials(r, block, kind) for _, r in found])
+
+
+def model_groups(policies: Sequence[Policy]) -> dict[str, list[Policy]]:
+    """Planner name → its policies (one for a rule-based planner, the seeds of a model), rule
+    planners first, then the models in the paper's order."""
+    groups: dict[str, list[Policy]] = {}
+    for p in policies:
+        if p.seed is None:
+            groups.setdefault(p.model, []).append(p)
+    for model in MODELS:
+        seeds = [p for p in policies if p.model == model and p.seed is not None]
+        if seeds:
+            groups[model] = seeds
+    return groups
+
+
+def assemble(
+    policies: Sequence[Policy], results: Mapping[str, Any], sim: SimConfig | None = None
+) -> dict[str, Any]:
+    """Every table and series of the report from the jobs' results (missing jobs leave gaps)."""
+    sim = sim or SimConfig()
+    groups = model_groups(policies)
+    out: dict[str, Any] = {}
+    # Table 1 and experiment 2 (fig. 3, fig. 4): per planner, data set and noise.
+    table: dict[str, Any] = {}
+    for name, members in groups.items():
+        for noise in (0.0, 0.1):
+            for role in TABLE_SETS:
+                row = _row(members, results, f"run/{{label}}/noise={noise:g}", role)
+                if row is not None:
+                    table.setdefault(name, {}).setdefault(f"noise={noise:g}", {})[role] = row
+    out["table1"] = table
+    # The tie-break modes of the rule-based planners.
+    ties: dict[str, Any] = {}
+    for name, members in groups.items():
+        if members[0].seed is not None:
+            continue
+        for mode in TIE_BREAKS:
+            for noise in (0.0, 0.1):
+                suffix = "" if mode == "uniform" else f"/tie-break={mode}"
+                for role in TABLE_SETS:
+                    row = _row(members, results, f"run/{{label}}/noise={noise:g}{suffix}", role)
+                    if row is not None:
+                        ties.setdefault(name, {}).setdefault(mode, {}).setdefault(
+                            f"noise={noise:g}", {}
+                        )[role] = row
+    out["tie_break"] = ties
+    # The noise sweep (test).
+    sweep: dict[str, Any] = {}
+    for name, members in groups.items():
+        for noise in NOISE_SWEEP:
+            row = _row(members, results, f"run/{{label}}/noise={noise:g}", "test")
+            if row is not None:
+                sweep.setdefault(name, {})[f"{noise:g}"] = row
+    out["noise_sweep"] = sweep
+    # Experiment 5: the ego's driver type.
+    betas: dict[str, Any] = {}
+    for name, members in groups.items():
+        for beta in BETA_SWEEP:
+            row = _row(members, results, "run/{label}/noise=0", f"beta={beta:g}")
+            if row is not None:
+                betas.setdefault(name, {})[f"{beta:g}"] = row
+    out["driver_type"] = betas
+    # Experiment 6: per intersection kind (test).
+    per_kind: dict[str, Any] = {}
+    for name, members in groups.items():
+        for k, kind in enumerate(INTERSECTION_KINDS):
+            first = results.get(f"run/{members[0].label}/noise=0")
+            if first is None:
+                continue
+            test = first["block"] == first["blocks"].index("test")
+            if not np.any(test & (first["intersection_kind"] == k)):
+                continue  # no test episode at this kind of intersection
+            row = _row(members, results, "run/{label}/noise=0", "test", kind=k)
+            if row is not None:
+                per_kind.setdefault(name, {})[kind] = row
+    out["per_intersection"] = per_kind
+    # Experiment 3: influence (fig. 5) and go against τ₁₁ (fig. 6); appendix A.1 rewards.
+    influence: dict[str, Any] = {}
+    go_ttc: dict[str, Any] = {}
+    rewards: dict[str, Any] = {}
+    for name, members in groups.items():
+        curves, ttc_rows, reward_in, reward_r = [], [], [], []
+        for p in members:
+            r = results.get(f"run/{p.label}/noise=0")
+            if r is None:
+                continue
+            keep = r["block"] == r["blocks"].index("influence")
+            curves.append(
+                X.influence_curve(r["shift"][keep], r["go_steps"][keep], r["length"][keep], sim.dt)
+            )
+            if "episode" in r:
+                near = r["in_range"] > 0
+                ttc_rows.append(X.go_by_ttc(r["tau11"][near], r["action"][near]))
+                reward_in.append(r["in_range"])
+                reward_r.append(r["reward"])
+        if curves:
+            mean, std = mean_std_over_runs([c["go_pct"] for c in curves])
+            entry: dict[str, Any] = {
+                "precedes_s": curves[0]["precedes_s"],
+                "go_pct": mean,
+                "go_pct_std": std,
+            }
+            entry["regions"] = X.influence_regions(entry)
+            influence[name] = entry
+        if ttc_rows:
+            go_ttc[name] = {
+                **ttc_rows[0],
+                "go_pct": mean_std_over_runs([t["go_pct"] for t in ttc_rows])[0],
+                "steps": np.sum([t["steps"] for t in ttc_rows], axis=0).tolist(),
+            }
+            rewards[name] = X.reward_by_agents(np.concatenate(reward_in), np.concatenate(reward_r))
+    out["influence"] = influence
+    out["go_by_ttc"] = go_ttc
+    out["reward_by_agents"] = rewards
+    # Experiment 4: agreement with the Oracle in highly interactive situations.
+    agree: dict[str, Any] = {}
+    typical: dict[str, Any] = {}
+    for model in MODELS:
+        r = results.get(f"shadow/{model}")
+        if r is None:
+            continue
+        per_seed = [X.agreement(r["tau10"], r["action"], row) for row in r["shadow_actions"]]
+        mean, std = mean_std_over_runs([a["agree_pct"] for a in per_seed])
+        agree[model] = {
+            "threshold_s": per_seed[0]["threshold_s"],
+            "agree_pct": mean,
+            "agree_pct_std": std,
+            "steps": per_seed[0]["steps"],
+        }
+        picks = X.typical_episodes(
+            r["episode"], r["tau10"], r["action"], r["shadow_actions"][0], r["episode_kinds"]
+        )
+        typical[model] = [
+            {
+                "episode": r["episode_ids"][e],
+                "t": r["t"][r["episode"] == e].tolist(),
+                "oracle": r["action"][r["episode"] == e].tolist(),
+                "model": r["shadow_actions"][0][r["episode"] == e].tolist(),
+                "tau10": [float(x) for x in r["tau10"][r["episode"] == e]],
+            }
+            for e in picks
+        ]
+    out["agreement"] = agree
+    out["typical_episodes"] = typical
+    return out

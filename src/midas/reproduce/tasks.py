@@ -1,0 +1,226 @@
+"""The job functions of ``midas reproduce``: each takes a JSON config, returns a dict (JSON values
+and NumPy arrays), and runs in a worker of :func:`midas.reproduce.jobs.run_jobs`.
+
+Common config fields: ``map`` (a map file, or None for the built-in neighborhood),
+``datasets_dir`` and ``tie_break`` (:data:`midas.names.TIE_BREAKS`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from midas.errors import ConfigError
+from midas.evaluate.evaluation import trial_seed
+from midas.evaluate.trace import StepTrace, trace
+from midas.names import INTERSECTION_KINDS
+from midas.roads.network import RoadNetwork
+from midas.scenarios.datasets import EPISODE_KINDS, with_tie_break
+from midas.sim.config import SimConfig
+from midas.sim.spec import EpisodeSpec
+
+#: ``shift`` of an episode that is not an influence episode.
+NO_SHIFT = -(10**6)
+
+
+def _network(config: dict[str, Any]) -> RoadNetwork:
+    from midas.roads.mapfile import load_map
+    from midas.roads.neighborhood import builtin_map
+
+    path = config.get("map")
+    return load_map(path) if path else builtin_map()
+
+
+def _planner(name: str, sim: SimConfig) -> Any:
+    if name.startswith(("checkpoint:", "pretrained:")):
+        from midas.learn.pretrained import planner_by_name
+
+        return planner_by_name(name, sim)
+    from midas.planners.base import make_planner
+
+    return make_planner(name)
+
+
+@dataclasses.dataclass
+class _Episodes:
+    """The episodes of a run task, with per-episode labels."""
+
+    specs: list[EpisodeSpec] = dataclasses.field(default_factory=list)
+    block: list[int] = dataclasses.field(default_factory=list)
+    trial: list[int] = dataclasses.field(default_factory=list)
+    kind: list[int] = dataclasses.field(default_factory=list)
+    intersection_kind: list[int] = dataclasses.field(default_factory=list)
+    shift: list[int] = dataclasses.field(default_factory=list)
+
+
+def _block_episodes(
+    block: dict[str, Any],
+    network: RoadNetwork,
+    sim: SimConfig,
+    datasets_dir: str,
+) -> list[tuple[EpisodeSpec, str, str, int]]:
+    """(spec, episode kind, intersection kind, shift) of one block, before trials."""
+    if block.get("influence") is not None:
+        from midas.scenarios.interaction import INFLUENCE_SHIFTS, InteractionEpisodes
+
+        rng = np.random.default_rng(int(block["influence"]))
+        shifts = tuple(block.get("shifts", INFLUENCE_SHIFTS))
+        return [
+            (ep.spec, "interaction", ep.intersection_kind, ep.shift)
+            for ep in InteractionEpisodes(network, sim).influence(rng, shifts)
+        ]
+    from midas.scenarios.suite import load_suite_dataset
+
+    dataset = load_suite_dataset(block["dataset"], network, datasets_dir, sim)
+    beta = block.get("ego_beta")
+    out = []
+    for ep in dataset.episodes:
+        spec = ep.spec
+        if beta is not None:
+            spec = dataclasses.replace(spec, ego=dataclasses.replace(spec.ego, beta=float(beta)))
+        out.append((spec, ep.kind, ep.intersection_kind, NO_SHIFT))
+    return out
+
+
+def run_task(config: dict[str, Any]) -> dict[str, Any]:
+    """``planner`` as the ego of every episode of ``blocks``, ``trials`` times, under action noise
+    ``action_noise`` on the other agents, in one batched rollout.
+
+    A block is a data set of the suite (``{"name", "dataset"}``, optionally ``ego_beta``: the
+    ego's driver type fixed) or the influence episodes (``{"name", "influence": SEED}``,
+    optionally ``shifts``), each
+    optionally with ``trials`` of its own.
+    Trial t of an episode draws its in-episode randomness from ``trial_seed(seed, t)``, as
+    :func:`midas.evaluate.evaluate` does.
+
+    Returns per episode (trial-major within each block, blocks in order): ``block``, ``trial``,
+    ``outcome``, ``length``, ``go_steps``, ``kind`` (index into :data:`EPISODE_KINDS`),
+    ``intersection_kind`` (into :data:`midas.names.INTERSECTION_KINDS`) and ``shift``; and per
+    step of trial 0 of the block named ``trace_block`` (if any): ``episode`` (index into the
+    per-episode arrays), ``action``, ``tau10``, ``tau11``, ``in_range`` and ``reward``.
+    """
+    network = _network(config)
+    sim = dataclasses.replace(SimConfig(), action_noise=float(config.get("action_noise", 0.0)))
+    mode = config.get("tie_break", "uniform")
+    trials = int(config.get("trials", 1))
+    blocks: Sequence[dict[str, Any]] = config["blocks"]
+    names = [b["name"] for b in blocks]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"block names must be unique, got {names}")
+    episodes = _Episodes()
+    for b, block in enumerate(blocks):
+        listed = _block_episodes(block, network, sim, config.get("datasets_dir", "datasets"))
+        for t in range(int(block.get("trials", trials))):
+            for spec, kind, ikind, shift in listed:
+                spec = with_tie_break(spec, mode)
+                episodes.specs.append(dataclasses.replace(spec, seed=trial_seed(spec.seed, t)))
+                episodes.block.append(b)
+                episodes.trial.append(t)
+                episodes.kind.append(EPISODE_KINDS.index(kind))
+                episodes.intersection_kind.append(INTERSECTION_KINDS.index(ikind))
+                episodes.shift.append(shift)
+    tr = trace(
+        network,
+        sim,
+        _planner(config["planner"], sim),
+        episodes.specs,
+        num_worlds=int(config.get("num_worlds", 2048)),
+    )
+    out: dict[str, Any] = {
+        "blocks": names,
+        "block": np.array(episodes.block, np.int16),
+        "trial": np.array(episodes.trial, np.int16),
+        "kind": np.array(episodes.kind, np.int8),
+        "intersection_kind": np.array(episodes.intersection_kind, np.int8),
+        "shift": np.array(episodes.shift, np.int64),
+        **_per_episode(tr, len(episodes.specs)),
+    }
+    traced = config.get("trace_block")
+    if traced is not None:
+        keep = np.flatnonzero((out["block"] == names.index(traced)) & (out["trial"] == 0))
+        out.update(_steps_of(tr, keep))
+    return out
+
+
+def _per_episode(tr: StepTrace, count: int) -> dict[str, Any]:
+    return {
+        "outcome": tr.outcome.astype(np.int8),
+        "length": np.bincount(tr.episode, minlength=count).astype(np.int64),
+        "go_steps": np.bincount(tr.episode, weights=tr.action == 1, minlength=count).astype(
+            np.int64
+        ),
+    }
+
+
+def _steps_of(tr: StepTrace, episodes: np.ndarray) -> dict[str, Any]:
+    rows = np.isin(tr.episode, episodes)
+    return {
+        "episode": tr.episode[rows].astype(np.int32),
+        "action": tr.action[rows],
+        "tau10": tr.tau10[rows].astype(np.float32),
+        "tau11": tr.tau11[rows].astype(np.float32),
+        "in_range": tr.in_range[rows].astype(np.int16),
+        "reward": tr.reward[rows].astype(np.float32),
+    }
+
+
+def shadow_task(config: dict[str, Any]) -> dict[str, Any]:
+    """Experiment 4: ``driver`` (the Oracle) drives every episode of ``dataset`` (trial 0); each
+    of ``shadows`` (planner names) records what it would have done at every step.
+
+    Returns per step: ``episode``, ``t``, ``action`` (the driver's), ``shadow_actions`` (one row
+    per shadow), ``tau10``; per episode: ``episode_ids``, ``episode_kinds``, ``outcome``.
+    """
+    from midas.scenarios.suite import load_suite_dataset
+
+    network, sim = _network(config), SimConfig()
+    dataset = load_suite_dataset(
+        config["dataset"], network, config.get("datasets_dir", "datasets"), sim
+    ).with_tie_break(config.get("tie_break", "uniform"))
+    specs = [
+        dataclasses.replace(ep.spec, seed=trial_seed(ep.spec.seed, 0)) for ep in dataset.episodes
+    ]
+    shadows = [_planner(name, sim) for name in config["shadows"]]
+    tr = trace(network, sim, _planner(config["driver"], sim), specs, shadows, num_worlds=2048)
+    return {
+        "episode": tr.episode.astype(np.int32),
+        "t": tr.t.astype(np.int16),
+        "action": tr.action,
+        "shadow_actions": tr.shadow_actions,
+        "tau10": tr.tau10.astype(np.float32),
+        "outcome": tr.outcome,
+        "episode_ids": [ep.id for ep in dataset.episodes],
+        "episode_kinds": [ep.kind for ep in dataset.episodes],
+    }
+
+
+def train_task(config: dict[str, Any]) -> dict[str, Any]:
+    """Train ``model`` with ``preset`` and ``seed`` into ``out``/``name`` (resuming a run that
+    was stopped); returns the run directory and its best checkpoint's SHA-256."""
+    import hashlib
+    from pathlib import Path
+
+    from midas.learn.config import preset
+    from midas.learn.trainer import Trainer
+
+    overrides = dict(config.get("overrides", {}))
+    train_config = preset(config["preset"], config["model"], seed=int(config["seed"]), **overrides)
+    run_dir = Path(config["out"]) / config["name"]
+    if (run_dir / "run.json").is_file() and (run_dir / "best.pt").is_file():
+        pass  # finished before the cache entry was written
+    else:
+        resume = (run_dir / "last.pt").is_file()
+        trainer = Trainer(
+            train_config,
+            run_dir,
+            datasets_dir=config.get("datasets_dir", "datasets"),
+            progress=False,
+            tensorboard=False,
+            resume=resume,
+        )
+        trainer.train()
+    best = run_dir / "best.pt"
+    return {"run_dir": str(run_dir), "best_sha256": hashlib.sha256(best.read_bytes()).hexdigest()}

@@ -1,0 +1,149 @@
+"""``midas reproduce`` end to end on a tiny suite with the smoke budget: every table and figure
+written, the numbers finite, the page's links all there, a rerun served by the cache."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from midas.cli import main
+from midas.names import MODELS
+from midas.reproduce.command import reproduce
+
+TABLES = (
+    "table1-noise-0",
+    "table1-noise-0.1",
+    "tie-break",
+    "per-intersection",
+    "noise-sweep",
+    "driver-type",
+    "influence",
+    "agreement",
+)
+FIGURES = (
+    "fig3-boxplots",
+    "fig4-boxplots-noise",
+    "noise-sweep",
+    "fig8-driver-type",
+    "fig5-6-influence",
+    "fig7-interactive",
+    "a1-reward-by-agents",
+    "training-curves",
+)
+SHIFTS = (-20, -10, 0, 10, 20)  # one per region of the influence figure, and later arrivals
+
+
+@pytest.fixture(scope="module")
+def tiny_suite(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from midas.roads import builtin_map
+    from midas.scenarios.suite import SuiteSizes, build_suite
+
+    sizes = SuiteSizes(
+        collision_per_count=1,
+        interaction_test=4,
+        generic_test=4,
+        interaction_in_test=4,
+        generic_validation=2,
+        interaction_counts={(1, "essential"): 4, (2, "essential"): 4},
+        validation_counts={(1, "essential"): 2},
+    )
+    out = tmp_path_factory.mktemp("suite")
+    build_suite(out, seed=2, network=builtin_map(), sizes=sizes)
+    return out
+
+
+def _numbers(value: Any) -> list[float]:
+    if isinstance(value, dict):
+        return [x for v in value.values() for x in _numbers(v)]
+    if isinstance(value, list):
+        return [x for v in value for x in _numbers(v)]
+    return [float(value)] if isinstance(value, int | float) and not isinstance(value, bool) else []
+
+
+def test_smoke_budget_end_to_end(tmp_path: Path, tiny_suite: Path) -> None:
+    out = tmp_path / "results"
+    report_dir, report = reproduce(
+        out,
+        budget="smoke",
+        datasets_dir=str(tiny_suite),
+        workers=2,
+        progress=False,
+        influence_shifts=SHIFTS,
+        argv=["reproduce", "--budget", "smoke"],
+    )
+    assert report.failures == {}
+    assert report_dir == out
+    for name in TABLES:
+        assert (out / f"{name}.csv").stat().st_size > 0, name
+        assert (out / f"{name}.md").read_text().count("\n") >= 3, name
+    for name in FIGURES:
+        for ext in ("png", "svg"):
+            assert (out / f"{name}.{ext}").stat().st_size > 1000, (name, ext)
+    record = json.loads((out / "results.json").read_text())
+    results = record["results"]
+    # Every planner is in Table 1, learned rows over their (one) seed; all its numbers finite.
+    assert list(results["table1"]) == ["oracle", "car-follower", *MODELS]
+    for rows in results["table1"].values():
+        for role in ("test", "test-interaction"):
+            assert all(math.isfinite(x) for x in _numbers(rows["noise=0"][role]))
+            assert all(math.isfinite(x) for x in _numbers(rows["noise=0.1"][role]))
+    for section in ("noise_sweep", "driver_type", "tie_break", "per_intersection"):
+        assert results[section] and all(math.isfinite(x) for x in _numbers(results[section]))
+    for name, entry in results["influence"].items():
+        assert all(math.isfinite(v) for v in entry["regions"].values()), name
+        assert entry["precedes_s"] == [2.0, 1.0, 0.0, -1.0, -2.0][::-1]
+    assert set(results["agreement"]) == set(MODELS)
+    provenance = record["provenance"]
+    assert provenance["command"] == "midas reproduce --budget smoke"
+    assert set(provenance["dataset_hashes"]) >= {"test", "test-interaction", "validation"}
+    assert provenance["jobs_failed"] == {}
+    # The page: every figure inline, every link to a file that exists, nothing from a network.
+    page = (out / "index.html").read_text()
+    links = re.findall(r"(?:href|src)=['\"]([^'\"]+)['\"]", page)
+    files = [link for link in links if not link.startswith(("data:", "#"))]
+    assert files and all((out / link).is_file() for link in files)
+    assert not [link for link in links if "://" in link]
+    assert page.count("src='data:image/svg+xml;base64,") == len(FIGURES)
+    # A rerun: every job from the cache, the same numbers.
+    _, again = reproduce(
+        out,
+        budget="smoke",
+        datasets_dir=str(tiny_suite),
+        workers=2,
+        progress=False,
+        influence_shifts=SHIFTS,
+    )
+    assert sorted(again.cached) == sorted(again.results) and not again.failures
+    assert json.loads((out / "results.json").read_text())["results"] == results
+
+
+def test_reproduce_refuses_bad_input_before_any_work(
+    tmp_path: Path, tiny_suite: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["reproduce", "--quiet", "--datasets-dir", str(tiny_suite)]
+    blocker = tmp_path / "a-file"
+    blocker.write_text("keep me")
+    assert main([*base, "--out", str(blocker)]) == 2
+    assert "not a directory" in capsys.readouterr().err and blocker.read_text() == "keep me"
+    assert main([*base, "--out", str(tmp_path / "o"), "--policies", str(tmp_path / "none")]) == 2
+    assert "not a directory of training runs" in capsys.readouterr().err
+    empty = tmp_path / "runs"
+    empty.mkdir()
+    assert main([*base, "--out", str(tmp_path / "o"), "--policies", str(empty)]) == 2
+    assert "no finished run" in capsys.readouterr().err
+    assert (
+        main([*base, "--out", str(tmp_path / "o"), "--budget", "smoke", "--policies", str(empty)])
+        == 2
+    )
+    assert "leave --policies out" in capsys.readouterr().err
+    assert main(["reproduce", "--quiet", "--datasets-dir", str(tmp_path / "nosuite")]) == 2
+    assert "no suite" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*base, "--budget", "huge"])
+    with pytest.raises(SystemExit):
+        main([*base, "--workers", "-1"])
