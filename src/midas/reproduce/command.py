@@ -3,6 +3,8 @@ report."""
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import os
 import platform
@@ -21,6 +23,7 @@ from midas.reproduce.pipeline import (
     TASKS,
     Policy,
     assemble,
+    by_cost,
     plan,
     pretrained_policies,
     rule_policies,
@@ -53,6 +56,16 @@ def suite_hashes(datasets_dir: str | os.PathLike[str], names: Sequence[str]) -> 
         ) from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise DatasetError(f"{path}: malformed manifest or a data set missing ({exc!r})") from None
+
+
+def code_hash() -> str:
+    """SHA-256 of the package's source (every ``.py`` file of ``midas``, by path): an input of
+    every job, so that results computed by other code are never taken from the cache."""
+    root = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
 
 
 def train_jobs(budget: str, runs_dir: Path, datasets_dir: str, hashes: dict[str, str]) -> list[Job]:
@@ -116,6 +129,12 @@ def reproduce(
     if budget is not None:
         wanted = sorted({*wanted, "train-collision", "train-interaction", "validation"})
     hashes = suite_hashes(datasets_dir, wanted)
+    code = {"code": code_hash()}
+    if map_path is not None:
+        try:
+            code["map"] = hashlib.sha256(Path(map_path).read_bytes()).hexdigest()
+        except OSError as exc:
+            raise ConfigError(f"--map {map_path!r}: cannot read it ({exc.strerror})") from None
     chosen: list[Policy]
     cache = out_dir / "cache"
     train_report = None
@@ -126,7 +145,7 @@ def reproduce(
         runs_dir = out_dir / "runs"
         runs_dir.mkdir(parents=True, exist_ok=True)
         train_report = run_jobs(
-            train_jobs(budget, runs_dir, datasets_dir, hashes),
+            train_jobs(budget, runs_dir, datasets_dir, {**hashes, **code}),
             cache,
             workers=workers,
             backend=backend,
@@ -140,7 +159,12 @@ def reproduce(
         runs_dir = Path(policies)
         chosen = run_policies(runs_dir)
     every = rule_policies() + chosen
-    jobs = plan(every, hashes, datasets_dir, map_path, roles, influence_shifts)
+    jobs = by_cost(
+        [
+            dataclasses.replace(job, inputs={**job.inputs, **code})
+            for job in plan(every, hashes, datasets_dir, map_path, roles, influence_shifts)
+        ]
+    )
     report = run_jobs(
         jobs, cache, workers=workers, backend=backend, ray_address=ray_address, progress=progress
     )
@@ -154,6 +178,7 @@ def reproduce(
             "and the training return, against environment steps (mean ± std over seeds)"
         )
     provenance = _provenance(argv, every, hashes, report, time.perf_counter() - start)
+    provenance["code_sha256"] = code["code"]
     provenance["budget"] = budget
     provenance["policies"] = policies if budget is None else f"trained: {budget}"
     write_report(out_dir, data, provenance, extra)

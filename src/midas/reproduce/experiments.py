@@ -21,6 +21,12 @@ from midas.viz.curves import mean_std_over_runs
 #: ego (seconds): ambiguous (|x| < 0.3), the agent first and a collision likely (0.3 ≤ x ≤ 1.5),
 #: the site clear before the ego arrives (x > 1.5).
 INFLUENCE_REGIONS: tuple[str, ...] = ("ambiguous", "agent first", "site clear")
+#: Their bounds on x, seconds (as drawn; :func:`influence_region_masks` says which ends belong).
+INFLUENCE_REGION_BOUNDS: dict[str, tuple[float, float]] = {
+    "ambiguous": (-0.3, 0.3),
+    "agent first": (0.3, 1.5),
+    "site clear": (1.5, np.inf),
+}
 
 
 def influence_region_masks(precedes_s: ArrayLike) -> dict[str, NDArray[np.bool_]]:

@@ -186,6 +186,26 @@ def plan(
     return jobs
 
 
+#: Rough cost of a planner's step relative to the MLP's (its network's forward and the
+#: simulator's step), for the order in which jobs start.
+_STEP_COST = {"midas": 10.0, "social-attention": 2.0, "deepset": 2.0, "mlp": 1.0}
+
+
+def by_cost(jobs: Sequence[Job]) -> list[Job]:
+    """The jobs, most expensive first (so that two workers do not end on one long job): the
+    planner's step cost times the episode-trials of the job's blocks, roughly."""
+
+    def cost(job: Job) -> float:
+        c = job.config
+        planner = str(c.get("planner") or c.get("driver") or "")
+        model = next((m for m in _STEP_COST if m in planner), "")
+        step = _STEP_COST.get(model, 1.0) * max(1, len(c.get("shadows", [])))
+        blocks = c.get("blocks", [{"trials": 1}])
+        return step * sum(int(b.get("trials", 1)) for b in blocks)
+
+    return sorted(jobs, key=cost, reverse=True)
+
+
 # ---------------------------------------------------------------------------------- assembly
 def _block_metrics(
     result: Mapping[str, Any], name: str, trial: int | None = None

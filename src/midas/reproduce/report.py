@@ -20,7 +20,7 @@ import numpy as np
 from midas.io import write_atomic
 from midas.names import INTERSECTION_KINDS, MODEL_DISPLAY_NAMES, TIE_BREAKS
 from midas.reproduce import paper
-from midas.reproduce.experiments import INFLUENCE_REGIONS, influence_region_masks
+from midas.reproduce.experiments import INFLUENCE_REGION_BOUNDS, INFLUENCE_REGIONS
 from midas.reproduce.pipeline import BETA_SWEEP, NOISE_SWEEP, TABLE_SETS
 
 _METRIC_TITLES = {
@@ -276,11 +276,10 @@ def _influence_figure(data: Mapping[str, Any]) -> Any:
         ax.plot(x, entry["go_pct"], label=display(name))
     if data["influence"]:
         x = np.asarray(next(iter(data["influence"].values()))["precedes_s"])
-        for region, inside in influence_region_masks(x).items():
-            if inside.any():
-                ax.axvspan(
-                    x[inside].min(), x[inside].max(), color=colors[region], alpha=0.2, label=region
-                )
+        for region, (lo, hi) in INFLUENCE_REGION_BOUNDS.items():
+            lo, hi = max(lo, float(x.min())), min(hi, float(x.max()))
+            if lo < hi:
+                ax.axvspan(lo, hi, color=colors[region], alpha=0.2, label=region)
     ax.set_xlabel("agent precedes the ego by (s)")
     ax.set_ylabel("ego goes (% of steps)")
     ax.set_title("Experiment 3: influence (fig. 5)")
