@@ -62,7 +62,11 @@ ROWS: dict[str, dict[str, Any]] = {
         "update_schedule": "steps",
     },
     "consistent+ema+ez5": {"consistent_bellman": True, "policy_ema": 0.995, "explore_repeat": 5.0},
-    "consistent+ema+ez10": {"consistent_bellman": True, "policy_ema": 0.995, "explore_repeat": 10.0},
+    "consistent+ema+ez10": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "explore_repeat": 10.0,
+    },
     "consistent+ema0.999": {"consistent_bellman": True, "policy_ema": 0.999},
     "consistent+ema+policy4": {"consistent_bellman": True, "policy_ema": 0.995, "policy_worlds": 4},
     "consistent+policy4": {"consistent_bellman": True, "policy_worlds": 4},

@@ -410,7 +410,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         backend="ray" if args.ray or args.ray_address else "local",
         ray_address=args.ray_address,
         progress=not args.quiet,
-        argv=sys.argv[1:] if args.argv is None else args.argv,
+        argv=args.argv,
     )
     print(
         f"wrote {out / 'index.html'}: {len(report.results)} jobs "
@@ -713,7 +713,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--ray-address", default=None, metavar="ADDR", help="run them on this Ray cluster"
     )
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.set_defaults(func=_cmd_reproduce, argv=None)
+    p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("bench", help="throughput benchmarks")
     bench = p.add_subparsers(dest="bench", required=True)
@@ -759,6 +759,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``midas`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # recorded by reports
     try:
         code: int = args.func(args)
     except MidasError as exc:
