@@ -136,9 +136,17 @@ def test_eval_on_a_suite_by_name(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert result["dataset"] == "test" and result["trials"] == 2 and result["episodes"] == 8
     assert {"mean", "std"} == set(result["collision"])
     assert len(records.read_text().splitlines()) == 1 + 16
+    assert result["tie_break"] == "uniform"
     # A data-set file can be given by path too.
     path = suite / "test-interaction.json.gz"
     assert main(["eval", "--planner", "car-follower", "--dataset", str(path), "--trials", "1"]) == 0
+    # The authors' tie-break: the ego ranks before nearly every agent; recorded in the result.
+    tie = [*argv[:-4], "--tie-break", "original", "--json", str(out)]
+    assert main(tie) == 0
+    assert "tie-break original" in capsys.readouterr().out
+    assert json.loads(out.read_text())["tie_break"] == "original"
+    with pytest.raises(SystemExit):
+        main([*argv[:-4], "--tie-break", "ego-last"])
 
 
 def test_eval_without_a_suite_says_how_to_build_it(

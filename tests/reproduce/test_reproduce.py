@@ -141,8 +141,16 @@ def test_reproduce_refuses_bad_input_before_any_work(
         == 2
     )
     assert "leave --policies out" in capsys.readouterr().err
-    assert main(["reproduce", "--quiet", "--datasets-dir", str(tmp_path / "nosuite")]) == 2
-    assert "no suite" in capsys.readouterr().err
+    nowhere = tmp_path / "never-made"
+    assert (
+        main([*base[:2], "--datasets-dir", str(tmp_path / "nosuite"), "--out", str(nowhere)]) == 2
+    )
+    assert "no suite" in capsys.readouterr().err and not nowhere.exists()
+    bad_map = tmp_path / "map.json"
+    bad_map.write_text('{"format": "midas-map"}')
+    assert main([*base, "--out", str(tmp_path / "o"), "--map", str(bad_map)]) == 2
+    assert str(bad_map) in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
     with pytest.raises(SystemExit):
         main([*base, "--budget", "huge"])
     with pytest.raises(SystemExit):

@@ -131,17 +131,26 @@ def reproduce(
     hashes = suite_hashes(datasets_dir, wanted)
     code = {"code": code_hash()}
     if map_path is not None:
+        from midas.roads.mapfile import load_map
+
+        load_map(map_path)  # a bad map fails here, naming the problem, not in every job
         try:
             code["map"] = hashlib.sha256(Path(map_path).read_bytes()).hexdigest()
         except OSError as exc:
             raise ConfigError(f"--map {map_path!r}: cannot read it ({exc.strerror})") from None
-    chosen: list[Policy]
+    if budget is not None and policies != "pretrained":
+        raise ConfigError("--budget trains the policies itself: leave --policies out")
+    chosen: list[Policy] = []
+    if budget is None:  # checked before anything is written
+        chosen = pretrained_policies() if policies == "pretrained" else run_policies(policies)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {str(out_dir)!r}: cannot make it ({exc.strerror})") from None
     cache = out_dir / "cache"
     train_report = None
-    runs_dir: Path | None = None
+    runs_dir: Path | None = None if policies == "pretrained" else Path(policies)
     if budget is not None:
-        if policies != "pretrained":
-            raise ConfigError("--budget trains the policies itself: leave --policies out")
         runs_dir = out_dir / "runs"
         runs_dir.mkdir(parents=True, exist_ok=True)
         train_report = run_jobs(
@@ -152,11 +161,6 @@ def reproduce(
             ray_address=ray_address,
             progress=progress,
         )
-        chosen = run_policies(runs_dir)
-    elif policies == "pretrained":
-        chosen = pretrained_policies()
-    else:
-        runs_dir = Path(policies)
         chosen = run_policies(runs_dir)
     every = rule_policies() + chosen
     jobs = by_cost(
