@@ -91,9 +91,7 @@ def run_task(config: dict[str, Any]) -> dict[str, Any]:
 
     A block is a data set of the suite (``{"name", "dataset"}``, optionally ``ego_beta``: the
     ego's driver type fixed) or the influence episodes (``{"name", "influence": SEED}``,
-    optionally ``shifts``), each
-    optionally with ``trials`` of its own.
-    Trial t of an episode draws its in-episode randomness from ``trial_seed(seed, t)``, as
+    optionally ``shifts``); either may have ``trials`` of its own. Trial t of an episode draws its in-episode randomness from ``trial_seed(seed, t)``, as
     :func:`midas.evaluate.evaluate` does.
 
     Returns per episode (trial-major within each block, blocks in order): ``block``, ``trial``,
