@@ -170,11 +170,6 @@ def over_runs(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def over_runs_by_intersection(results: Sequence[Mapping[str, Any]], kind: str) -> dict[str, Any]:
-    """:func:`over_runs` of the rows of one intersection kind."""
-    return over_runs([r["by_intersection"][kind] for r in results if kind in r["by_intersection"]])
-
-
 def rule_row(result: Mapping[str, Any]) -> dict[str, Any]:
     """A rule-based planner's row: its result over trials, in the shape of :func:`over_runs`."""
     out: dict[str, Any] = {"runs": int(result["trials"])}

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from midas.errors import ConfigError
-from midas.evaluate.metrics import METRICS, episode_metrics
+from midas.evaluate.metrics import episode_metrics, mean_std
 from midas.names import INTERSECTION_KINDS, MODELS, RULE_PLANNERS, TIE_BREAKS
 from midas.reproduce import experiments as X
 from midas.reproduce.jobs import Job
@@ -207,16 +207,6 @@ def by_cost(jobs: Sequence[Job]) -> list[Job]:
 
 
 # ---------------------------------------------------------------------------------- assembly
-def _block_metrics(
-    result: Mapping[str, Any], name: str, trial: int | None = None
-) -> dict[str, float]:
-    b = result["blocks"].index(name)
-    keep = result["block"] == b
-    if trial is not None:
-        keep &= result["trial"] == trial
-    return episode_metrics(result["outcome"][keep], result["length"][keep])
-
-
 def _over_trials(result: Mapping[str, Any], name: str, kind: int | None = None) -> dict[str, Any]:
     """Mean ± std over the block's trials (one trial: std 0), as Evaluation.result does."""
     b = result["blocks"].index(name)
@@ -226,11 +216,7 @@ def _over_trials(result: Mapping[str, Any], name: str, kind: int | None = None) 
         if kind is not None:
             keep &= result["intersection_kind"] == kind
         rows.append(episode_metrics(result["outcome"][keep], result["length"][keep]))
-    out: dict[str, Any] = {}
-    for m in METRICS:
-        v = np.array([r[m] for r in rows])
-        out[m] = {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0}
-    return out
+    return dict(mean_std(rows))
 
 
 def _row(
