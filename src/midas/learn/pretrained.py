@@ -253,7 +253,7 @@ def export_policy(
 
 def results_table(cards: list[dict[str, Any]]) -> str:
     """Table-1 rows of the given cards: mean ± sample std over each model's seeds, per data set
-    and action noise (the README's learned rows are this table of the shipped policies)."""
+    and action noise (the learned rows of docs/results.md are this table of the shipped policies)."""
     import statistics
 
     lines = [

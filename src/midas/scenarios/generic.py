@@ -1,6 +1,6 @@
 """Generic episodes: an ego crossing one intersection, with 0–25 agents placed around its route.
 
-Recipe (the original's, with its bugs fixed; see the README's "Choices" section):
+Recipe (the original's, with its bugs fixed; see the "Choices" in docs/design.md):
 
 1. The ego: pick one of the map's intersections uniformly (optionally of one kind), then one of
    its lanes uniformly; the route is [a predecessor, the lane, a successor, a successor of that],
