@@ -68,6 +68,16 @@ ROWS: dict[str, dict[str, Any]] = {
         "explore_repeat": 10.0,
     },
     "consistent+ema0.999": {"consistent_bellman": True, "policy_ema": 0.999},
+    "consistent+ema+al0.5": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "advantage_learning": 0.5,
+    },
+    "consistent+ema+al0.9": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "advantage_learning": 0.9,
+    },
     "consistent+ema+policy4": {"consistent_bellman": True, "policy_ema": 0.995, "policy_worlds": 4},
     "consistent+policy4": {"consistent_bellman": True, "policy_worlds": 4},
     "ema+policy4": {"policy_ema": 0.995, "policy_worlds": 4},

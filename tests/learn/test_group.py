@@ -18,7 +18,12 @@ from midas.learn.config import TrainConfig
 from midas.learn.group import TrainerGroup, check_group
 from midas.names import MODELS
 
-OPTIONS = {"consistent_bellman": True, "policy_ema": 0.9, "grad_clip": 5.0}
+OPTIONS = {
+    "consistent_bellman": True,
+    "policy_ema": 0.9,
+    "grad_clip": 5.0,
+    "advantage_learning": 0.5,
+}
 
 
 def _config(model: str = "mlp", seed: int = 0, **overrides: object) -> TrainConfig:

@@ -181,3 +181,71 @@ def test_the_fixed_point_target_of_a_repeat_by_hand() -> None:
         "dqn", q, q, reward, torch.ones(3), discount, repeat, torch.zeros(3, dtype=torch.long), True
     )
     assert_close(ended, reward[:, None].expand(-1, 2))
+
+
+# Advantage learning: the lagged Q-values of s are Q_NEXT_LAGGED's, the actions taken b0 stop,
+# b1 go. The lagged gaps maxₐ′ Q̄ᵢ(s, a′) − Q̄ᵢ(s, a): b0 head 0 3 − 2 = 1, head 1 7 − 0.5 = 6.5;
+# b1 head 0 4 − (−1) = 5, head 1 6 − (−3) = 9.
+AL_ACTION = torch.tensor([0, 1])
+AL_GAPS = [[1.0, 6.5], [5.0, 9.0]]
+
+
+@pytest.mark.parametrize("variant", TD_VARIANTS)
+def test_advantage_learning_by_hand(variant: str) -> None:
+    y = td_targets(
+        variant,
+        Q_NEXT,
+        Q_NEXT_LAGGED,
+        REWARD,
+        TERMINATED,
+        GAMMA,
+        action=AL_ACTION,
+        q_lagged=Q_NEXT_LAGGED,
+        advantage_learning=0.5,
+    )
+    plain = torch.tensor(TARGETS[variant])
+    assert_close(y, plain - 0.5 * torch.tensor(AL_GAPS))
+    # The greedy action's target is the plain one (its lagged gap is 0).
+    greedy = Q_NEXT_LAGGED.argmax(dim=2)[:, 0]
+    y = td_targets(
+        variant,
+        Q_NEXT,
+        Q_NEXT_LAGGED,
+        REWARD,
+        TERMINATED,
+        GAMMA,
+        action=greedy,
+        q_lagged=Q_NEXT_LAGGED,
+        advantage_learning=0.5,
+    )
+    assert_close(y[:, 0], plain[:, 0])
+    with pytest.raises(ConfigError, match="advantage learning needs"):
+        td_targets(
+            variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, advantage_learning=0.5
+        )
+
+
+def test_advantage_learning_widens_the_gap_by_one_over_one_minus_alpha() -> None:
+    """One state, two terminal actions (stop earns 0, go 1): iterating the advantage-learning
+    targets gives Q(go) = 1 and Q(stop) = −α/(1 − α), a gap of 1/(1 − α) instead of 1."""
+    alpha = 0.75
+    q = torch.zeros(1, 2, 2)
+    done = torch.ones(1)
+    for _ in range(200):
+        new = q.clone()
+        for a, r in ((0, 0.0), (1, 1.0)):
+            y = td_targets(
+                "twin",
+                q,
+                q,
+                torch.tensor([r]),
+                done,
+                0.99,
+                action=torch.tensor([a]),
+                q_lagged=q,
+                advantage_learning=alpha,
+            )
+            new[0, :, a] = y[0]
+        q = new
+    assert_close(q[0, :, 1], torch.ones(2))
+    assert_close(q[0, :, 0], torch.full((2,), -alpha / (1 - alpha)), atol=1e-5, rtol=0)

@@ -270,6 +270,7 @@ EVERY_OPTION = {
     "loss": "huber",
     "update_schedule": "steps",
     "explore_repeat": 4.0,
+    "advantage_learning": 0.5,
 }
 
 
@@ -367,6 +368,8 @@ def test_bad_learner_options() -> None:
     for settings, message in (
         ({"n_step": 0}, "n_step"),
         ({"policy_ema": 1.0}, "policy_ema"),
+        ({"advantage_learning": 1.0}, "advantage_learning"),
+        ({"advantage_learning": True}, "advantage_learning"),
         ({"lr_end": 1.5}, "lr_end"),
         ({"loss": "l1"}, "loss"),
         ({"consistent_bellman": 1}, "consistent_bellman"),

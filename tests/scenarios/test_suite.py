@@ -118,7 +118,12 @@ def test_training_mix_fractions(suite_dir: Path) -> None:
         load_suite_dataset("train-collision", NET, suite_dir),
         load_suite_dataset("train-interaction", NET, suite_dir),
     )
-    assert len(mix.collision_sets) == 5
+    # One set per agent count, in increasing order, each all of that count's episodes.
+    assert [{len(e.agents) for e in s} for s in mix.collision_sets] == [{5}, {10}, {15}, {20}, {25}]
+    assert [len(s) for s in mix.collision_sets] == [
+        sum(1 for e in load_suite_dataset("train-collision", NET, suite_dir).specs if len(e.agents) == n)
+        for n in (5, 10, 15, 20, 25)
+    ]
     rng = np.random.default_rng(0)
     kinds = [mix.draw(rng)[0] for _ in range(2000)]
     assert abs(kinds.count("generic") / 2000 - 0.25) < 0.03

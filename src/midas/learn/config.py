@@ -64,6 +64,11 @@ class TrainConfig:
             fixed point r/(1 − γᵐ) (the value of standing still for good in a view that never
             changes) instead of a bootstrap from Q̄(s, a), which reaches it only after some
             1/(1 − γ) target updates. Off: the operator as published.
+        advantage_learning: α of Bellemare et al.'s advantage-learning operator (AAAI 2016):
+            every target loses α·(maxₐ′ Q̄(s, a′) − Q̄(s, a)), the lagged copy's gap between the
+            greedy action and the one taken, so that at the fixed point every action gap is
+            1/(1 − α) times the optimal one and the greedy policy is unchanged
+            (:mod:`midas.learn.targets`; one more lagged forward per update). 0: the paper.
         policy_ema: The evaluated policy (validation, ``best.pt``, ``final.pt``) is a Polyak
             average of the online weights, policy ← d·policy + (1 − d)·online after every
             update, with this decay d (0: the online network itself, the paper). Acting during
@@ -117,6 +122,7 @@ class TrainConfig:
     n_step: int = 1
     consistent_bellman: bool = False
     repeat_fixed_point: bool = False
+    advantage_learning: float = 0.0
     policy_ema: float = 0.0
     policy_worlds: int = 0
     explore_repeat: float = 1.0
@@ -163,9 +169,10 @@ class TrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and lo <= v <= hi):
                 raise ConfigError(f"{name} must lie in [{lo}, {hi}], got {v!r}")
-        d = self.policy_ema
-        if isinstance(d, bool) or not (isinstance(d, int | float) and 0.0 <= d < 1.0):
-            raise ConfigError(f"policy_ema must lie in [0, 1), got {d!r}")
+        for name in ("policy_ema", "advantage_learning"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, int | float) and 0.0 <= v < 1.0):
+                raise ConfigError(f"{name} must lie in [0, 1), got {v!r}")
         r = self.explore_repeat
         if isinstance(r, bool) or not (isinstance(r, int | float) and 1.0 <= r < math.inf):
             raise ConfigError(f"explore_repeat must be a finite number ≥ 1, got {r!r}")

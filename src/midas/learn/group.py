@@ -186,6 +186,7 @@ class TrainerGroup:
             loss=cfg.loss,
             consistent_bellman=cfg.consistent_bellman,
             repeat_fixed_point=cfg.repeat_fixed_point,
+            advantage_learning=cfg.advantage_learning,
         )
         self.optimizer.zero_grad(set_to_none=True)
         losses.sum().backward()  # type: ignore[no-untyped-call]

@@ -25,6 +25,12 @@ Bootstrapped so, a repeat's value reaches that fixed point only after some 1/(1 
 updates; with ``fixed_point`` its target is the fixed point itself, r/(1 − γᵐ) for a transition
 of m rewards summing to r (the value of keeping the action for good in a view that never
 changes), unless the transition terminates.
+
+Advantage learning (the same paper's operator 𝒯_AL, all transitions) widens every action gap:
+the target of (s, a) loses α times the lagged copy's advantage of the greedy action over a,
+y − α·(maxₐ′ Q̄ᵢ(s, a′) − Q̄ᵢ(s, a)), per head, with 0 ≤ α < 1. The greedy action's target is
+unchanged and every other action's falls by α times its gap, so at the fixed point the gaps are
+1/(1 − α) times the optimal ones (Bellemare et al., theorem 1: the greedy policy stays optimal).
 """
 
 from __future__ import annotations
@@ -73,12 +79,16 @@ def td_targets(
     repeat: Tensor | None = None,
     action: Tensor | None = None,
     fixed_point: bool = False,
+    q_lagged: Tensor | None = None,
+    advantage_learning: float = 0.0,
 ) -> Tensor:
     """y (B, 2) = r + γ (1 − terminated) · next value, one target per head (no gradient).
 
     ``discount`` is γ, or each transition's γᵐ (B,). With ``repeat`` (B,) bool and ``action``
     (B,) int64, the repeats bootstrap by the consistent operator, or with ``fixed_point`` take
-    its fixed point as their target (module docstring).
+    its fixed point as their target. With ``advantage_learning`` α > 0, ``q_lagged`` (B, 2, 2)
+    the lagged copies' Q-values of the observation itself and ``action`` the actions taken, each
+    head's target loses α·(maxₐ′ Q̄ᵢ(s, a′) − Q̄ᵢ(s, a)) (module docstring).
     """
     with torch.no_grad():
         nxt = next_values(variant, q_next, q_next_lagged)
@@ -94,4 +104,11 @@ def td_targets(
         if repeat is not None and fixed_point:
             still = (repeat & (terminated == 0))[:, None]
             y = torch.where(still, reward[:, None] / (1.0 - discount), y)
+        if advantage_learning > 0.0:
+            if q_lagged is None or action is None:
+                raise ConfigError(
+                    "advantage learning needs the lagged Q-values of s and the actions taken"
+                )
+            taken = q_lagged.gather(2, action[:, None, None].expand(-1, 2, 1))[..., 0]
+            y = y - advantage_learning * (q_lagged.max(dim=2).values - taken)
         return y

@@ -272,6 +272,7 @@ class Trainer:
             loss=cfg.loss,
             consistent_bellman=cfg.consistent_bellman,
             repeat_fixed_point=cfg.repeat_fixed_point,
+            advantage_learning=cfg.advantage_learning,
         )
 
     def _act(self) -> None:

@@ -57,6 +57,7 @@ def td_loss(
     loss: str = "mse",
     consistent_bellman: bool = False,
     repeat_fixed_point: bool = False,
+    advantage_learning: float = 0.0,
 ) -> tuple[Tensor, Tensor]:
     """The regression of both heads' Q(s, a) on the variant's target: (loss, Q(s, a)).
 
@@ -65,7 +66,9 @@ def td_loss(
     on s′, which needs no gradient (a forward compiled for inference, say). ``loss`` is mse or
     huber; each transition bootstraps with its own ``batch.discount`` (γᵐ), and with
     ``consistent_bellman`` its repeats by the consistent operator, to its fixed point with
-    ``repeat_fixed_point`` (:func:`midas.learn.targets.td_targets`). The forwards on s′ run under
+    ``repeat_fixed_point``, and with ``advantage_learning`` α > 0 every target loses α times
+    the lagged copy's action gap at s, which costs one more lagged forward, on s
+    (:func:`midas.learn.targets.td_targets`). The forwards on s′ run under
     ``no_grad``: inference mode (no autograd bookkeeping at all), or ``torch.no_grad`` for tools
     that cannot follow inference tensors (``FlopCounterMode``).
 
@@ -84,6 +87,9 @@ def td_loss(
         else:
             q_next = q_next_lagged
         heads, actions = q.shape[-2:]
+        q_lagged = None
+        if advantage_learning > 0.0:
+            q_lagged = lagged(batch.obs, batch.mask, batch.beta).reshape(-1, heads, actions)
 
         def flat(x: Tensor) -> Tensor:  # one batch of transitions (a no-op for one network)
             return x.reshape(-1, *x.shape[batch.action.dim() :])
@@ -98,6 +104,8 @@ def td_loss(
             flat(batch.repeat) if consistent_bellman else None,
             flat(batch.action),
             repeat_fixed_point,
+            q_lagged,
+            advantage_learning,
         ).view(q_taken.shape)
     y = y.clone()  # an ordinary tensor (the loss keeps its target for the backward pass)
     return regression_loss(q_taken, y, loss), q_taken
@@ -116,6 +124,7 @@ def dqn_update(
     loss: str = "mse",
     consistent_bellman: bool = False,
     repeat_fixed_point: bool = False,
+    advantage_learning: float = 0.0,
 ) -> tuple[float, float]:
     """One gradient step of :func:`td_loss` (the arguments are its own); returns (loss, mean
     Q(s, a)). ``parameters`` are clipped to ``grad_clip`` (norm) when it is > 0."""
@@ -129,6 +138,7 @@ def dqn_update(
         loss,
         consistent_bellman,
         repeat_fixed_point,
+        advantage_learning,
     )
     optimizer.zero_grad(set_to_none=True)
     value.backward()  # type: ignore[no-untyped-call]

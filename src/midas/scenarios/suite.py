@@ -293,8 +293,8 @@ def load_suite_dataset(
 class TrainingMix:
     """The paper's training mix: 25% generic (drawn on the fly), 25% collision, 50% interaction.
 
-    A collision episode is drawn by first choosing one of the collision sets uniformly (the sets
-    are told apart by their ids, ``collision-NN-…`` for NN agents), then an episode of it.
+    A collision episode is drawn by first choosing one of the collision sets uniformly (a set: the
+    collision episodes with one number of agents, in increasing order), then an episode of it.
     """
 
     def __init__(
@@ -315,9 +315,9 @@ class TrainingMix:
         self.generic = generic
         self.fractions = fractions
         self.interaction = interaction.specs
-        sets: dict[str, list[EpisodeSpec]] = {}
+        sets: dict[int, list[EpisodeSpec]] = {}
         for e in collision.episodes:
-            sets.setdefault(e.id.rsplit("-", 1)[0], []).append(e.spec)
+            sets.setdefault(len(e.spec.agents), []).append(e.spec)
         self.collision_sets = [sets[k] for k in sorted(sets)]
 
     def draw(self, rng: np.random.Generator) -> tuple[str, EpisodeSpec]:
