@@ -89,12 +89,12 @@ def _flops_per_update(model: str, batch_size: int, samples: int = 8) -> float:
     """Mean FLOPs of one alone update of ``model`` on batches of real transitions."""
     import numpy as np
 
-    from midas.bench.train import TwinUpdate, collect_transitions, update_flops
+    from midas.bench.train import bench_learner, collect_transitions, update_flops
 
     buffer = collect_transitions()
     rng = np.random.default_rng(0)
-    update = TwinUpdate(model, seed=0)
-    counts = [update_flops(update, buffer.sample(batch_size, rng)) for _ in range(samples)]
+    learner = bench_learner(model, seed=0)
+    counts = [update_flops(learner, buffer.sample(batch_size, rng)) for _ in range(samples)]
     return float(sum(counts) / len(counts))
 
 

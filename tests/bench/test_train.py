@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from midas.bench.train import TwinUpdate, collect_transitions, pad_rows, run_train_benchmark
+from midas.bench.train import bench_learner, collect_transitions, pad_rows, run_train_benchmark
 from midas.errors import ConfigError
 
 
@@ -70,14 +70,14 @@ def test_the_plain_and_the_optimized_update_compute_the_same(model: str) -> None
     ours and rounding noise in the plain order)."""
     buffer = collect_transitions(count=64, num_worlds=8, seed=2)
     batch = buffer.sample(16, np.random.default_rng(0))
-    plain, ours = TwinUpdate(model, seed=3, plain=True), TwinUpdate(model, seed=3)
+    plain, ours = bench_learner(model, seed=3, plain=True), bench_learner(model, seed=3)
     for a, b in zip(plain.net.parameters(), ours.net.parameters(), strict=True):
         assert torch.equal(a, b)
     with torch.no_grad():
         q_plain = plain.net(batch.obs, batch.mask, batch.beta)
         torch.testing.assert_close(ours.net(batch.obs, batch.mask, batch.beta), q_plain)
-    plain(pad_rows(batch, 26))
-    ours(batch)
+    plain.update(pad_rows(batch, 26))
+    ours.update(batch)
     for (name, a), b in zip(plain.net.named_parameters(), ours.net.parameters(), strict=True):
         assert a.grad is not None, name
         grad = torch.zeros_like(b) if b.grad is None else b.grad

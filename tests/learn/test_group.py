@@ -66,13 +66,15 @@ def test_a_seed_trains_alike_whoever_it_is_trained_beside(
     a, b = first.trainers[0], second.trainers[1]
     assert a.counters == b.counters and a.counters["updates"] > 0
     for x, y in zip(
-        _params(a.net) + _params(a.policy), _params(b.net) + _params(b.policy), strict=True
+        _params(a.learner.net) + _params(a.learner.policy),
+        _params(b.learner.net) + _params(b.learner.policy),
+        strict=True,
     ):
         torch.testing.assert_close(x, y, rtol=0, atol=0)
     # ... and the members differ from each other.
     assert any(
         not torch.equal(x, y)
-        for x, y in zip(_params(a.net), _params(first.trainers[1].net), strict=True)
+        for x, y in zip(_params(a.learner.net), _params(first.trainers[1].learner.net), strict=True)
     )
 
 
@@ -88,14 +90,17 @@ def test_a_member_is_the_seed_trained_alone_up_to_rounding(
     in near-zero gradients into steps of up to lr, so the whole change of the parameters is
     compared: the two runs' changes agree to 1 %."""
     alone = _trainer(tmp_path / "alone", suite, _config(model, 0, total_steps=40))
-    start = _flat(alone.net)
+    start = _flat(alone.learner.net)
     alone.train()
     group = _group(tmp_path / "group", suite, [0, 1], model=model, total_steps=40)
-    torch.testing.assert_close(_flat(group.trainers[0].net), start, rtol=0, atol=0)
+    torch.testing.assert_close(_flat(group.trainers[0].learner.net), start, rtol=0, atol=0)
     group.train()
     member = group.trainers[0]
     assert member.counters == alone.counters and alone.counters["updates"] == 40
-    for a, b in ((member.net, alone.net), (member.lagged, alone.lagged)):
+    for a, b in (
+        (member.learner.net, alone.learner.net),
+        (member.learner.lagged, alone.learner.lagged),
+    ):
         change = _flat(b) - start
         assert change.norm() > 0
         assert (_flat(a) - _flat(b)).norm() < 0.01 * change.norm()
@@ -110,7 +115,9 @@ def test_stopped_and_resumed_group_equals_uninterrupted(tmp_path: Path, suite: P
     for w, r in zip(whole.trainers, resumed.trainers, strict=True):
         assert w.counters == r.counters
         for x, y in zip(
-            _params(w.net) + _params(w.policy), _params(r.net) + _params(r.policy), strict=True
+            _params(w.learner.net) + _params(w.learner.policy),
+            _params(r.learner.net) + _params(r.learner.policy),
+            strict=True,
         ):
             torch.testing.assert_close(x, y, rtol=0, atol=0)
     # A member's run goes on alone from where the group left it.
@@ -125,14 +132,14 @@ def test_a_members_files_are_its_own(tmp_path: Path, suite: Path) -> None:
     assert [r["trained_with_seeds"] for r in records] == [[3, 5], [3, 5]]
     for trainer in group.trainers:
         data = load_checkpoint(trainer.run_dir / "last.pt")
-        for name, p in trainer.net.named_parameters():
+        for name, p in trainer.learner.net.named_parameters():
             saved = data["network"][name]
             assert saved.shape == p.shape  # one member's, not the stack
             assert saved.untyped_storage().nbytes() == saved.numel() * saved.element_size()
             torch.testing.assert_close(saved, p.detach(), rtol=0, atol=0)
         state = data["optimizer"]["state"]
-        assert len(state) == len(list(trainer.net.parameters()))
-        for i, p in enumerate(trainer.net.parameters()):
+        assert len(state) == len(list(trainer.learner.net.parameters()))
+        for i, p in enumerate(trainer.learner.net.parameters()):
             assert state[i]["exp_avg"].shape == p.shape
             assert float(state[i]["step"]) == trainer.counters["updates"]
 

@@ -47,7 +47,7 @@ def _resumed(run_dir: Path, suite: Path, **overrides: object) -> Trainer:
 
 
 def _params(trainer: Trainer) -> list[torch.Tensor]:
-    return [p.detach().clone() for p in trainer.net.parameters()]
+    return [p.detach().clone() for p in trainer.learner.net.parameters()]
 
 
 def test_learns_to_drive_when_driving_is_always_right(tmp_path: Path, suite: Path) -> None:
@@ -234,7 +234,7 @@ def test_the_best_checkpoint_is_success_minus_collision_then_time() -> None:
 
 def test_compiled_forwards_on_next_states_still_learn(tmp_path: Path, suite: Path) -> None:
     trainer = _train(tmp_path / "compiled", suite, compile=True)
-    assert isinstance(trainer.online_next, torch._dynamo.eval_frame.OptimizedModule)
+    assert isinstance(trainer.learner.online_next, torch._dynamo.eval_frame.OptimizedModule)
     assert trainer.counters["updates"] > 100
     record = json.loads((tmp_path / "compiled" / "run.json").read_text())
     assert record["compile_fallback"] is None
@@ -315,14 +315,17 @@ def test_every_learner_option_same_seed_same_parameters_and_exact_resume(
     assert resumed.counters["env_steps"] == 200 and resumed.counters["updates"] > 0
     resumed.train()
     assert resumed.counters == whole.counters
-    for a, b in ((whole.net, resumed.net), (whole.policy, resumed.policy)):
+    for a, b in (
+        (whole.learner.net, resumed.learner.net),
+        (whole.learner.policy, resumed.learner.policy),
+    ):
         for x, y in zip(a.parameters(), b.parameters(), strict=True):
             torch.testing.assert_close(x, y, rtol=0, atol=0)
     # The evaluated policy is the average, not the online network; best.pt carries it.
-    assert whole.policy is not whole.net
+    assert whole.learner.policy is not whole.learner.net
     assert any(
         not torch.equal(x, y)
-        for x, y in zip(_params(whole), whole.policy.parameters(), strict=True)
+        for x, y in zip(_params(whole), whole.learner.policy.parameters(), strict=True)
     )
     best = load_checkpoint(tmp_path / "whole" / "best.pt")
     assert set(best["policy"]) == set(best["network"])
@@ -343,12 +346,14 @@ def test_the_policy_average_follows_the_online_weights(tmp_path: Path, suite: Pa
         tensorboard=False,
     )
     with torch.no_grad():
-        for p in trainer.policy.parameters():
+        for p in trainer.learner.policy.parameters():
             p.fill_(1.0)
     for _ in range(3):
         trainer._act()
     trainer._update()
-    for avg, cur in zip(trainer.policy.parameters(), trainer.net.parameters(), strict=True):
+    for avg, cur in zip(
+        trainer.learner.policy.parameters(), trainer.learner.net.parameters(), strict=True
+    ):
         torch.testing.assert_close(avg, 0.75 + 0.25 * cur.detach())
 
 
@@ -516,10 +521,10 @@ def test_policy_worlds_act_greedily_with_the_evaluated_policy(tmp_path: Path, su
         tensorboard=False,
     )
     with torch.no_grad():  # make the evaluated policy differ from the online network: always stop
-        for p in trainer.policy.parameters():
+        for p in trainer.learner.policy.parameters():
             p.zero_()
-        trainer.policy.heads[0][-1].bias.copy_(torch.tensor([1.0, 0.0]))
-        trainer.policy.heads[1][-1].bias.copy_(torch.tensor([1.0, 0.0]))
+        trainer.learner.policy.heads[0][-1].bias.copy_(torch.tensor([1.0, 0.0]))
+        trainer.learner.policy.heads[1][-1].bias.copy_(torch.tensor([1.0, 0.0]))
     actions = []
     for _ in range(30):
         trainer._act()
@@ -527,7 +532,7 @@ def test_policy_worlds_act_greedily_with_the_evaluated_policy(tmp_path: Path, su
     taken = np.array(actions)  # (steps, 4 worlds), while no episode ended
     assert np.all(taken[:, 2:] == 0), "the policy worlds follow the policy: stop"
     assert 0 < taken[:, :2].mean() < 1, "the others explore"
-    q = trainer.policy(
+    q = trainer.learner.policy(
         torch.from_numpy(trainer.buffer.obs[:4]),
         torch.from_numpy(trainer.buffer.mask[:4]),
         torch.from_numpy(trainer.buffer.beta[:4]),

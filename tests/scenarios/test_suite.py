@@ -121,7 +121,11 @@ def test_training_mix_fractions(suite_dir: Path) -> None:
     # One set per agent count, in increasing order, each all of that count's episodes.
     assert [{len(e.agents) for e in s} for s in mix.collision_sets] == [{5}, {10}, {15}, {20}, {25}]
     assert [len(s) for s in mix.collision_sets] == [
-        sum(1 for e in load_suite_dataset("train-collision", NET, suite_dir).specs if len(e.agents) == n)
+        sum(
+            1
+            for e in load_suite_dataset("train-collision", NET, suite_dir).specs
+            if len(e.agents) == n
+        )
         for n in (5, 10, 15, 20, 25)
     ]
     rng = np.random.default_rng(0)

@@ -42,7 +42,7 @@ import statistics
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import AbstractContextManager, contextmanager
+from contextlib import contextmanager
 from types import FrameType
 from typing import Any
 
@@ -54,10 +54,9 @@ from torch.utils.flop_counter import FlopCounterMode, sdpa_backward_flop_count, 
 from midas.errors import ConfigError
 from midas.learn.attention import use_plain_evaluation
 from midas.learn.config import TrainConfig
+from midas.learn.learner import Learner
 from midas.learn.memory import keep_freed_memory
-from midas.learn.networks import QNetwork, make_network
 from midas.learn.replay import Batch, ReplayBuffer
-from midas.learn.update import Forward, dqn_update, make_optimizer
 from midas.names import MODELS
 from midas.planners.oracle import Oracle
 from midas.roads.neighborhood import builtin_map
@@ -118,54 +117,27 @@ def pad_rows(batch: Batch, num_rows: int) -> Batch:
     )
 
 
-class TwinUpdate:
-    """One learner (online network, lagged copy, Adam) and its twin double-DQN update.
+def bench_learner(model: str, seed: int, compile_: bool = False, plain: bool = False) -> Learner:
+    """The learner that ``midas bench train`` times: ``model`` with the paper's settings (twin
+    double-DQN, no learner options), its initial weights drawn from ``seed`` (the same for every
+    variant).
 
     Args:
-        model: One of :data:`midas.learn.networks.MODELS`.
-        seed: Seeds the initial weights (the same for every variant).
         compile_: Run the forwards on s′ (the lagged network's and the online network's, both
             without gradient) through :func:`torch.compile`.
         plain: The plain implementation: attention blocks evaluated as written
             (:func:`midas.learn.attention.use_plain_evaluation`) and torch's default Adam;
             otherwise the trainer's (:func:`midas.learn.update.make_optimizer`).
     """
-
-    def __init__(self, model: str, seed: int, compile_: bool = False, plain: bool = False) -> None:
-        cfg, sim = TrainConfig(), SimConfig()
-        torch.manual_seed(seed)
-        self.net: QNetwork = make_network(model, sim.max_agents, sim.num_features)
-        self.lagged: QNetwork = make_network(model, sim.max_agents, sim.num_features)
-        self.lagged.load_state_dict(self.net.state_dict())
-        for p in self.lagged.parameters():
-            p.requires_grad_(False)
-        if plain:
-            use_plain_evaluation(self.net)
-            use_plain_evaluation(self.lagged)
-            self.optimizer: torch.optim.Optimizer = torch.optim.Adam(
-                self.net.parameters(), lr=cfg.lr
-            )
-        else:
-            self.optimizer = make_optimizer(self.net.parameters(), cfg.lr)
-        self.online_next: Forward = torch.compile(self.net, dynamic=False) if compile_ else self.net
-        self.target: Forward = (
-            torch.compile(self.lagged, dynamic=False) if compile_ else self.lagged
-        )
-
-    def __call__(
-        self,
-        batch: Batch,
-        no_grad: Callable[[], AbstractContextManager[Any]] = torch.inference_mode,
-    ) -> None:
-        dqn_update(
-            self.net,
-            self.target,
-            self.optimizer,
-            batch,
-            "twin",
-            no_grad=no_grad,
-            online_next=self.online_next,
-        )
+    sim = SimConfig()
+    torch.manual_seed(seed)
+    learner = Learner(
+        TrainConfig(model=model, compile=compile_), sim.max_agents, sim.num_features, plain=plain
+    )
+    if plain:
+        use_plain_evaluation(learner.net)
+        use_plain_evaluation(learner.lagged)
+    return learner
 
 
 def _cpu_flash_attention_flops(q: Any, k: Any, v: Any, *args: Any, **kwargs: Any) -> int:
@@ -186,10 +158,10 @@ _ATTENTION_FLOPS = {
 }
 
 
-def update_flops(update: TwinUpdate, batch: Batch) -> int:
+def update_flops(learner: Learner, batch: Batch) -> int:
     """FLOPs of one update on ``batch`` (forward and backward; the update is applied)."""
     with FlopCounterMode(display=False, custom_mapping=_ATTENTION_FLOPS) as counter:
-        update(batch, no_grad=torch.no_grad)  # the counter cannot follow inference tensors
+        learner.update(batch, no_grad=torch.no_grad)  # the counter cannot follow inference tensors
     return int(counter.get_total_flops())
 
 
@@ -219,12 +191,12 @@ def _time_limit(seconds: float) -> Iterator[None]:
         signal.signal(signal.SIGALRM, previous)
 
 
-def _time_updates(update: TwinUpdate, batches: Sequence[Batch]) -> list[float]:
+def _time_updates(learner: Learner, batches: Sequence[Batch]) -> list[float]:
     """Seconds of each update, in order."""
     times = []
     for batch in batches:
         start = time.perf_counter()
-        update(batch)
+        learner.update(batch)
         times.append(time.perf_counter() - start)
     return times
 
@@ -249,28 +221,27 @@ def measure_variant(
         "variant": variant,
         "rows": statistics.fmean(b.obs.shape[1] for b in timed),
     }
-    update = TwinUpdate(model, seed, compile_=variant == "compiled", plain=variant == "eager")
+    learner = bench_learner(model, seed, compile_=variant == "compiled", plain=variant == "eager")
     if variant == "compiled":
         start = time.perf_counter()
         try:
             with _time_limit(COMPILE_LIMIT_S):
                 for batch in warmup:
-                    update(batch)
+                    learner.update(batch)
+            failed = learner.compile_fallback  # the learner went on eager: not a compiled row
         except Exception as error:
-            torch._dynamo.reset()
             # The cause of a backend failure follows its first line; keep the gist of it all.
             message = " ".join(line.strip() for line in str(error).splitlines() if line.strip())
-            row.update(
-                ms_per_update=None,
-                gflops_per_s=None,
-                note=f"{type(error).__name__}: {message}"[:600],
-            )
+            failed = f"{type(error).__name__}: {message}"
+        if failed is not None:
+            torch._dynamo.reset()
+            row.update(ms_per_update=None, gflops_per_s=None, note=failed[:600])
             return row
         row["compile_s"] = time.perf_counter() - start
     else:
         for batch in warmup:
-            update(batch)
-    seconds = statistics.median(_time_updates(update, timed))
+            learner.update(batch)
+    seconds = statistics.median(_time_updates(learner, timed))
     mean_flops = statistics.fmean(flops(b) for b in timed)
     row.update(
         ms_per_update=1e3 * seconds,
@@ -377,13 +348,13 @@ def _padded_for(variant: str, batch: Batch, num_rows: int) -> Batch:
 def _flops_by_width(model: str, seed: int, plain: bool) -> Callable[[Batch], int]:
     """FLOPs of one update of ``model`` (the plain implementation or ours) on a batch, counted
     once per (batch size, row count)."""
-    update = TwinUpdate(model, seed, plain=plain)
+    learner = bench_learner(model, seed, plain=plain)
     cache: dict[tuple[int, int], int] = {}
 
     def flops(batch: Batch) -> int:
         key = (int(batch.obs.shape[0]), int(batch.obs.shape[1]))
         if key not in cache:
-            cache[key] = update_flops(update, batch)
+            cache[key] = update_flops(learner, batch)
         return cache[key]
 
     return flops

@@ -112,26 +112,26 @@ class TrainerGroup:
                         for s, t in zip(seeds, self.trainers, strict=True)
                     )
                 )
-        if any(True for _ in first.net.buffers()):
+        if any(True for _ in first.learner.net.buffers()):
             raise ConfigError(f"{cfg.model}: networks with buffers cannot be trained in a group")
         self.config = cfg
         self.seeds = seeds
-        self._forward = _vectorized_forward(first.net)
-        self.online = _stacked([t.net for t in self.trainers], requires_grad=True)
-        self.lagged = _stacked([t.lagged for t in self.trainers], requires_grad=False)
+        self._forward = _vectorized_forward(first.learner.net)
+        self.online = _stacked([t.learner.net for t in self.trainers], requires_grad=True)
+        self.lagged = _stacked([t.learner.lagged for t in self.trainers], requires_grad=False)
         self.policy: Parameters | None = None
         if cfg.policy_ema > 0:
-            self.policy = _stacked([t.policy for t in self.trainers], requires_grad=False)
+            self.policy = _stacked([t.learner.policy for t in self.trainers], requires_grad=False)
         self.optimizer = make_optimizer(list(self.online.values()), cfg.lr)
         self._load_optimizer_states()
         for k, t in enumerate(self.trainers):
-            t.optimizer_state = functools.partial(self.member_optimizer_state, k)
+            t.learner.optimizer_state = functools.partial(self.member_optimizer_state, k)
             t.group_seeds = list(seeds)
 
     # ------------------------------------------------------------------ optimizer state
     def _load_optimizer_states(self) -> None:
         """The group's Adam state from its members' (resumed runs); none for fresh ones."""
-        states = [t.optimizer.state_dict() for t in self.trainers]
+        states = [t.learner.optimizer.state_dict() for t in self.trainers]
         if not any(s["state"] for s in states):
             return
         count = len(self.online)

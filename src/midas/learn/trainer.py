@@ -21,12 +21,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import subprocess
 import sys
 import time
 from collections import deque
-from collections.abc import Callable
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -39,13 +36,14 @@ from midas.evaluate.runner import rollout
 from midas.io import write_atomic
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
 from midas.learn.config import TrainConfig
+from midas.learn.learner import Learner
 from midas.learn.memory import keep_freed_memory
-from midas.learn.networks import QNetwork, greedy_actions, make_network
+from midas.learn.networks import greedy_actions
 from midas.learn.nstep import NStepWindows
 from midas.learn.planner import QNetworkPlanner, q_values
 from midas.learn.replay import Batch, ReplayBuffer
-from midas.learn.update import Forward, dqn_update, make_optimizer, soft_update
 from midas.names import DEFAULT_DATASETS_DIR
+from midas.provenance import git_commit, versions
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.suite import TrainingMix, load_suite_dataset
@@ -54,31 +52,6 @@ from midas.sim.config import SimConfig
 from midas.sim.world import World
 
 _STREAMS = ("episodes", "exploration", "replay")
-
-
-def _versions() -> dict[str, str]:
-    out = {"python": sys.version.split()[0]}
-    for pkg in ("midas", "torch", "numpy", "numba"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "unknown"
-    return out
-
-
-def _git_commit() -> str | None:
-    try:
-        done = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=False,
-            cwd=Path(__file__).resolve().parent,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return done.stdout.strip() or None
 
 
 class Trainer:
@@ -139,29 +112,8 @@ class Trainer:
         }
         torch.manual_seed(int(seeds[-1].generate_state(1)[0]))
         N, Fdim = self.sim.max_agents, self.sim.num_features
-        self.net: QNetwork = make_network(config.model, N, Fdim).to(self.device)
-        self.lagged: QNetwork = make_network(config.model, N, Fdim).to(self.device)
-        self.lagged.load_state_dict(self.net.state_dict())
-        for p in self.lagged.parameters():
-            p.requires_grad_(False)
-        # The evaluated policy: the online network, or a Polyak average of its weights.
-        self.policy: QNetwork = self.net
-        if config.policy_ema > 0:
-            self.policy = make_network(config.model, N, Fdim).to(self.device)
-            self.policy.load_state_dict(self.net.state_dict())
-            self.policy.requires_grad_(False)
-        # The forwards on s′ (no gradient), compiled where asked (TrainConfig.compile).
-        self.lagged_forward: Forward = self.lagged
-        self.online_next: Forward = self.net
-        self.compile_fallback: str | None = None
-        if config.compile:
-            self.lagged_forward = torch.compile(self.lagged, dynamic=False)
-            self.online_next = torch.compile(self.net, dynamic=False)
         keep_freed_memory()
-        self.optimizer = make_optimizer(self.net.parameters(), config.lr)
-        #: What checkpoints save as the optimizer's state (seeds trained together,
-        #: :class:`midas.learn.group.TrainerGroup`, supply their member's share of the group's).
-        self.optimizer_state: Callable[[], dict[str, Any]] = self.optimizer.state_dict
+        self.learner = Learner(config, N, Fdim, self.device)
         #: The seeds this run was trained with in one process (None: alone).
         self.group_seeds: list[int] | None = None
         self.buffer = ReplayBuffer(config.buffer_size, N, Fdim)
@@ -230,25 +182,11 @@ class Trainer:
         return batch
 
     def _update(self) -> None:
-        cfg = self.config
-        batch = self.sample()
-        try:
-            self.last_loss, self.last_q = self._dqn_update(batch)
-        except torch._dynamo.exc.TorchDynamoException as error:
-            # Compiling failed, before any backward pass or step: go on eager, say why.
-            if self.compile_fallback is not None or not cfg.compile:
-                raise
-            self.compile_fallback = f"{type(error).__name__}: {str(error).splitlines()[0]}"[:300]
-            print(
-                f"torch.compile failed, training goes on eager: {self.compile_fallback}",
-                file=sys.stderr,
-            )
-            self.lagged_forward, self.online_next = self.lagged, self.net
-            self.last_loss, self.last_q = self._dqn_update(batch)
+        lr = self.config.learning_rate(self.counters["env_steps"])
+        self.last_loss, self.last_q = self.learner.update(self.sample(), lr)
         if self.count_update():
-            soft_update(self.lagged, self.net, cfg.tau)
-        if self.policy is not self.net:
-            soft_update(self.policy, self.net, 1.0 - cfg.policy_ema)
+            self.learner.follow()
+        self.learner.average()
 
     def count_update(self) -> bool:
         """Count one update done; whether the lagged copies follow now (every ``target_every``)."""
@@ -256,39 +194,21 @@ class Trainer:
         self.pending_updates -= 1.0
         return self.counters["updates"] % self.config.target_every == 0
 
-    def _dqn_update(self, batch: Batch) -> tuple[float, float]:
-        cfg = self.config
-        for group in self.optimizer.param_groups:
-            group["lr"] = cfg.learning_rate(self.counters["env_steps"])
-        return dqn_update(
-            self.net,
-            self.lagged_forward,
-            self.optimizer,
-            batch,
-            cfg.variant,
-            cfg.grad_clip,
-            self.net.parameters(),
-            online_next=self.online_next,
-            loss=cfg.loss,
-            consistent_bellman=cfg.consistent_bellman,
-            repeat_fixed_point=cfg.repeat_fixed_point,
-            advantage_learning=cfg.advantage_learning,
-        )
-
     def _act(self) -> None:
         cfg, world = self.config, self.world
         B = cfg.num_worlds
-        self.net.eval()
-        greedy = greedy_actions(q_values(self.net, world, self.device)).cpu().numpy()
-        self.net.train()
+        net, policy = self.learner.net, self.learner.policy
+        net.eval()
+        greedy = greedy_actions(q_values(net, world, self.device)).cpu().numpy()
+        net.train()
         eps = cfg.epsilon(self.counters["env_steps"])
         rng = self.rngs["exploration"]
         explore = rng.random(B) < eps
         if cfg.policy_worlds:
             # The last worlds: the evaluated policy, greedy (TrainConfig.policy_worlds).
             own = slice(B - cfg.policy_worlds, B)
-            if self.policy is not self.net:
-                q = q_values(self.policy, world, self.device)
+            if policy is not net:
+                q = q_values(policy, world, self.device)
                 greedy[own] = greedy_actions(q).cpu().numpy()[own]
             explore[own] = False
         random_action = rng.integers(0, 2, size=B)
@@ -333,9 +253,9 @@ class Trainer:
     # ------------------------------------------------------------------ validation
     def validate(self) -> dict[str, float]:
         """Metrics of the evaluated greedy policy on the validation episodes."""
-        planner = QNetworkPlanner(self.policy, name="training", device=str(self.device))
+        planner = QNetworkPlanner(self.learner.policy, name="training", device=str(self.device))
         rec = rollout(self.road, self.sim, planner, self.validation.specs, num_worlds=256)
-        self.net.train()
+        self.learner.net.train()
         return episode_metrics(rec.outcome, rec.steps)
 
     @staticmethod
@@ -365,11 +285,15 @@ class Trainer:
                 self.writer.add_scalar(f"validation/{name}", value, step)
         if self._better(metrics, self.best):
             self.best = {**metrics, "env_steps": float(step)}
-            save_checkpoint(self._payload(include_replay=False), self.run_dir / "best.pt")
+            save_checkpoint(self.state_dict(include_replay=False), self.run_dir / "best.pt")
         return metrics
 
     # ------------------------------------------------------------------ checkpoints
-    def _payload(self, include_replay: bool) -> dict[str, Any]:
+    def state_dict(self, include_replay: bool) -> dict[str, Any]:
+        """Everything a checkpoint holds: the configs, the learner's networks and optimizer,
+        counters, every random state, the worlds, the episodes under way, the n-step windows,
+        logs, and with ``include_replay`` the replay buffer (what resuming needs);
+        :meth:`load_state_dict` restores it."""
         snapshot = {
             k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in self.world.snapshot().items()
         }
@@ -379,10 +303,7 @@ class Trainer:
             "sim_config": dataclasses.asdict(self.sim),
             "num_rows": self.sim.max_agents,
             "num_features": self.sim.num_features,
-            "network": _owned(self.net.state_dict()),
-            "lagged": _owned(self.lagged.state_dict()),
-            "policy": _owned(self.policy.state_dict()),
-            "optimizer": self.optimizer_state(),
+            **self.learner.state_dict(),
             "counters": dict(self.counters),
             "pending_updates": self.pending_updates,
             "rng": {name: rng.bit_generator.state for name, rng in self.rngs.items()},
@@ -408,7 +329,7 @@ class Trainer:
 
     def save(self, name: str = "last.pt") -> None:
         """Write a checkpoint into the run directory."""
-        save_checkpoint(self._payload(self.config.save_replay), self.run_dir / name)
+        save_checkpoint(self.state_dict(self.config.save_replay), self.run_dir / name)
 
     def _resume(self) -> None:
         path = self.run_dir / "last.pt"
@@ -436,17 +357,17 @@ class Trainer:
                 raise CheckpointError(
                     f"{path}: has no {key!r} (written by an older release); cannot resume"
                 )
-        self.net.load_state_dict(data["network"])
-        self.lagged.load_state_dict(data["lagged"])
-        if self.policy is not self.net:
-            self.policy.load_state_dict(data["policy"])
-        try:
-            self.optimizer.load_state_dict(data["optimizer"])
-        except ValueError as error:  # parameters laid out otherwise (MIDAS's heads before stacking)
-            raise CheckpointError(
-                f"{path}: its optimizer state does not fit this network's parameters ({error}); "
-                "the networks load (midas eval), but the run cannot be resumed"
-            ) from error
+        self.load_state_dict(data, str(path))
+
+    def load_state_dict(self, data: dict[str, Any], source: str = "checkpoint") -> None:
+        """Restore what :meth:`state_dict` saved, replay buffer included (``source`` names the
+        checkpoint in errors).
+
+        Raises:
+            CheckpointError: if a part does not fit this run (the optimizer's parameters, the
+                replay buffer's or the n-step windows' shapes).
+        """
+        self.learner.load_state_dict(data, source)
         self.counters = {k: int(v) for k, v in data["counters"].items()}
         self.pending_updates = float(data["pending_updates"])
         for name, state in data["rng"].items():
@@ -471,7 +392,7 @@ class Trainer:
             self.buffer.load_state_dict(data["replay"])
             self.windows.load_state_dict(data["nstep"])
         except ConfigError as error:
-            raise CheckpointError(f"{path}: {error}; cannot resume") from None
+            raise CheckpointError(f"{source}: {error}; cannot resume") from None
 
     # ------------------------------------------------------------------ the loop
     def _set_threads(self) -> None:
@@ -540,7 +461,7 @@ class Trainer:
         else:
             final = self._validate_and_keep_best()
         self.save()
-        save_checkpoint(self._payload(include_replay=False), self.run_dir / "final.pt")
+        save_checkpoint(self.state_dict(include_replay=False), self.run_dir / "final.pt")
         record = self._record(final)
         write_atomic(self.run_dir / "run.json", (json.dumps(record, indent=1) + "\n").encode())
         if self.writer is not None:
@@ -597,12 +518,12 @@ class Trainer:
         return {
             "config": self.config.to_dict(),
             "sim_config": dataclasses.asdict(self.sim),
-            "git_commit": _git_commit(),
-            "versions": _versions(),
+            "git_commit": git_commit(),
+            "versions": versions(),
             "seed": self.config.seed,
             "device": str(self.device),
             "dataset_hashes": self.dataset_hashes,
-            "compile_fallback": self.compile_fallback,
+            "compile_fallback": self.learner.compile_fallback,
             "trained_with_seeds": self.group_seeds,
             "counters": dict(self.counters),
             "final_validation": final,
@@ -631,12 +552,6 @@ class _Loop:
     next_validation: int
     next_checkpoint: int
     last_print: float = 0.0
-
-
-def _owned(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """A state dict's tensors copied: a member of a group holds views of the group's stacked
-    parameters, and saving a view would save the whole stack."""
-    return {name: t.clone() for name, t in state.items()}
 
 
 def spread_indices(size: int, count: int) -> list[int]:

@@ -9,7 +9,6 @@ import json
 import os
 import platform
 import shlex
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 
 from midas.errors import ConfigError, DatasetError
 from midas.names import MODELS
+from midas.provenance import versions
 from midas.reproduce.jobs import Job, JobReport, run_jobs
 from midas.reproduce.pipeline import (
     TABLE_SETS,
@@ -217,14 +217,6 @@ def _provenance(
     report: JobReport,
     wall_s: float,
 ) -> dict[str, Any]:
-    from importlib import metadata
-
-    versions = {"python": sys.version.split()[0]}
-    for package in ("midas", "numpy", "numba", "torch"):
-        try:
-            versions[package] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            versions[package] = "not installed"
     return {
         "command": "midas " + shlex.join(argv) if argv is not None else "midas reproduce",
         "dataset_hashes": hashes,
@@ -234,6 +226,6 @@ def _provenance(
         "jobs_failed": {n: f.error for n, f in report.failures.items()},
         "wall_s": round(wall_s, 1),
         "job_wall_s": round(sum(report.wall_s.values()), 1),
-        "versions": versions,
+        "versions": versions(),
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
     }

@@ -24,7 +24,6 @@ import json
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +32,7 @@ import numpy as np
 from midas.errors import ConfigError, DatasetError
 from midas.io import write_atomic
 from midas.names import DEFAULT_DATASETS_DIR
+from midas.provenance import versions
 from midas.roads.network import RoadNetwork
 from midas.scenarios.collision import collision_episodes
 from midas.scenarios.datasets import (
@@ -197,16 +197,6 @@ def build_suite_datasets(
     }
 
 
-def _versions() -> dict[str, str]:
-    out = {}
-    for pkg in ("midas", "numpy", "numba"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "unknown"
-    return out
-
-
 def build_suite(
     out_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
     seed: int = 0,
@@ -253,7 +243,7 @@ def write_suite(
         "seed": seed,
         "map": network.name,
         "map_hash": network.content_hash(),
-        "versions": _versions(),
+        "versions": versions(("midas", "numpy", "numba")),
         "datasets": files,
     }
     write_atomic(out / "manifest.json", (json.dumps(manifest, indent=1) + "\n").encode())
