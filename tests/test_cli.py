@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -178,3 +179,61 @@ def test_bench_train_prints_one_json_object(capsys: pytest.CaptureFixture[str]) 
     assert result["gemm_peak_gflops"] > 0
     with pytest.raises(SystemExit):
         main(["bench", "train", "--models", "resnet"])
+
+
+def test_outputs_are_checked_before_the_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 13: a directory, a missing or read-only place, or a wrong extension is refused
+    before anything runs; a run name cannot leave --out."""
+    for argv, message in (
+        (["simulate", "--episodes", "1", "--json", str(tmp_path)], "is a directory"),
+        (
+            ["simulate", "--episodes", "1", "--json", str(tmp_path / "no" / "x.json")],
+            "does not exist",
+        ),
+        (["render", "--out", str(tmp_path / "episode.png")], "writes .gif files"),
+        (
+            ["train", "--model", "mlp", "--name", "../../escape", "--out", str(tmp_path)],
+            "one directory name",
+        ),
+        (
+            ["train", "--model", "mlp", "--name", ".hidden", "--out", str(tmp_path)],
+            "one directory name",
+        ),
+    ):
+        assert main(argv) == 2, argv
+        assert message in capsys.readouterr().err, argv
+    assert list(tmp_path.iterdir()) == []
+    readonly = tmp_path / "readonly"
+    readonly.mkdir()
+    readonly.chmod(0o500)
+    try:
+        if not os.access(readonly, os.W_OK):  # root may write anywhere
+            assert main(["simulate", "--episodes", "1", "--json", str(readonly / "x.json")]) == 2
+            assert "not writable" in capsys.readouterr().err
+    finally:
+        readonly.chmod(0o700)
+
+
+def test_datasets_build_never_replaces_another_suite_without_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    manifest = suite / "manifest.json"
+    manifest.write_text(json.dumps({"format": "midas-suite", "seed": 7, "map": "neighborhood"}))
+    before = manifest.read_bytes()
+    assert main(["datasets", "build", "--seed", "0", "--out", str(suite)]) == 2
+    err = capsys.readouterr().err
+    assert "holds a suite of seed 7" in err and "--force" in err
+    assert manifest.read_bytes() == before and sorted(p.name for p in suite.iterdir()) == [
+        "manifest.json"
+    ]
+    # An unreadable manifest is something there, of unknown seed: refused too.
+    manifest.write_text("{not json")
+    assert main(["datasets", "build", "--out", str(suite)]) == 2
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    assert main(["datasets", "build", "--out", str(a_file)]) == 2
+    assert "not a directory" in capsys.readouterr().err

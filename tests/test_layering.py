@@ -76,6 +76,7 @@ LAYERS = (
     "errors",
     "io",
     "names",
+    "validate",
     "provenance",
     "roads",
     "sim",
@@ -99,7 +100,7 @@ def test_each_layer_imports_only_the_layers_below_it() -> None:
         layer = LAYERS.index(module.split(".")[1])
         upward += [(module, t) for t in targets if LAYERS.index(t.split(".")[1]) > layer]
     assert upward == []
-    assert " ← ".join(f"``{name}``" for name in LAYERS[4:]) in " ".join(
+    assert " ← ".join(f"``{name}``" for name in LAYERS[5:]) in " ".join(
         (midas.__doc__ or "").split()
     )
 

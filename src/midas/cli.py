@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -134,10 +135,36 @@ def _world_counts(text: str) -> tuple[int, ...]:
     return values
 
 
-def _check_output(path: str | None) -> None:
-    """Fail before any work when an output file's directory does not exist."""
-    if path is not None and not Path(path).resolve().parent.is_dir():
-        raise MidasError(f"{path}: directory {Path(path).parent} does not exist")
+def _check_output(path: str | None, suffix: str | None = None) -> None:
+    """Fail before any work when an output file cannot be written: its directory is missing or
+    read-only, the path is a directory or an existing file that cannot be replaced, or (with
+    ``suffix``) its extension names another format than the one written."""
+    if path is None:
+        return
+    target = Path(path)
+    if not target.resolve().parent.is_dir():
+        raise MidasError(f"{path}: directory {target.parent} does not exist")
+    if target.is_dir():
+        raise MidasError(f"{path}: is a directory; give a file name")
+    if target.exists() and not target.is_file():
+        raise MidasError(f"{path}: exists and is not a regular file")
+    if not os.access(target.resolve().parent, os.W_OK | os.X_OK):
+        raise MidasError(f"{path}: directory {target.parent} is not writable")
+    if suffix is not None and target.suffix.lower() != suffix:
+        raise MidasError(f"{path}: this command writes {suffix} files; name the output *{suffix}")
+
+
+def _check_output_dir(path: str) -> None:
+    """Fail before any work when ``path`` cannot be an output directory (an existing file, or a
+    place where it cannot be made or written)."""
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise MidasError(f"{path}: exists and is not a directory")
+    existing = target
+    while not existing.exists():
+        existing = existing.parent
+    if not os.access(existing.resolve(), os.W_OK | os.X_OK):
+        raise MidasError(f"{path}: {existing} is not writable")
 
 
 def _network(map_path: str | None) -> Any:
@@ -193,7 +220,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from midas.sim.world import OUTCOMES, World
     from midas.viz.render import Renderer, save_gif
 
-    _check_output(args.out)
+    _check_output(args.out, ".gif")
     network = _network(args.map)
     sim = SimConfig(action_noise=args.action_noise)
     spec = GenericEpisodes(network, sim).draw(np.random.default_rng(args.seed), args.agents)
@@ -213,9 +240,39 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_datasets_build(args: argparse.Namespace) -> int:
-    from midas.scenarios.suite import build_suite
+    from midas.scenarios.suite import build_suite_datasets, existing_suite, write_suite
 
-    manifest = build_suite(args.out, seed=args.seed, network=_network(args.map))
+    _check_output_dir(args.out)
+    network = _network(args.map)
+    existing = existing_suite(args.out)
+    # An existing suite is refused before any work unless the rebuild is of the same seed and
+    # map, and then after it unless it would write the same data sets: nothing is lost.
+    origin = (args.seed, network.content_hash())
+    if (
+        existing is not None
+        and not args.force
+        and (existing.get("seed"), existing.get("map_hash")) != origin
+    ):
+        raise MidasError(
+            f"{args.out} holds a suite of seed {existing.get('seed')!r}, map "
+            f"{existing.get('map')!r}; pass --force to replace it, or choose another --out"
+        )
+    datasets = build_suite_datasets(network, args.seed)
+    if existing is not None and not args.force:
+        entries = existing.get("datasets")
+        old = {
+            name: entry.get("content_hash")
+            for name, entry in (entries.items() if isinstance(entries, dict) else ())
+            if isinstance(entry, dict)
+        }
+        changed = sorted(n for n, ds in datasets.items() if old.get(n) != ds.content_hash())
+        if changed:
+            raise MidasError(
+                f"{args.out} holds a suite of seed {args.seed} whose data sets differ from this "
+                f"build's ({', '.join(changed)}; another release made them); pass --force to "
+                "replace it, or choose another --out"
+            )
+    manifest = write_suite(args.out, datasets, args.seed, network)
     print(f"wrote the suite (seed {args.seed}) to {args.out}:")
     for name, entry in manifest["datasets"].items():
         kinds = ", ".join(f"{n} {k}" for k, n in entry["kinds"].items())
@@ -304,6 +361,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
         if args.set:
             config = config.with_settings(dict(args.set))
         name = args.name or f"{args.model}-{args.preset}{variant}-seed{seed}"
+        if Path(name).name != name or name in ("", ".", "..") or name.startswith("."):
+            raise MidasError(
+                f"--name {name!r}: a run name is one directory name inside --out (no '/', "
+                "no leading '.')"
+            )
+        _check_output_dir(args.out)
         run_dir = Path(args.out) / name
         if not args.resume and (run_dir / "last.pt").exists():
             raise MidasError(
@@ -552,6 +615,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=_non_negative_int, default=0, help="root seed (default: 0)")
     b.add_argument(
         "--out", default=DEFAULT_DATASETS_DIR, help="output directory (default: datasets)"
+    )
+    b.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a suite already in --out (without it, only an identical rebuild may)",
     )
     _map_option(b)
     b.set_defaults(func=_cmd_datasets_build)

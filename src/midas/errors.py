@@ -23,3 +23,8 @@ class DatasetError(MidasError, ValueError):
 
 class CheckpointError(MidasError, ValueError):
     """A checkpoint file is corrupt, of the wrong version, or does not fit the model or simulator."""
+
+
+class TrainingError(MidasError):
+    """Training cannot go on: the loss or the parameters became NaN or infinite (the run's last
+    checkpoint, written before, is kept)."""

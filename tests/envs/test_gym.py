@@ -133,8 +133,16 @@ def test_vector_env_spaces_and_errors() -> None:
     obs, info = venv.reset(seed=0)
     assert venv.observation_space.contains(obs)
     assert info["outcome"].shape == (4,) and info["_outcome"].all()
-    with pytest.raises(ConfigError, match="4 values"):
+    with pytest.raises(ConfigError, match="4 integers"):
         venv.step(np.ones(3, np.int64))
+    # As the single env: 0.9 and 1.7 are not truncated to stop and go, nor a (1, 4) batch taken.
+    for bad in (np.array([0.9, 1.7, 0.0, 1.0]), np.ones((1, 4), np.int64), ["a", "b", "c", "d"]):
+        with pytest.raises(ConfigError, match="4 integers, each 0 or 1"):
+            venv.step(bad)
+    venv.step(np.array([True, False, True, True]))
+    for seed in (-1, 1.5, True, [0, 1, 2, -3]):
+        with pytest.raises(ConfigError, match="non-negative integer"):
+            venv.reset(seed=seed)
     with pytest.raises(ConfigError, match="num_envs"):
         NeighborhoodVectorEnv(num_envs=0)
     assert midas.envs.ENV_ID in gym.registry

@@ -238,7 +238,9 @@ def test_midas_loads_a_state_dict_with_one_entry_per_head() -> None:
     assert torch.equal(other(obs, mask, beta), net(obs, mask, beta))
 
 
-def test_a_version_1_checkpoint_is_a_planner_and_version_2_is_written(tmp_path: Path) -> None:
+def test_a_version_1_checkpoint_is_a_planner_and_the_current_version_is_written(
+    tmp_path: Path,
+) -> None:
     net = make_network("midas", N, F)
     state = _one_entry_per_head(net)
     payload = {
@@ -257,6 +259,6 @@ def test_a_version_1_checkpoint_is_a_planner_and_version_2_is_written(tmp_path: 
     obs, mask, beta = observation(3, [1, 4, 26])
     assert torch.equal(planner.network(obs, mask, beta), net(obs, mask, beta))
     save_checkpoint(
-        {k: v for k, v in payload.items() if k not in ("format", "version")}, tmp_path / "v2.pt"
+        {k: v for k, v in payload.items() if k not in ("format", "version")}, tmp_path / "v3.pt"
     )
-    assert load_checkpoint(tmp_path / "v2.pt")["version"] == CHECKPOINT_VERSION == 2
+    assert load_checkpoint(tmp_path / "v3.pt")["version"] == CHECKPOINT_VERSION == 3

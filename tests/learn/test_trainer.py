@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 import torch
 
 from midas.cli import main
-from midas.errors import CheckpointError, ConfigError
+from midas.errors import CheckpointError, ConfigError, TrainingError
 from midas.evaluate import rollout
 from midas.learn import QNetworkPlanner, Trainer, preset
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
@@ -540,3 +541,116 @@ def test_policy_worlds_act_greedily_with_the_evaluated_policy(tmp_path: Path, su
     assert greedy_actions(q).tolist() == [0, 0, 0, 0]
     with pytest.raises(ConfigError, match="policy_worlds"):
         _config(policy_worlds=5)
+
+
+def _rewritten(data: dict[str, object], path: Path, **changes: object) -> Path:
+    """``data`` (a loaded checkpoint) written again to ``path`` with ``changes``."""
+    save_checkpoint(
+        {k: v for k, v in data.items() if k not in ("format", "version")} | changes, path
+    )
+    return path
+
+
+def test_untrustworthy_checkpoints_are_refused(tmp_path: Path, suite: Path) -> None:
+    """Issue 13: a flipped byte, NaN weights, other observation settings, an unknown model, and
+    worlds or a replay buffer out of range never pass as a policy or a resumable run."""
+    _train(tmp_path / "run", suite, total_steps=40)
+    final = tmp_path / "run" / "final.pt"
+    data = load_checkpoint(final)
+    assert data["version"] == 3
+    # A flipped byte inside the weights: the checksum catches it (torch would not).
+    raw = bytearray(final.read_bytes())
+    flipped = tmp_path / "flipped.pt"
+    raw[len(raw) // 2] ^= 0x40
+    flipped.write_bytes(bytes(raw))
+    with pytest.raises(CheckpointError, match=r"checksum mismatch|not a readable"):
+        load_checkpoint(flipped)
+    # A checkpoint of version 2 (the dict itself, no checksum) still loads.
+    v2 = tmp_path / "v2.pt"
+    torch.save({**data, "version": 2}, v2)
+    assert load_checkpoint(v2)["version"] == 2
+    nan_policy = {k: torch.full_like(v, math.nan) for k, v in data["policy"].items()}
+    nan = _rewritten(data, tmp_path / "nan.pt", policy=nan_policy)
+    with pytest.raises(CheckpointError, match="non-finite"):
+        QNetworkPlanner.from_checkpoint(nan, SimConfig())
+    with pytest.raises(CheckpointError, match=r"observation settings.*position_scale"):
+        QNetworkPlanner.from_checkpoint(final, SimConfig(position_scale=30.0))
+    QNetworkPlanner.from_checkpoint(final, SimConfig(action_noise=0.1))  # not an observation one
+    unknown = _rewritten(
+        data, tmp_path / "unknown.pt", train_config=dict(data["train_config"], model="gpt")
+    )
+    with pytest.raises(CheckpointError, match="'gpt', not a model"):
+        QNetworkPlanner.from_checkpoint(unknown, SimConfig())
+    # Resuming: worlds whose route indices leave the map, a replay buffer with action 2, NaN
+    # weights. Each is refused before anything runs; last.pt stays as it was.
+    last = tmp_path / "run" / "last.pt"
+    good = last.read_bytes()
+    state = load_checkpoint(last)
+    world = dict(state["world"])
+    world["route_lane"] = world["route_lane"].clone().fill_(10_000)
+    replay = dict(state["replay"])
+    replay["action"] = replay["action"].clone().fill_(2)
+    for changes, message in (
+        ({"world": world}, "saved worlds: snapshot field 'route_lane' outside the map"),
+        ({"replay": replay}, "'action' holds actions other than 0 and 1"),
+        ({"network": nan_policy}, r"network entry .* non-finite"),
+    ):
+        _rewritten(state, last, **changes)
+        before = last.read_bytes()
+        with pytest.raises(CheckpointError, match=message):
+            _resumed(tmp_path / "run", suite, total_steps=80)
+        assert last.read_bytes() == before
+    last.write_bytes(good)
+    # Stale temporary files of an interrupted write are removed when the run starts again.
+    stale = tmp_path / "run" / ".last.pt.0123456789ab.tmp"
+    stale.write_bytes(b"half a checkpoint")
+    keep = tmp_path / "run" / "notes.tmp"
+    keep.write_bytes(b"the user's")
+    _resumed(tmp_path / "run", suite, total_steps=80)
+    assert not stale.exists() and keep.exists()
+
+
+def test_a_diverging_run_stops_and_keeps_its_last_good_checkpoint(
+    tmp_path: Path, suite: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    run = tmp_path / "run"
+    trainer = Trainer(
+        _config(checkpoint_every=100),  # type: ignore[arg-type]
+        run,
+        datasets_dir=suite,
+        progress=False,
+        tensorboard=False,
+    )
+    update = trainer.learner.update
+    calls = {"n": 0}
+
+    def diverging(*args: object, **kwargs: object) -> tuple[float, float]:
+        loss, q = update(*args, **kwargs)  # type: ignore[arg-type]
+        calls["n"] += 1
+        return (math.nan, q) if trainer.counters["env_steps"] > 200 else (loss, q)
+
+    monkeypatch.setattr(trainer.learner, "update", diverging)
+    with pytest.raises(TrainingError, match=r"diverged at step \d+: the loss of update \d+ is nan"):
+        trainer.train()
+    assert calls["n"] > 0
+    kept = load_checkpoint(run / "last.pt")
+    assert 100 <= kept["counters"]["env_steps"] <= 200
+    assert all(bool(torch.isfinite(v).all()) for v in kept["network"].values())
+    assert not (run / "run.json").exists()
+    # Parameters that went non-finite without a NaN loss are caught before a checkpoint.
+    with torch.no_grad():
+        next(trainer.learner.net.parameters()).fill_(math.inf)
+    with pytest.raises(TrainingError, match="online network's parameter"):
+        trainer.save()
+
+
+class _Arbitrary:
+    """An object a checkpoint must not hold (unpickling it would run code)."""
+
+
+def test_a_checkpoint_holding_objects_is_refused_without_torchs_advice(tmp_path: Path) -> None:
+    evil = tmp_path / "evil.pt"
+    torch.save({"format": "midas-checkpoint", "version": 2, "x": _Arbitrary()}, evil)
+    with pytest.raises(CheckpointError, match="objects other than tensors") as caught:
+        load_checkpoint(evil)
+    assert "weights_only" not in str(caught.value)

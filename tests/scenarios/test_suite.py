@@ -150,3 +150,28 @@ def mix_collision(suite_dir: Path):  # type: ignore[no-untyped-def]
 
 def mix_interaction(suite_dir: Path):  # type: ignore[no-untyped-def]
     return load_suite_dataset("train-interaction", NET, suite_dir)
+
+
+def test_a_manifest_of_another_format_or_version_is_refused(
+    suite_dir: Path, tmp_path: Path
+) -> None:
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for f in suite_dir.iterdir():
+        (copy / f.name).write_bytes(f.read_bytes())
+    manifest = json.loads((copy / "manifest.json").read_text())
+    for change, message in (
+        ({"version": True}, "version True"),
+        ({"version": 2}, "version 2"),
+        ({"format": "something-else"}, "not a suite manifest"),
+    ):
+        (copy / "manifest.json").write_text(json.dumps(manifest | change))
+        with pytest.raises(DatasetError, match=message):
+            load_suite_dataset("test", NET, copy)
+    escape = json.loads(json.dumps(manifest))
+    escape["datasets"]["test"]["file"] = "../test.json.gz"
+    (copy / "manifest.json").write_text(json.dumps(escape))
+    with pytest.raises(DatasetError, match="not a file name"):
+        load_suite_dataset("test", NET, copy)
+    with pytest.raises(DatasetError, match="neither a suite data set"):
+        load_suite_dataset("tset", NET, copy)

@@ -228,6 +228,14 @@ def _info_at(world: World, b: int) -> dict[str, Any]:
     return info
 
 
+def _check_seed(seed: object) -> None:
+    """A reset seed is None or a non-negative integer (Gymnasium's rule for ``reset``)."""
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
+    ):
+        raise ConfigError(f"seed must be None or a non-negative integer, got {seed!r}")
+
+
 class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[Any]]):
     """``num_envs`` copies of :class:`NeighborhoodEnv` stepped as one batched world.
 
@@ -279,8 +287,11 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         if isinstance(seed, list):
             if len(seed) != self.num_envs:
                 raise ConfigError(f"seed list must have {self.num_envs} entries")
+            for s in seed:
+                _check_seed(s)
             self._rngs = [np.random.default_rng(s) for s in seed]
         else:
+            _check_seed(seed)
             children = np.random.SeedSequence(seed).spawn(self.num_envs)
             self._rngs = [np.random.default_rng(c) for c in children]
         specs = [self.generator.draw(rng) for rng in self._rngs]
@@ -296,9 +307,18 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
     ]:
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
-        a = np.asarray(actions, dtype=np.int64).reshape(-1)
-        if a.shape != (self.num_envs,) or not np.all((a == 0) | (a == 1)):
-            raise ConfigError(f"actions must be {self.num_envs} values, each 0 or 1")
+        a = np.asarray(actions)
+        # Exactly 0 or 1, of an integer or bool dtype: 0.9 or 1.7 is not truncated to an action.
+        if (
+            a.shape != (self.num_envs,)
+            or a.dtype.kind not in "iub"
+            or not np.all((a == 0) | (a == 1))
+        ):
+            raise ConfigError(
+                f"actions must be an array of {self.num_envs} integers, each 0 or 1, got "
+                f"{repr(actions)[:80]}"
+            )
+        a = a.astype(np.int64)
         restart = np.flatnonzero(self._needs_reset)
         self.world.step(a)
         for b in restart:

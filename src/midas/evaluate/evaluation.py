@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import math
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -23,6 +22,7 @@ from midas.scenarios.datasets import Dataset
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
 from midas.sim.world import OUTCOMES
+from midas.validate import require_int, require_number
 
 RECORD_FIELDS: tuple[str, ...] = (
     "trial",
@@ -61,18 +61,12 @@ class EvalOptions:
     num_worlds: int = 256
 
     def __post_init__(self) -> None:
-        if not isinstance(self.trials, int) or self.trials < 1:
-            raise ConfigError(f"trials must be a positive integer, got {self.trials!r}")
-        if not 0.0 <= self.action_noise <= 1.0:
-            raise ConfigError(f"action_noise must be in [0, 1], got {self.action_noise}")
-        if self.ego_beta is not None and not (
-            math.isfinite(self.ego_beta) and -1.0 <= self.ego_beta <= 1.0
-        ):
-            raise ConfigError(f"ego_beta must be in [−1, 1], got {self.ego_beta}")
-        if not 0.0 <= self.epsilon <= 1.0:
-            raise ConfigError(f"epsilon must be in [0, 1], got {self.epsilon}")
-        if not isinstance(self.num_worlds, int) or self.num_worlds < 1:
-            raise ConfigError(f"num_worlds must be a positive integer, got {self.num_worlds!r}")
+        require_int("trials", self.trials, 1)
+        require_number("action_noise", self.action_noise, 0.0, 1.0)
+        if self.ego_beta is not None:
+            require_number("ego_beta", self.ego_beta, -1.0, 1.0)
+        require_number("epsilon", self.epsilon, 0.0, 1.0)
+        require_int("num_worlds", self.num_worlds, 1)
 
 
 def trial_seed(seed: int, trial: int) -> int:

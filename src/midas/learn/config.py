@@ -9,6 +9,13 @@ from typing import Any
 
 from midas.errors import ConfigError
 from midas.names import MODELS, PRESETS, TD_VARIANTS
+from midas.validate import (
+    is_finite_number,
+    require_bool,
+    require_int,
+    require_number,
+    require_positive,
+)
 
 LOSSES: tuple[str, ...] = ("mse", "huber")
 SCHEDULES: tuple[str, ...] = ("episodes", "steps")
@@ -155,9 +162,7 @@ class TrainConfig:
             "lr_warmup_steps": 0,
         }
         for name, low in ints.items():
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise ConfigError(f"{name} must be an integer ≥ {low}, got {v!r}")
+            require_int(name, getattr(self, name), low)
         bounds: tuple[tuple[str, float, float], ...] = (
             ("gamma", 0.0, 1.0),
             ("tau", 0.0, 1.0),
@@ -166,16 +171,11 @@ class TrainConfig:
             ("lr_end", 0.0, 1.0),
         )
         for name, lo, hi in bounds:
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, int | float) and lo <= v <= hi):
-                raise ConfigError(f"{name} must lie in [{lo}, {hi}], got {v!r}")
+            require_number(name, getattr(self, name), lo, hi)
         for name in ("policy_ema", "advantage_learning"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, int | float) and 0.0 <= v < 1.0):
-                raise ConfigError(f"{name} must lie in [0, 1), got {v!r}")
-        r = self.explore_repeat
-        if isinstance(r, bool) or not (isinstance(r, int | float) and 1.0 <= r < math.inf):
-            raise ConfigError(f"explore_repeat must be a finite number ≥ 1, got {r!r}")
+            if require_number(name, getattr(self, name), 0.0) >= 1.0:
+                raise ConfigError(f"{name} must lie in [0, 1), got {getattr(self, name)!r}")
+        require_number("explore_repeat", self.explore_repeat, 1.0)
         if self.policy_worlds > self.num_worlds:
             raise ConfigError(
                 f"policy_worlds must be at most num_worlds ({self.num_worlds}), "
@@ -191,16 +191,18 @@ class TrainConfig:
         if self.loss not in LOSSES:
             raise ConfigError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
         for name in ("lr", "eps_decay_steps", "updates_per_episode_step"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name} must be a positive number, got {v!r}")
+            require_positive(name, getattr(self, name))
         for name in ("save_replay", "compile", "consistent_bellman", "repeat_fixed_point"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        if not (isinstance(self.grad_clip, int | float) and self.grad_clip >= 0):
-            raise ConfigError(f"grad_clip must be ≥ 0, got {self.grad_clip!r}")
-        if len(self.mix) != 3 or any(f < 0 for f in self.mix) or abs(sum(self.mix) - 1) > 1e-9:
-            raise ConfigError(f"mix must be three fractions ≥ 0 that sum to 1, got {self.mix}")
+            require_bool(name, getattr(self, name))
+        require_number("grad_clip", self.grad_clip, 0.0)
+        mix = self.mix
+        if (
+            not isinstance(mix, tuple)
+            or len(mix) != 3
+            or not all(is_finite_number(f) and f >= 0 for f in mix)
+            or abs(sum(mix) - 1) > 1e-9
+        ):
+            raise ConfigError(f"mix must be three fractions ≥ 0 that sum to 1, got {mix!r}")
 
     def epsilon(self, step: int) -> float:
         """Exploration rate after ``step`` environment steps."""
@@ -248,7 +250,7 @@ class TrainConfig:
         if unknown:
             raise ConfigError(f"unknown training setting(s): {', '.join(unknown)}")
         values = dict(data)
-        if "mix" in values:
+        if isinstance(values.get("mix"), list):
             values["mix"] = tuple(values["mix"])
         return cls(**values)
 

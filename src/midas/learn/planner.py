@@ -9,10 +9,11 @@ import torch
 from numpy.typing import NDArray
 
 from midas.errors import CheckpointError
-from midas.learn.checkpoint import load_checkpoint
+from midas.learn.checkpoint import check_finite, load_checkpoint
 from midas.learn.networks import QNetwork, greedy_actions, make_network
+from midas.names import MODELS
 from midas.sim import kernels as K
-from midas.sim.config import SimConfig
+from midas.sim.config import OBSERVATION_FIELDS, SimConfig
 from midas.sim.world import World
 
 
@@ -53,22 +54,44 @@ class QNetworkPlanner:
         """The policy of a checkpoint written by the trainer, for worlds configured by ``sim``.
 
         Raises:
-            CheckpointError: if the file is not a valid checkpoint, or its network was trained on
-                observations of another shape than ``sim`` gives.
+            CheckpointError: if the file is not a valid checkpoint, its network was trained on
+                observations of another shape or other observation settings
+                (:data:`midas.sim.config.OBSERVATION_FIELDS`) than ``sim`` gives, or its
+                parameters do not fit its model or are not all finite.
         """
         data = load_checkpoint(path)
-        shape = (int(data["num_rows"]), int(data["num_features"]))
+        shape = (data["num_rows"], data["num_features"])
         if shape != (sim.max_agents, sim.num_features):
             raise CheckpointError(
                 f"{path}: the network takes observations of {shape[0]} rows × {shape[1]} features, "
                 f"the simulator gives {sim.max_agents} × {sim.num_features}"
             )
-        model = data["train_config"]["model"]
-        network = make_network(model, int(data["num_rows"]), int(data["num_features"]))
+        trained = data["sim_config"]
+        if isinstance(trained, dict):  # checkpoints record it; a field they lack is not checked
+            differ = [
+                name
+                for name in OBSERVATION_FIELDS
+                if name in trained and _plain(trained[name]) != _plain(getattr(sim, name))
+            ]
+            if differ:
+                raise CheckpointError(
+                    f"{path}: the network was trained on other observation settings "
+                    f"({', '.join(f'{n}: {trained[n]!r}, here {getattr(sim, n)!r}' for n in differ)})"
+                )
+        model = (
+            data["train_config"].get("model") if isinstance(data["train_config"], dict) else None
+        )
+        if model not in MODELS:
+            raise CheckpointError(f"{path}: field 'train_config.model' is {model!r}, not a model")
+        # The evaluated policy (a Polyak average where the run kept one); older checkpoints hold
+        # only the online network.
+        state = data.get("policy", data["network"])
+        if not isinstance(state, dict):
+            raise CheckpointError(f"{path}: field 'policy' is not a state dict")
+        check_finite(state, "policy", path)
+        network = make_network(model, sim.max_agents, sim.num_features)
         try:
-            # The evaluated policy (a Polyak average where the run kept one); older checkpoints
-            # hold only the online network.
-            network.load_state_dict(data.get("policy", data["network"]))
+            network.load_state_dict(state)
         except RuntimeError as exc:
             raise CheckpointError(
                 f"{path}: parameters do not fit a {model} network ({exc})"
@@ -84,3 +107,9 @@ class QNetworkPlanner:
             q = q_values(self.network, world, self.device, running)
             actions[running] = greedy_actions(q).cpu().numpy()
         return actions
+
+
+def _plain(value: object) -> object:
+    """A config value comparable across a checkpoint's round trip (a tuple may come back as a
+    list)."""
+    return tuple(value) if isinstance(value, list | tuple) else value

@@ -172,7 +172,13 @@ class ReplayBuffer:
         return out
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore from :meth:`state_dict` (the capacity must match)."""
+        """Restore from :meth:`state_dict` (the capacity must match). Every field is checked
+        (shape, dtype, actions 0 or 1, finite values, size and cursor within the capacity)
+        before the buffer changes.
+
+        Raises:
+            ConfigError: naming the field that does not fit.
+        """
         if int(state["capacity"]) != self.capacity:
             raise ConfigError(
                 f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"
@@ -182,8 +188,26 @@ class ReplayBuffer:
             raise ConfigError(
                 f"the saved replay buffer lacks {', '.join(missing)} (written by an older release)"
             )
-        size = int(state["size"])
+        size, cursor = int(state["size"]), int(state["cursor"])
+        if not (0 <= size <= self.capacity and 0 <= cursor < self.capacity):
+            raise ConfigError(f"replay size {size} or cursor {cursor} outside the capacity")
+        arrays = {}
         for f in TRANSITION_FIELDS:
-            getattr(self, f)[:size] = state[f].numpy()
+            value = state[f]
+            source = value.numpy() if isinstance(value, torch.Tensor) else None
+            target = getattr(self, f)
+            if source is None or source.shape != (size, *target.shape[1:]):
+                raise ConfigError(f"the saved replay field {f!r} does not fit the buffer")
+            if source.dtype != target.dtype:
+                raise ConfigError(
+                    f"the saved replay field {f!r} is {source.dtype}, not {target.dtype}"
+                )
+            if source.dtype.kind == "f" and not np.isfinite(source).all():
+                raise ConfigError(f"the saved replay field {f!r} holds NaN or inf")
+            arrays[f] = source
+        if ((arrays["action"] != 0) & (arrays["action"] != 1)).any():
+            raise ConfigError("the saved replay field 'action' holds actions other than 0 and 1")
+        for f, source in arrays.items():
+            getattr(self, f)[:size] = source
         self.size = size
-        self.cursor = int(state["cursor"])
+        self.cursor = cursor

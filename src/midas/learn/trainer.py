@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 import sys
 import time
 from collections import deque
@@ -30,11 +31,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from midas.errors import CheckpointError, ConfigError
+from midas.errors import CheckpointError, ConfigError, TrainingError
 from midas.evaluate.metrics import episode_metrics
 from midas.evaluate.runner import rollout
 from midas.io import write_atomic
-from midas.learn.checkpoint import load_checkpoint, save_checkpoint
+from midas.learn.checkpoint import check_finite, load_checkpoint, save_checkpoint
 from midas.learn.config import TrainConfig
 from midas.learn.learner import Learner
 from midas.learn.memory import keep_freed_memory
@@ -146,6 +147,7 @@ class Trainer:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             for b in range(B):
                 self._start_episode(b)
+        remove_stale_temporaries(self.run_dir)
         self.writer: Any = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
@@ -184,6 +186,8 @@ class Trainer:
     def _update(self) -> None:
         lr = self.config.learning_rate(self.counters["env_steps"])
         self.last_loss, self.last_q = self.learner.update(self.sample(), lr)
+        if not math.isfinite(self.last_loss):
+            self.diverged(f"the loss of update {self.counters['updates'] + 1} is {self.last_loss}")
         if self.count_update():
             self.learner.follow()
         self.learner.average()
@@ -250,6 +254,31 @@ class Trainer:
         if cfg.update_schedule == "steps":
             self.pending_updates += B * cfg.updates_per_episode_step
 
+    def diverged(self, what: str) -> None:
+        """Stop the run: ``what`` went NaN or infinite. Nothing more is written, so the last
+        checkpoint (``last.pt``, ``best.pt``) stays the last good one.
+
+        Raises:
+            TrainingError: always.
+        """
+        last = self.run_dir / "last.pt"
+        kept = f"; {last} is the last good checkpoint" if last.is_file() else ""
+        raise TrainingError(
+            f"training diverged at step {self.counters['env_steps']}: {what}{kept} (a smaller "
+            "lr, grad_clip or the huber loss may help)"
+        )
+
+    def _check_finite(self) -> None:
+        """:meth:`diverged` unless every parameter of the learner's networks is finite."""
+        for role, module in (
+            ("online network", self.learner.net),
+            ("lagged copy", self.learner.lagged),
+            ("policy", self.learner.policy),
+        ):
+            for name, p in module.named_parameters():
+                if not bool(torch.isfinite(p).all()):
+                    self.diverged(f"the {role}'s parameter {name!r} holds NaN or inf")
+
     # ------------------------------------------------------------------ validation
     def validate(self) -> dict[str, float]:
         """Metrics of the evaluated greedy policy on the validation episodes."""
@@ -285,6 +314,7 @@ class Trainer:
                 self.writer.add_scalar(f"validation/{name}", value, step)
         if self._better(metrics, self.best):
             self.best = {**metrics, "env_steps": float(step)}
+            self._check_finite()
             save_checkpoint(self.state_dict(include_replay=False), self.run_dir / "best.pt")
         return metrics
 
@@ -328,7 +358,9 @@ class Trainer:
         return payload
 
     def save(self, name: str = "last.pt") -> None:
-        """Write a checkpoint into the run directory."""
+        """Write a checkpoint into the run directory (never one with NaN or inf parameters:
+        :meth:`diverged` stops the run instead)."""
+        self._check_finite()
         save_checkpoint(self.state_dict(self.config.save_replay), self.run_dir / name)
 
     def _resume(self) -> None:
@@ -367,6 +399,9 @@ class Trainer:
             CheckpointError: if a part does not fit this run (the optimizer's parameters, the
                 replay buffer's or the n-step windows' shapes).
         """
+        for key in ("network", "lagged", "policy"):
+            if key in data:
+                check_finite(data[key], key, source)
         self.learner.load_state_dict(data, source)
         self.counters = {k: int(v) for k, v in data["counters"].items()}
         self.pending_updates = float(data["pending_updates"])
@@ -375,7 +410,10 @@ class Trainer:
         torch.set_rng_state(data["torch_rng"])
         world = {k: v.numpy() for k, v in data["world"].items()}
         world["seed"] = world["seed"].view(np.uint64)
-        self.world.restore(world)
+        try:
+            self.world.restore(world)
+        except ConfigError as error:
+            raise CheckpointError(f"{source}: the saved worlds: {error}; cannot resume") from None
         self.ep_len[:] = data["episodes"]["length"].numpy()
         self.ep_return[:] = data["episodes"]["return"].numpy()
         self.ep_kind = list(data["episodes"]["kind"])
@@ -565,3 +603,13 @@ def spread_indices(size: int, count: int) -> list[int]:
 def _next_multiple(value: int, every: int) -> int:
     """The first multiple of ``every`` above ``value`` (0 when ``every`` is 0: never)."""
     return 0 if every == 0 else (value // every + 1) * every
+
+
+def remove_stale_temporaries(run_dir: Path) -> list[Path]:
+    """Delete the temporary files that an interrupted atomic write left in ``run_dir``
+    (``.NAME.<12 hex digits>.tmp``, :func:`midas.io.atomic_writer`; a killed ``paper`` run's is
+    over a gigabyte); returns them."""
+    stale = [p for p in run_dir.glob(".*.tmp") if re.fullmatch(r"\..+\.[0-9a-f]{12}\.tmp", p.name)]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale

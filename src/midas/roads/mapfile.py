@@ -29,7 +29,6 @@ the successors. Each lane's end must meet each successor's start within 1 mm wit
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -39,6 +38,7 @@ from midas.io import write_atomic
 from midas.names import INTERSECTION_KINDS
 from midas.roads.geometry import Lane
 from midas.roads.network import Intersection, RoadNetwork
+from midas.validate import is_finite_number
 
 MAP_FORMAT = "midas-map"
 MAP_VERSION = 1
@@ -60,10 +60,11 @@ def _point(value: Any, where: str) -> tuple[float, float]:
     if (
         not isinstance(value, list | tuple)
         or len(value) != 2
-        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-        or not all(math.isfinite(v) for v in value)
+        or not all(is_finite_number(v) for v in value)
     ):
-        raise MapError(f"{where}: expected a point [x, y] of two finite numbers, got {value!r}")
+        raise MapError(
+            f"{where}: expected a point [x, y] of two finite numbers, got {repr(value)[:80]}"
+        )
     return (float(value[0]), float(value[1]))
 
 

@@ -250,6 +250,19 @@ def write_suite(
     return manifest
 
 
+def existing_suite(out_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The manifest of the suite in ``out_dir`` (None when there is none); a manifest that does
+    not read as one comes back as ``{}``: something is there, of unknown seed."""
+    path = Path(out_dir) / "manifest.json"
+    if not path.is_file():
+        return None
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return {}
+    return manifest if isinstance(manifest, dict) else {}
+
+
 def load_suite_dataset(
     name_or_path: str,
     network: RoadNetwork,
@@ -258,6 +271,11 @@ def load_suite_dataset(
 ) -> Dataset:
     """A suite data set by name (looked up in ``datasets_dir``) or a data-set file by path."""
     if name_or_path not in SUITE_NAMES:
+        if not Path(name_or_path).exists() and not any(c in name_or_path for c in "/\\."):
+            raise DatasetError(
+                f"{name_or_path!r} is neither a suite data set ({', '.join(SUITE_NAMES)}) nor a "
+                "data-set file"
+            )
         return load_dataset(name_or_path, network, sim)
     directory = Path(datasets_dir)
     manifest_path = directory / "manifest.json"
@@ -268,9 +286,31 @@ def load_suite_dataset(
         )
     try:
         manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+        version = manifest.get("version")
+        if (
+            manifest.get("format") != SUITE_FORMAT
+            or type(version) is not int
+            or version != SUITE_VERSION
+        ):
+            raise DatasetError(
+                f"{manifest_path}: not a suite manifest of this release (format "
+                f"{manifest.get('format')!r}, version {manifest.get('version')!r}; expected "
+                f"{SUITE_FORMAT!r}, version {SUITE_VERSION})"
+            )
         entry = manifest["datasets"][name_or_path]
         filename = entry["file"]
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+        if not isinstance(filename, str) or Path(filename).name != filename:
+            raise DatasetError(
+                f"{manifest_path}: field 'datasets.{name_or_path}.file' is not a file name"
+            )
+    except (
+        json.JSONDecodeError,
+        UnicodeDecodeError,
+        KeyError,
+        TypeError,
+        AttributeError,
+        RecursionError,
+    ) as exc:
         raise DatasetError(f"{manifest_path}: malformed manifest ({exc!r})") from None
     ds = load_dataset(directory / filename, network, sim)
     if ds.content_hash() != entry.get("content_hash"):

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 from midas.errors import ConfigError
+from midas.validate import is_finite_number, require_int, require_number, require_positive
 
 #: Observation feature groups, in row order, with their widths (``waypoints`` is 2 per waypoint).
 FEATURE_GROUPS: tuple[str, ...] = ("position", "velocity", "heading", "waypoints", "ttc", "gap")
@@ -14,12 +15,6 @@ FEATURE_GROUPS: tuple[str, ...] = ("position", "velocity", "heading", "waypoints
 REWARD_TERMS: tuple[str, ...] = ("time", "speed", "timeout", "stalemate", "collision", "follow")
 
 CollisionShape = Literal["circle", "rectangle"]
-
-
-def _require_number(name: str, value: object) -> None:
-    """ConfigError unless ``value`` is a finite real number (not a bool or a string)."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"{name} must be a finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -51,17 +46,29 @@ class RewardConfig:
             if (
                 not isinstance(value, tuple)
                 or len(value) != 2
-                or not all(
-                    isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                    for v in value
-                )
+                or not all(is_finite_number(v) for v in value)
             ):
                 raise ConfigError(
                     f"reward.{f} must be a pair (w, b) of finite numbers, got {value!r}"
                 )
-        _require_number("reward.follow_weight", self.follow_weight)
+        require_number("reward.follow_weight", self.follow_weight)
         if self.follow_weight < 0:
             raise ConfigError(f"reward.follow_weight must be ≥ 0, got {self.follow_weight}")
+
+
+#: The SimConfig fields that shape what the ego observes (its features and their scales, the
+#: TTCs' horizon): a network trained under other values of them reads its inputs wrongly.
+OBSERVATION_FIELDS: tuple[str, ...] = (
+    "dt",
+    "horizon_steps",
+    "observation_range",
+    "num_waypoints",
+    "waypoint_spacing",
+    "features",
+    "position_scale",
+    "velocity_scale",
+    "max_agents",
+)
 
 
 @dataclass(frozen=True)
@@ -128,14 +135,10 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name} must be a positive number, got {v!r}")
+            require_positive(name, getattr(self, name))
 
         def positive_int(name: str, low: int = 1) -> None:
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < low:
-                raise ConfigError(f"{name} must be an integer ≥ {low}, got {v!r}")
+            require_int(name, getattr(self, name), low)
 
         for name in (
             "dt",
@@ -169,7 +172,7 @@ class SimConfig:
             "speed_slope",
             "speed_offset",
         ):
-            _require_number(name, getattr(self, name))
+            require_number(name, getattr(self, name))
         if self.collision_margin < 0:
             raise ConfigError(f"collision_margin must be ≥ 0, got {self.collision_margin}")
         if self.goal_tolerance < 0:
@@ -184,8 +187,13 @@ class SimConfig:
                 "speed_slope and speed_offset must give a positive speed for every β in [−1, 1] "
                 f"(got v(β) = {self.speed_slope}·β + {self.speed_offset})"
             )
-        unknown = [g for g in self.features if g not in FEATURE_GROUPS]
-        if unknown or len(set(self.features)) != len(self.features) or not self.features:
+        features = self.features
+        if (
+            not isinstance(features, tuple)
+            or not features
+            or not all(isinstance(g, str) and g in FEATURE_GROUPS for g in features)
+            or len(set(features)) != len(features)
+        ):
             raise ConfigError(
                 f"features must be distinct names from {', '.join(FEATURE_GROUPS)} "
                 f"(at least one), got {self.features!r}"
@@ -242,6 +250,8 @@ class SimConfig:
                 f"unknown simulator setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
             )
         values = dict(data)
+        if "reward" in values and not isinstance(values["reward"], dict | RewardConfig):
+            raise ConfigError(f"reward must be an object of reward terms, got {values['reward']!r}")
         if "reward" in values and isinstance(values["reward"], dict):
             rnames = {f.name for f in fields(RewardConfig)}
             bad = sorted(set(values["reward"]) - rnames)

@@ -430,17 +430,57 @@ class World:
         return arrays
 
     def restore(self, snapshot: dict[str, NDArray[Any]]) -> None:
-        """Put the worlds back in the state of :meth:`snapshot` (same B and config)."""
-        for f in fields(WorldState):
-            target = getattr(self.state, f.name)
-            source = np.asarray(snapshot[f.name])
-            if source.shape != target.shape:
+        """Put the worlds back in the state of :meth:`snapshot` (same B and config).
+
+        Every array is checked before any is copied, so that a snapshot from a damaged or
+        hand-made file never reaches the compiled kernels: shapes and dtypes, the route indices
+        within the map and the routes, outcomes among the known ones, finite positions.
+
+        Raises:
+            ConfigError: naming the first field that does not fit; the worlds are unchanged.
+        """
+        names = [f.name for f in fields(WorldState)] + [
+            "obs",
+            "mask",
+            "reward_terms",
+            "action_taken",
+        ]
+        arrays: dict[str, NDArray[Any]] = {}
+        for name in names:
+            target = getattr(self.state, name) if hasattr(self.state, name) else getattr(self, name)
+            if name not in snapshot:
+                raise ConfigError(f"snapshot lacks field {name!r}")
+            source = np.asarray(snapshot[name])
+            if source.shape != target.shape or source.dtype != target.dtype:
                 raise ConfigError(
-                    f"snapshot field {f.name!r} has shape {source.shape}, the world {target.shape}"
+                    f"snapshot field {name!r} is {source.dtype} {source.shape}, the world's "
+                    f"{target.dtype} {target.shape}"
                 )
+            arrays[name] = source
+        self._check_snapshot(arrays)
+        for name, source in arrays.items():
+            target = getattr(self.state, name) if hasattr(self.state, name) else getattr(self, name)
             target[...] = source
-        for name in ("obs", "mask", "reward_terms", "action_taken"):
-            getattr(self, name)[...] = np.asarray(snapshot[name])
+
+    def _check_snapshot(self, a: dict[str, NDArray[Any]]) -> None:
+        """The value checks of :meth:`restore` (shapes and dtypes already fit)."""
+        R = self.config.max_route_lanes
+        lanes = len(self.network.lanes)
+        route_n, lane_slot, route_lane = a["route_n"], a["lane_slot"], a["route_lane"]
+        if route_n.min(initial=1) < 1 or route_n.max(initial=1) > R:
+            raise ConfigError(f"snapshot field 'route_n' outside 1…{R}")
+        if lane_slot.min(initial=0) < 0 or (lane_slot >= route_n).any():
+            raise ConfigError("snapshot field 'lane_slot' outside its route")
+        used = np.arange(R)[None, None, :] < route_n[..., None]
+        if (route_lane[used] < 0).any() or (route_lane[used] >= lanes).any():
+            raise ConfigError(f"snapshot field 'route_lane' outside the map's {lanes} lanes")
+        if not np.isin(a["outcome"], (K.RUNNING, K.SUCCESS, K.COLLISION, K.TIMEOUT, K.EMPTY)).all():
+            raise ConfigError("snapshot field 'outcome' holds an unknown outcome")
+        if (a["agent_id"] < -1).any() or (a["t"] < 0).any() or (a["num_agents"] < 0).any():
+            raise ConfigError("snapshot fields 'agent_id', 't' or 'num_agents' out of range")
+        for name in ("route_start", "s", "speed", "beta", "priority", "horizon", "obs"):
+            if not np.isfinite(a[name]).all():
+                raise ConfigError(f"snapshot field {name!r} holds NaN or inf")
 
     # ------------------------------------------------------------------ read-outs
     @property

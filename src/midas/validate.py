@@ -1,0 +1,72 @@
+"""Strict checks of user-supplied values, shared by every config and reader.
+
+A bool is not a number, a float is not an integer, a number is finite, and a string is never
+converted: a value that is not what its field asks for raises :class:`ConfigError` naming the
+field, its value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+
+from midas.errors import ConfigError
+
+
+def is_finite_number(value: object) -> bool:
+    """Whether ``value`` is an int or a float (not a bool) that a float holds finitely (an
+    integer like 10⁴⁰⁰ is not: it overflows)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def require_int(name: str, value: object, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as an int, if it is one (not a bool) within [low, high]."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{name} must be an integer, got {value!r}")
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ConfigError(f"{name} must be an integer in {_bounds(low, high)}, got {value!r}")
+    return value
+
+
+def require_number(
+    name: str, value: object, low: float | None = None, high: float | None = None
+) -> float:
+    """``value`` as a float, if it is a finite real number (an int or a float, not a bool)
+    within [low, high]."""
+    if not is_finite_number(value):
+        raise ConfigError(f"{name} must be a finite number, got {_short(value)}")
+    assert isinstance(value, int | float)
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ConfigError(f"{name} must be a number in {_bounds(low, high)}, got {value!r}")
+    return float(value)
+
+
+def require_positive(name: str, value: object) -> float:
+    """``value`` as a float, if it is a finite number > 0."""
+    v = require_number(name, value)
+    if v <= 0:
+        raise ConfigError(f"{name} must be a positive number, got {value!r}")
+    return v
+
+
+def require_bool(name: str, value: object) -> bool:
+    """``value``, if it is True or False (not 0, 1 or a string)."""
+    if not isinstance(value, bool):
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
+    return value
+
+
+def _short(value: object) -> str:
+    """``repr(value)``, shortened for messages (a hostile value may be huge)."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge integer"
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _bounds(low: float | None, high: float | None) -> str:
+    lo = "−∞" if low is None else f"{low}"
+    hi = "∞" if high is None else f"{high}"
+    return f"[{lo}, {hi}]"

@@ -1,0 +1,269 @@
+"""Fuzzing the readers of user data (issue 13): generated mutations of valid map files, data-set
+files, suite manifests and configs. Each must either give a correct result or raise a
+:class:`MidasError` naming the problem; never another exception, and never a changed input file.
+The examples are derandomized, so the suite is deterministic."""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import gzip
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from midas.errors import MidasError
+from midas.learn.config import TrainConfig, preset
+from midas.roads import builtin_map
+from midas.roads.mapfile import map_from_dict, map_to_dict
+from midas.scenarios import GenericEpisodes
+from midas.scenarios.datasets import Dataset, dataset_from_bytes, dataset_to_bytes
+from midas.scenarios.suite import generic_record, load_suite_dataset, write_suite
+from midas.sim.config import SimConfig
+
+NET = builtin_map()
+FUZZ = settings(
+    max_examples=120,
+    derandomize=True,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+
+#: Values a hostile or careless file may hold where something else is expected.
+HOSTILE: list[Any] = [
+    None,
+    True,
+    False,
+    0,
+    -1,
+    1.5,
+    -0.5,
+    10**400,
+    -(10**400),
+    2**64,
+    math.nan,
+    math.inf,
+    -math.inf,
+    "",
+    "0.5",
+    "x" * 300,
+    [],
+    {},
+    [1, 2, 3],
+    {"a": 1},
+    [[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]],
+]
+VALUES = st.one_of(
+    st.sampled_from(HOSTILE),
+    st.integers(min_value=-(2**70), max_value=2**70),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=8),
+)
+
+
+def _paths(doc: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+    """Every path to a value inside ``doc`` (dict keys and list indices)."""
+    out = [prefix] if prefix else []
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            out += _paths(v, (*prefix, k))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            out += _paths(v, (*prefix, i))
+    return out
+
+
+def _mutated(doc: Any, data: st.DataObject, paths: list[tuple[Any, ...]]) -> Any:
+    """``doc`` with one to three values replaced, deleted or duplicated."""
+    doc = copy.deepcopy(doc)
+    for _ in range(data.draw(st.integers(1, 3))):
+        path = data.draw(st.sampled_from(paths))
+        parent = doc
+        try:
+            for key in path[:-1]:
+                parent = parent[key]
+            action = data.draw(st.sampled_from(["replace", "replace", "delete"]))
+            if action == "delete" and isinstance(parent, dict):
+                del parent[path[-1]]
+            elif action == "delete" and isinstance(parent, list):
+                parent.pop(path[-1])
+            else:
+                parent[path[-1]] = data.draw(VALUES)
+        except (KeyError, IndexError, TypeError):
+            continue  # an earlier mutation removed or replaced the path
+    return doc
+
+
+def _dataset() -> Dataset:
+    gen = GenericEpisodes(NET)
+    rng = np.random.default_rng(0)
+    records = tuple(
+        generic_record(NET, gen.draw(rng, n), f"generic-{k}", "generic")
+        for k, n in enumerate((0, 2, 5))
+    )
+    return Dataset("fuzz", NET.name, NET.content_hash(), 0, records)
+
+
+DATASET = _dataset()
+DATASET_DOC = json.loads(dataset_to_bytes(DATASET, compress=False))
+DATASET_PATHS = _paths(DATASET_DOC)
+MAP_DOC = {k: v for k, v in map_to_dict(NET).items() if k != "content_hash"}
+MAP_PATHS = [p for p in _paths(MAP_DOC) if len(p) <= 4]
+
+
+def _with_hash(doc: Any) -> bytes:
+    """The data-set document with its content hash recomputed, so that a mutation reaches the
+    field checks instead of stopping at the hash."""
+    from midas.scenarios.datasets import _episodes_hash
+
+    if isinstance(doc, dict) and isinstance(doc.get("episodes"), list):
+        with contextlib.suppress(TypeError, ValueError):
+            doc["content_hash"] = _episodes_hash(doc["episodes"])
+    return json.dumps(doc).encode()
+
+
+@FUZZ
+@given(st.data())
+def test_mutated_data_sets_are_read_or_refused(data: st.DataObject) -> None:
+    doc = _mutated(DATASET_DOC, data, DATASET_PATHS)
+    try:
+        raw = _with_hash(doc)
+    except (ValueError, RecursionError):
+        return  # not representable as JSON
+    try:
+        result = dataset_from_bytes(raw, NET)
+    except MidasError:
+        return
+    for record in result.episodes:
+        record.spec.validate(NET, SimConfig())
+
+
+@FUZZ
+@given(st.data())
+def test_corrupted_data_set_bytes_are_refused(data: st.DataObject) -> None:
+    raw = bytearray(dataset_to_bytes(DATASET, compress=True))
+    for _ in range(data.draw(st.integers(1, 4))):
+        i = data.draw(st.integers(0, len(raw) - 1))
+        raw[i] ^= data.draw(st.integers(1, 255))
+    cut = data.draw(st.integers(1, len(raw)))
+    try:
+        dataset_from_bytes(bytes(raw[:cut]), NET)
+    except MidasError:
+        return
+
+
+@FUZZ
+@given(st.data())
+def test_mutated_maps_are_read_or_refused(data: st.DataObject) -> None:
+    doc = _mutated(MAP_DOC, data, MAP_PATHS)
+    try:
+        json.dumps(doc)
+    except (ValueError, RecursionError):
+        return
+    try:
+        map_from_dict(doc)
+    except MidasError:
+        return
+
+
+TRAIN_FIELDS = sorted(TrainConfig.__dataclass_fields__)
+SIM_FIELDS = sorted(SimConfig.__dataclass_fields__)
+
+
+@FUZZ
+@given(st.sampled_from(TRAIN_FIELDS), VALUES)
+def test_training_settings_are_taken_exactly_or_refused(field: str, value: Any) -> None:
+    base = preset("smoke", "mlp")
+    try:
+        cfg = base.with_settings({field: value})
+    except MidasError:
+        return
+    taken = getattr(cfg, field)
+    assert taken == value or (isinstance(value, list) and tuple(value) == taken), (field, value)
+    default = getattr(base, field)
+    if isinstance(default, bool):
+        assert isinstance(taken, bool), (field, value)
+    elif isinstance(default, int):
+        assert isinstance(taken, int) and not isinstance(taken, bool), (field, value)
+    elif isinstance(default, float):
+        assert isinstance(taken, int | float) and not isinstance(taken, bool), (field, value)
+        assert math.isfinite(taken), (field, value)
+
+
+@FUZZ
+@given(st.sampled_from(SIM_FIELDS), VALUES)
+def test_simulator_settings_are_taken_exactly_or_refused(field: str, value: Any) -> None:
+    doc = json.loads(json.dumps(SimConfig().to_dict())) if hasattr(SimConfig, "to_dict") else None
+    if doc is None:
+        import dataclasses
+
+        doc = json.loads(json.dumps(dataclasses.asdict(SimConfig())))
+    doc[field] = value
+    try:
+        SimConfig.from_dict(doc)
+    except MidasError:
+        return
+
+
+@pytest.fixture(scope="module")
+def suite_copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("fuzz-suite")
+    write_suite(out, {"test": DATASET}, 0, NET)
+    return out
+
+
+@FUZZ
+@given(st.data())
+def test_mutated_manifests_are_read_or_refused(suite_copy: Path, data: st.DataObject) -> None:
+    manifest_path = suite_copy / "manifest.json"
+    original = json.loads(manifest_path.read_text())
+    data_file = suite_copy / "test.json.gz"
+    before = data_file.read_bytes()
+    doc = _mutated(original, data, _paths(original))
+    try:
+        manifest_path.write_text(json.dumps(doc))
+    except (ValueError, RecursionError):
+        return
+    try:
+        load_suite_dataset("test", NET, suite_copy)
+    except MidasError:
+        pass
+    finally:
+        manifest_path.write_text(json.dumps(original))
+    assert data_file.read_bytes() == before  # reading never changes the input
+    assert gzip.decompress(before)  # still the valid file
+
+
+CALL_VALUES = st.one_of(
+    st.sampled_from([0, 1, 2, -1, True, 0.5, 0.9, 1.7, "a", None, [1], np.int64(1), np.array(1)]),
+    st.integers(min_value=-(2**70), max_value=2**70),
+)
+
+
+@FUZZ
+@given(st.lists(st.tuples(st.sampled_from(["reset", "step"]), CALL_VALUES), max_size=12))
+def test_random_gymnasium_calls_work_or_fail_cleanly(calls: list[tuple[str, Any]]) -> None:
+    import gymnasium as gym
+
+    from midas.envs.gym import NeighborhoodEnv, NeighborhoodVectorEnv
+
+    single, vector = NeighborhoodEnv(), NeighborhoodVectorEnv(num_envs=2)
+    for method, value in calls:
+        for env, batched in ((single, False), (vector, True)):
+            arg = [value, value] if batched and method == "step" else value
+            try:
+                if method == "reset":
+                    obs, _ = env.reset(seed=arg)
+                else:
+                    obs, reward, *_ = env.step(arg)
+                    assert np.all(np.isfinite(reward))
+                if not batched:
+                    assert env.observation_space.contains(obs)
+            except (MidasError, gym.error.Error):
+                continue

@@ -1,0 +1,54 @@
+"""Strict checks of user values: a bool is not a number, a float is not an integer, a number is
+finite, nothing is converted (issue 13's "lax" inputs)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from midas.errors import ConfigError
+from midas.evaluate.evaluation import EvalOptions
+from midas.sim.config import SimConfig
+from midas.validate import require_bool, require_int, require_number, require_positive
+
+
+def test_the_validators_refuse_what_is_not_exactly_asked_for() -> None:
+    assert require_int("n", 3, 1, 5) == 3
+    assert require_number("x", 2, 0.0, 3.0) == 2.0 and isinstance(require_number("x", 2), float)
+    assert require_positive("x", 0.5) == 0.5
+    assert require_bool("b", False) is False
+    for check, value, message in (
+        (lambda v: require_int("n", v), True, "n must be an integer, got True"),
+        (lambda v: require_int("n", v), 1.0, "n must be an integer, got 1.0"),
+        (lambda v: require_int("n", v), "1", "n must be an integer, got '1'"),
+        (lambda v: require_int("n", v, 1, 5), 6, r"n must be an integer in \[1, 5\], got 6"),
+        (lambda v: require_number("x", v), True, "finite number, got True"),
+        (lambda v: require_number("x", v), "0.5", "finite number, got '0.5'"),
+        (lambda v: require_number("x", v), math.nan, "finite number, got nan"),
+        (lambda v: require_number("x", v), math.inf, "finite number, got inf"),
+        (lambda v: require_number("x", v, high=1.0), 1.5, r"in \[−∞, 1.0\]"),
+        (lambda v: require_positive("x", v), 0, "positive number, got 0"),
+        (lambda v: require_bool("b", v), 1, "true or false, got 1"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            check(value)
+
+
+@pytest.mark.parametrize(
+    ("make", "field"),
+    [
+        (lambda: SimConfig(dt=True), "dt"),
+        (lambda: SimConfig(max_steps=200.0), "max_steps"),
+        (lambda: SimConfig(num_waypoints=True), "num_waypoints"),
+        (lambda: SimConfig(observation_range=math.inf), "observation_range"),
+        (lambda: EvalOptions(trials=True), "trials"),
+        (lambda: EvalOptions(trials=2.0), "trials"),
+        (lambda: EvalOptions(action_noise=math.nan), "action_noise"),
+        (lambda: EvalOptions(ego_beta="0.5"), "ego_beta"),
+        (lambda: EvalOptions(num_worlds=False), "num_worlds"),
+    ],
+)
+def test_configs_refuse_lax_values(make: object, field: str) -> None:
+    with pytest.raises(ConfigError, match=field):
+        make()  # type: ignore[operator]
