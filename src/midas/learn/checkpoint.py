@@ -66,6 +66,11 @@ def save_checkpoint(payload: dict[str, Any], path: str | os.PathLike[str]) -> No
             fh.write(outer.getbuffer())
     except MidasError as exc:
         raise CheckpointError(str(exc)) from None
+    except OSError as exc:  # a full disk, a directory made read-only: the old file stays
+        raise CheckpointError(
+            f"{path}: cannot write the checkpoint ({exc.strerror or exc}); the previous one, if "
+            "any, is unchanged"
+        ) from None
 
 
 def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
