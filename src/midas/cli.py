@@ -218,9 +218,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from midas.scenarios.generic import GenericEpisodes
     from midas.sim.config import SimConfig
     from midas.sim.world import OUTCOMES, World
-    from midas.viz.render import Renderer, save_gif
+    from midas.viz.render import MAX_FPS, MIN_FPS, Renderer, save_gif
 
     _check_output(args.out, ".gif")
+    if not MIN_FPS <= args.fps <= MAX_FPS:
+        raise MidasError(f"--fps must lie in [{MIN_FPS}, {MAX_FPS}], got {args.fps}")
     network = _network(args.map)
     sim = SimConfig(action_noise=args.action_noise)
     spec = GenericEpisodes(network, sim).draw(np.random.default_rng(args.seed), args.agents)

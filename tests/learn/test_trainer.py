@@ -654,3 +654,15 @@ def test_a_checkpoint_holding_objects_is_refused_without_torchs_advice(tmp_path:
     with pytest.raises(CheckpointError, match="objects other than tensors") as caught:
         load_checkpoint(evil)
     assert "weights_only" not in str(caught.value)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="a CUDA device is present")
+def test_a_planner_on_a_missing_gpu_is_a_clear_error() -> None:
+    from midas.learn.networks import make_network
+
+    net = make_network("mlp", SimConfig().max_agents, SimConfig().num_features)
+    with pytest.raises(ConfigError, match="no CUDA device"):
+        QNetworkPlanner(net, device="cuda")
+    assert (
+        main(["eval", "--planner", "pretrained:mlp", "--dataset", "test", "--device", "cuda"]) == 2
+    )

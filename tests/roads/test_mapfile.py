@@ -355,3 +355,13 @@ def test_map_from_dict_names_its_source(loop_dict: dict[str, Any]) -> None:
         map_from_dict(loop_dict)
     with pytest.raises(MapError, match=r"^roads\.json: "):
         map_from_dict(loop_dict, source="roads.json")
+
+
+def test_an_intersection_without_lanes_is_refused() -> None:
+    from midas.roads import builtin_map
+    from midas.roads.mapfile import map_from_dict, map_to_dict
+
+    doc = {k: v for k, v in map_to_dict(builtin_map()).items() if k != "content_hash"}
+    doc["intersections"][0]["lanes"] = []
+    with pytest.raises(MapError, match="non-empty list of lane ids"):
+        map_from_dict(doc)

@@ -156,3 +156,38 @@ def test_from_dict_malformed_field(edit: Any) -> None:
     edit(data)
     with pytest.raises(SpecError, match="malformed field"):
         EpisodeSpec.from_dict(data)
+
+
+def test_episode_records_take_no_lax_values() -> None:
+    """Issue 13: strings, fractional ids, bools, NaN and seeds beyond 2⁶⁴ − 1 are refused, not
+    converted."""
+    import copy
+    import math
+
+    import numpy as np
+
+    from midas.errors import SpecError
+    from midas.roads import builtin_map
+    from midas.scenarios import GenericEpisodes
+    from midas.sim.spec import EpisodeSpec
+
+    spec = GenericEpisodes(builtin_map()).draw(np.random.default_rng(0), 2)
+    good = spec.to_dict()
+    assert EpisodeSpec.from_dict(good) == spec
+    for path, value in (
+        (("seed",), 2**64),
+        (("seed",), 1.5),
+        (("ego_priority",), "0.5"),
+        (("agents", 0, "beta"), "0.5"),
+        (("agents", 0, "agent_id"), 1.7),
+        (("agents", 0, "agent_id"), True),
+        (("ego", "beta"), math.nan),
+        (("agents",), {"0": 1}),
+    ):
+        bad = copy.deepcopy(good)
+        parent = bad
+        for key in path[:-1]:
+            parent = parent[key]
+        parent[path[-1]] = value
+        with pytest.raises(SpecError, match="malformed field"):
+            EpisodeSpec.from_dict(bad)

@@ -157,7 +157,7 @@ def test_save_gif_replaces_existing_file(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.gif"]
 
 
-@pytest.mark.parametrize("fps", [0.0, -1.0, math.nan, math.inf])
+@pytest.mark.parametrize("fps", [0.0, -1.0, math.nan, math.inf, 1e-9, 1000.0])
 def test_save_gif_rejects_bad_fps(tmp_path: Path, fps: float) -> None:
     with pytest.raises(ConfigError, match="fps"):
         save_gif([np.zeros((4, 4, 3), np.uint8)], tmp_path / "x.gif", fps=fps)

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from midas.errors import CheckpointError
+from midas.errors import CheckpointError, ConfigError
 from midas.learn.checkpoint import check_finite, load_checkpoint
 from midas.learn.networks import QNetwork, greedy_actions, make_network
 from midas.names import MODELS
@@ -37,12 +37,20 @@ def q_values(
     return q
 
 
+def require_device(device: str) -> None:
+    """Raise :class:`ConfigError` for a CUDA device where torch sees none (torch itself would
+    fail later with an AssertionError)."""
+    if str(device).startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"device {device!r} asked for, but torch sees no CUDA device")
+
+
 class QNetworkPlanner:
     """Greedy in the average of the two heads (paper eq. 7)."""
 
     needs_observation = True
 
     def __init__(self, network: QNetwork, name: str = "q-network", device: str = "cpu") -> None:
+        require_device(device)
         self.network = network.eval()
         self.name = name
         self.device = torch.device(device)
@@ -59,6 +67,7 @@ class QNetworkPlanner:
                 (:data:`midas.sim.config.OBSERVATION_FIELDS`) than ``sim`` gives, or its
                 parameters do not fit its model or are not all finite.
         """
+        require_device(device)
         data = load_checkpoint(path)
         shape = (data["num_rows"], data["num_features"])
         if shape != (sim.max_agents, sim.num_features):

@@ -30,7 +30,7 @@ from midas.errors import CheckpointError
 from midas.io import write_atomic
 from midas.learn.checkpoint import load_checkpoint
 from midas.learn.networks import QNetwork, make_network
-from midas.learn.planner import QNetworkPlanner
+from midas.learn.planner import QNetworkPlanner, require_device
 from midas.names import DEFAULT_DATASETS_DIR, MODEL_DISPLAY_NAMES, MODELS
 from midas.planners.base import Planner, make_planner
 from midas.sim.config import SimConfig
@@ -134,6 +134,7 @@ def pretrained_planner(name: str, sim: SimConfig, device: str = "cpu") -> QNetwo
         CheckpointError: if it is not shipped, is damaged, or takes observations of another
             shape than ``sim`` gives.
     """
+    require_device(device)
     model, seed = parse_policy_name(name)
     network, card = load_policy(model, seed)
     shape = (int(card["num_rows"]), int(card["num_features"]))

@@ -139,9 +139,13 @@ def map_from_dict(data: Any, source: str = "<map>") -> RoadNetwork:
                     f"{', '.join(INTERSECTION_KINDS)}, got {kind!r}"
                 )
             members = rec.get("lanes")
-            if not isinstance(members, list) or not all(isinstance(m, str) for m in members):
+            if (
+                not isinstance(members, list)
+                or not members
+                or not all(isinstance(m, str) for m in members)
+            ):
                 raise MapError(
-                    f"intersection {rec['id']!r}: field 'lanes' must be a list of lane ids"
+                    f"intersection {rec['id']!r}: field 'lanes' must be a non-empty list of lane ids"
                 )
             intersections.append(Intersection(rec["id"], kind, tuple(members)))
         network = RoadNetwork(name, lanes, successors, intersections)

@@ -9,6 +9,7 @@ from typing import Any
 from midas.errors import MapError, SpecError
 from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
+from midas.validate import require_int, require_number
 
 
 @dataclass(frozen=True)
@@ -40,12 +41,21 @@ class AgentSpec:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> AgentSpec:
         """Inverse of :meth:`to_dict` (values checked by :meth:`EpisodeSpec.validate`)."""
+        if not isinstance(data, dict):
+            raise TypeError(f"a vehicle must be an object, got {type(data).__name__}")
         route = data["route"]
         if not isinstance(route, list | tuple) or not all(isinstance(r, str) for r in route):
-            raise TypeError(f"'route' must be a list of lane ids, got {route!r}")
+            raise TypeError(f"'route' must be a list of lane ids, got {repr(route)[:80]}")
         return cls(
-            tuple(data["route"]), float(data["start_s"]), float(data["beta"]), int(data["agent_id"])
+            tuple(route),
+            require_number("start_s", data["start_s"]),
+            require_number("beta", data["beta"]),
+            require_int("agent_id", data["agent_id"], 0),
         )
+
+
+#: The largest episode seed: the worlds hold it as a uint64.
+MAX_SEED = 2**64 - 1
 
 
 @dataclass(frozen=True)
@@ -92,8 +102,12 @@ class EpisodeSpec:
                 f"ego_priority must be a finite number different from every agent id, got "
                 f"{self.ego_priority}"
             )
-        if not isinstance(self.seed, int) or self.seed < 0:
-            raise SpecError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, int)
+            or not 0 <= self.seed <= MAX_SEED
+        ):
+            raise SpecError(f"seed must be an integer in [0, 2⁶⁴ − 1], got {self.seed!r}")
         for k, vehicle in enumerate(self.vehicles):
             who = "ego" if k == 0 else f"agent {vehicle.agent_id}"
             if len(vehicle.route) > config.max_route_lanes:
@@ -127,11 +141,13 @@ class EpisodeSpec:
     def from_dict(cls, data: dict[str, Any]) -> EpisodeSpec:
         """Inverse of :meth:`to_dict`; raises SpecError naming a missing or mistyped field."""
         try:
+            if not isinstance(data, dict) or not isinstance(data["agents"], list):
+                raise TypeError("an episode is an object with a list of 'agents'")
             return cls(
                 AgentSpec.from_dict(data["ego"]),
                 tuple(AgentSpec.from_dict(a) for a in data["agents"]),
-                float(data["ego_priority"]),
-                int(data.get("seed", 0)),
+                require_number("ego_priority", data["ego_priority"]),
+                require_int("seed", data.get("seed", 0), 0, MAX_SEED),
             )
         except KeyError as exc:
             raise SpecError(f"episode record: missing field {exc.args[0]!r}") from None

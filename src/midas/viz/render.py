@@ -532,6 +532,10 @@ class Renderer:
         return out.reshape(pts.shape)
 
 
+#: The frame rates a GIF can hold: its frame durations are 1–65535 hundredths of a second.
+MIN_FPS, MAX_FPS = 0.01, 100.0
+
+
 def save_gif(
     frames: Sequence[NDArray[np.uint8]], path: str | os.PathLike[str], fps: float = 10.0
 ) -> None:
@@ -551,9 +555,12 @@ def save_gif(
     if (
         isinstance(fps, bool)
         or not isinstance(fps, int | float)
-        or not (math.isfinite(fps) and fps > 0)
+        or not (math.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS)
     ):
-        raise ConfigError(f"fps must be a positive number, got {fps!r}")
+        raise ConfigError(
+            f"fps must be a number in [{MIN_FPS}, {MAX_FPS}] (a GIF frame lasts 0.01–655 s), "
+            f"got {fps!r}"
+        )
     if len(frames) == 0:
         raise ConfigError("save_gif needs at least one frame, got none")
     first = np.asarray(frames[0])
