@@ -1,6 +1,9 @@
-"""The attention blocks against their definitions, recomputed by hand from their parameters."""
+"""The attention blocks against their definitions, recomputed by hand from their parameters, and
+their faster evaluation orders (:mod:`midas.learn.attention_fast`) against both."""
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import pytest
 import torch
@@ -8,18 +11,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.testing import assert_close
 
-from midas.learn.attention import (
-    ISAB,
-    MAB,
-    PMA,
-    SAB,
-    EgoAttention,
-    attention_reference,
-    grouped_pma,
-    grouped_sab,
-    stack_modules,
-    use_plain_evaluation,
-)
+from midas.learn import attention_fast as fast
+from midas.learn.attention import ISAB, MAB, PMA, SAB, EgoAttention, attention_reference
+from midas.learn.attention_fast import grouped_pma, grouped_sab, stack_modules
 
 B, DIM, HEADS = 3, 8, 2
 
@@ -76,31 +70,44 @@ def _seed() -> None:
     torch.manual_seed(0)
 
 
+def _evaluate_mab(order: str, mab: MAB, Q: Tensor, K: Tensor, mask: Tensor | None = None) -> Tensor:
+    """The block as written (``plain``) or in the cheaper order (``fast``)."""
+    out: Tensor = mab(Q, K, mask) if order == "plain" else fast.mab(mab, Q, K, mask)
+    return out
+
+
+ORDERS = ["plain", "fast"]
+
+
+@pytest.mark.parametrize("order", ORDERS)
 @pytest.mark.parametrize("layer_norm", [True, False])
 @pytest.mark.parametrize("masked", [True, False])
-def test_mab_matches_the_formula(layer_norm: bool, masked: bool) -> None:
+def test_mab_matches_the_formula(order: str, layer_norm: bool, masked: bool) -> None:
     mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=layer_norm)
     _randomize_(mab)
     Q, K = torch.randn(B, 4, 5), torch.randn(B, 6, 7)
     mask = _mask(B, 6, [1, 3, 6]) if masked else None
-    assert_close(mab(Q, K, mask), mab_by_hand(mab, Q, K, mask))
+    assert_close(_evaluate_mab(order, mab, Q, K, mask), mab_by_hand(mab, Q, K, mask))
 
 
-def test_mab_broadcasts_shared_queries_over_the_batch() -> None:
+@pytest.mark.parametrize("order", ORDERS)
+def test_mab_broadcasts_shared_queries_over_the_batch(order: str) -> None:
     mab = MAB(dim_q=DIM, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
     _randomize_(mab)
     Q, K = torch.randn(1, 2, DIM), torch.randn(B, 6, 7)
     mask = _mask(B, 6, [2, 4, 5])
-    out = mab(Q, K, mask)
+    out = _evaluate_mab(order, mab, Q, K, mask)
     assert out.shape == (B, 2, DIM)
     assert_close(out, mab_by_hand(mab, Q, K, mask))
-    assert_close(out[1], mab(Q, K[1:2], mask[1:2])[0])
+    assert_close(out[1], _evaluate_mab(order, mab, Q, K[1:2], mask[1:2])[0])
 
 
-def test_mab_with_every_key_present_equals_no_mask() -> None:
+@pytest.mark.parametrize("order", ORDERS)
+def test_mab_with_every_key_present_equals_no_mask(order: str) -> None:
     mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
     Q, K = torch.randn(B, 4, 5), torch.randn(B, 6, 7)
-    assert_close(mab(Q, K, torch.ones(B, 6, dtype=torch.bool)), mab(Q, K))
+    every_key = torch.ones(B, 6, dtype=torch.bool)
+    assert_close(_evaluate_mab(order, mab, Q, K, every_key), _evaluate_mab(order, mab, Q, K))
 
 
 @pytest.mark.parametrize("through_queries", [True, False])
@@ -110,24 +117,24 @@ def test_both_orders_of_evaluation_are_the_formula(
     through_queries: bool, masked: bool, shared_queries: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Keys projected first, or W_k folded into the queries and W_v applied after pooling."""
-    monkeypatch.setattr(MAB, "_through_queries", lambda self, n, m, dim_k: through_queries)
+    monkeypatch.setattr(fast, "through_queries", lambda block, n, m, dim_k: through_queries)
     mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
     _randomize_(mab)
     Q, K = torch.randn(1 if shared_queries else B, 4, 5), torch.randn(B, 6, 7)
     mask = _mask(B, 6, [1, 3, 6]) if masked else None
-    assert_close(mab(Q, K, mask), mab_by_hand(mab, Q, K, mask))
+    out = fast.mab(mab, Q, K, mask)
+    assert_close(out, mab_by_hand(mab, Q, K, mask))
+    assert_close(out, mab(Q, K, mask))
 
 
+@pytest.mark.parametrize("every_row", [True, False])
 @pytest.mark.parametrize("masked", [True, False])
-def test_the_plain_evaluation_is_the_same_function(masked: bool) -> None:
+def test_the_plain_evaluation_is_the_same_function(masked: bool, every_row: bool) -> None:
     isab = ISAB(dim_in=5, dim=DIM, heads=HEADS, inducing=3, layer_norm=True)
     _randomize_(isab)
     X = torch.randn(B, 6, 5)
     mask = _mask(B, 6, [1, 4, 6]) if masked else None
-    optimized = isab(X, mask)
-    use_plain_evaluation(isab)
-    assert not isab.mab0.optimized and not isab.mab1.optimized
-    assert_close(isab(X, mask), optimized)
+    assert_close(fast.isab(isab, X, mask, every_row), isab(X, mask))
 
 
 @pytest.mark.parametrize("through_queries", [True, False])
@@ -143,8 +150,8 @@ def test_both_orders_have_the_same_gradients(
     expected["K"] = K.grad.clone()
     mab.zero_grad()
     K.grad = None
-    monkeypatch.setattr(MAB, "_through_queries", lambda self, n, m, dim_k: through_queries)
-    mab(Q, K, mask).square().sum().backward()
+    monkeypatch.setattr(fast, "through_queries", lambda block, n, m, dim_k: through_queries)
+    fast.mab(mab, Q, K, mask).square().sum().backward()
     for name, p in mab.named_parameters():
         grad = torch.zeros_like(p) if p.grad is None else p.grad
         assert_close(grad, expected[name], atol=1e-5, rtol=1e-4, msg=name)
@@ -155,9 +162,9 @@ def test_the_cheaper_order_is_chosen() -> None:
     """MIDAS's shapes: a few agents attend to 32 inducing points through the queries; the
     inducing points attend to a few agents by projecting the keys."""
     isab = ISAB(dim_in=128, dim=128, heads=4, inducing=32, layer_norm=True)
-    assert isab.mab1._through_queries(n=5, m=32, dim_k=128)
-    assert not isab.mab0._through_queries(n=32, m=5, dim_k=128)
-    assert not isab.mab1._through_queries(n=26, m=32, dim_k=128)
+    assert fast.through_queries(isab.mab1, n=5, m=32, dim_k=128)
+    assert not fast.through_queries(isab.mab0, n=32, m=5, dim_k=128)
+    assert not fast.through_queries(isab.mab1, n=26, m=32, dim_k=128)
 
 
 def test_mab_rejects_a_dim_not_divisible_by_heads() -> None:
@@ -226,6 +233,15 @@ def test_ego_attention_matches_the_formula(masked: bool) -> None:
     assert_close(att(ego, X, mask), by_hand)
 
 
+@pytest.mark.parametrize("masked", [True, False])
+def test_the_written_out_ego_attention_is_the_fused_one(masked: bool) -> None:
+    """The order ``torch.func.vmap`` batches (``evaluation_order="vectorized"``)."""
+    att = EgoAttention(DIM, HEADS)
+    ego, X = torch.randn(B, DIM), torch.randn(B, 6, DIM)
+    mask = _mask(B, 6, [1, 4, 6]) if masked else None
+    assert_close(fast.ego_attention_written_out(att, ego, X, mask), att(ego, X, mask))
+
+
 def test_ego_attention_with_only_the_ego_present_returns_q_plus_v_of_the_ego() -> None:
     att = EgoAttention(DIM, HEADS)
     ego, X = torch.randn(2, DIM), torch.randn(2, 5, DIM)
@@ -233,14 +249,21 @@ def test_ego_attention_with_only_the_ego_present_returns_q_plus_v_of_the_ego() -
     assert_close(att(ego, X, mask), ego @ att.q.weight.T + X[:, 0] @ att.v.weight.T)
 
 
+@pytest.mark.parametrize("order", ORDERS)
 @pytest.mark.parametrize("kind", ["SAB", "ISAB", "PMA"])
-def test_padded_rows_reach_no_present_output(kind: str) -> None:
-    blocks: dict[str, nn.Module] = {
-        "SAB": SAB(DIM, DIM, HEADS, layer_norm=True),
-        "ISAB": ISAB(DIM, DIM, HEADS, inducing=3, layer_norm=True),
-        "PMA": PMA(DIM, HEADS, seeds=2, layer_norm=True),
+def test_padded_rows_reach_no_present_output(kind: str, order: str) -> None:
+    sab = SAB(DIM, DIM, HEADS, layer_norm=True)
+    isab = ISAB(DIM, DIM, HEADS, inducing=3, layer_norm=True)
+    pma = PMA(DIM, HEADS, seeds=2, layer_norm=True)
+    blocks: dict[str, dict[str, Callable[[Tensor, Tensor], Tensor]]] = {
+        "plain": {"SAB": sab, "ISAB": isab, "PMA": pma},
+        "fast": {
+            "SAB": lambda X, mask: fast.mab(sab.mab, X, X, mask),
+            "ISAB": lambda X, mask: fast.isab(isab, X, mask),
+            "PMA": lambda X, mask: fast.mab(pma.mab, pma.seeds, X, mask),
+        },
     }
-    block = blocks[kind]
+    block = blocks[order][kind]
     X = torch.randn(B, 6, DIM)
     mask = _mask(B, 6, [1, 3, 6])
     X_other = torch.where(mask[..., None], X, 100 * torch.randn_like(X))
@@ -331,13 +354,13 @@ def test_mab_computes_only_the_query_rows_asked_for(
 ) -> None:
     """With the queries folded, ``query_rows`` rows equal the formula, the others are zeros, and
     the parameters' gradients are those of the asked-for rows."""
-    monkeypatch.setattr(MAB, "_through_queries", lambda self, n, m, dim_k: True)
+    monkeypatch.setattr(fast, "through_queries", lambda block, n, m, dim_k: True)
     mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
     _randomize_(mab)
     Q, K = torch.randn(B, 6, 5), torch.randn(B, 4, 7)
     present = _mask(B, 6, [1, 3, 6])
     key_mask = _mask(B, 4, [2, 4, 1]) if key_masked else None
-    out = mab(Q, K, key_mask, query_rows=_rows(present))
+    out = fast.mab(mab, Q, K, key_mask, query_rows=_rows(present))
     expected = mab_by_hand(mab, Q, K, key_mask)
     assert_close(out[present], expected[present])
     assert torch.equal(out[~present], torch.zeros_like(out[~present]))
@@ -352,26 +375,26 @@ def test_mab_computes_only_the_query_rows_asked_for(
 def test_query_rows_are_ignored_where_the_keys_are_projected(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.setattr(MAB, "_through_queries", lambda self, n, m, dim_k: False)
+    monkeypatch.setattr(fast, "through_queries", lambda block, n, m, dim_k: False)
     mab = MAB(dim_q=5, dim_k=7, dim=DIM, heads=HEADS, layer_norm=True)
     Q, K = torch.randn(B, 6, 5), torch.randn(B, 4, 7)
     rows = _rows(_mask(B, 6, [1, 3, 6]))
-    assert_close(mab(Q, K, query_rows=rows), mab_by_hand(mab, Q, K, None))
+    assert_close(fast.mab(mab, Q, K, query_rows=rows), mab_by_hand(mab, Q, K, None))
 
 
-@pytest.mark.parametrize("plain", [True, False])
-def test_isab_computes_the_present_rows_only(plain: bool) -> None:
+@pytest.mark.parametrize("order", ["plain", "fast", "every_row"])
+def test_isab_computes_the_present_rows_only(order: str) -> None:
     """MIDAS's case, a few rows and many inducing points: the set's present rows are the
-    formula's, its absent rows zeros (the plain evaluation computes them too)."""
+    formula's, its absent rows zeros (the plain evaluation, and the fast one asked for every
+    row as under vmap, compute them too)."""
     isab = ISAB(dim_in=5, dim=DIM, heads=HEADS, inducing=16, layer_norm=True)
-    assert isab.mab1._through_queries(n=3, m=16, dim_k=DIM)
+    assert fast.through_queries(isab.mab1, n=3, m=16, dim_k=DIM)
     _randomize_(isab)
-    if plain:
-        use_plain_evaluation(isab)
     X = torch.randn(B, 3, 5)
     mask = _mask(B, 3, [1, 2, 3])
     H = mab_by_hand(isab.mab0, isab.inducing, X, mask)
     expected = mab_by_hand(isab.mab1, X, H, None)
-    out = isab(X, mask)
+    out = isab(X, mask) if order == "plain" else fast.isab(isab, X, mask, order == "every_row")
     assert_close(out[mask], expected[mask])
-    assert_close(out[~mask], expected[~mask] if plain else torch.zeros_like(out[~mask]))
+    skipped = order == "fast"
+    assert_close(out[~mask], torch.zeros_like(out[~mask]) if skipped else expected[~mask])

@@ -16,7 +16,6 @@ from torch.testing import assert_close
 
 from midas.errors import ConfigError
 from midas.learn import QNetworkPlanner, preset
-from midas.learn.attention import use_plain_evaluation
 from midas.learn.checkpoint import (
     CHECKPOINT_FORMAT,
     CHECKPOINT_VERSION,
@@ -201,18 +200,27 @@ def test_parameter_counts_are_stable(model: str) -> None:
     assert sum(p.numel() for p in network(model).parameters()) == PARAMETERS[model]
 
 
-def test_midas_optimized_evaluation_is_the_plain_one() -> None:
-    """Both heads' blocks evaluated together, attention in the cheaper order, against each head
-    on its own with every block as written."""
+@pytest.mark.parametrize("order", ["plain", "vectorized"])
+@pytest.mark.parametrize("model", ["social-attention", "midas"])
+def test_every_evaluation_order_is_the_fast_ones_function(model: str, order: str) -> None:
+    """The default (MIDAS: both heads' blocks evaluated together, attention in the cheaper
+    order, absent rows skipped) against every block as written, each head on its own, and
+    against the order vmap batches (every row computed, the attention written out)."""
     torch.manual_seed(1)
-    net = make_network("midas", N, F)
+    net = make_network(model, N, F)
+    assert net.evaluation_order == "fast"
     with torch.no_grad():
         for p in net.parameters():
             p.add_(0.1 * torch.randn_like(p))
     obs, mask, beta = observation(7, [1, 3, 9, 26])
-    optimized = net(obs, mask, beta)
-    use_plain_evaluation(net)
-    assert_close(net(obs, mask, beta), optimized, atol=1e-5, rtol=1e-4)
+    fast = net(obs, mask, beta)
+    net.evaluation_order = order
+    assert_close(net(obs, mask, beta), fast, atol=1e-5, rtol=1e-4)
+
+
+def test_unknown_evaluation_order_is_a_config_error() -> None:
+    with pytest.raises(ConfigError, match="evaluation order 'quick'; choose one of"):
+        make_network("midas", N, F, evaluation_order="quick")  # type: ignore[arg-type]
 
 
 def _one_entry_per_head(net: QNetwork) -> dict[str, Tensor]:

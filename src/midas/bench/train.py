@@ -17,7 +17,7 @@ Variants, each on the same batches and from the same initial weights:
   torch's default (for-loop) Adam; glibc's default allocator settings.
 - ``optimized``: the trainer's: each batch padded only to its largest present row count (what
   :meth:`midas.learn.replay.ReplayBuffer.sample` does); attention in the cheaper order with a
-  CPU-friendly score layout (:mod:`midas.learn.attention`); fused Adam; freed memory kept for
+  CPU-friendly score layout (:mod:`midas.learn.attention_fast`); fused Adam; freed memory kept for
   reuse (:mod:`midas.learn.memory`). The same function: the same weights give the same Q-values.
 - ``compiled``: ``optimized`` with the two forwards on s′ (no gradient) through
   :func:`torch.compile`; the forward on s and its backward stay eager, because on CPUs inductor's
@@ -52,7 +52,6 @@ import torch.nn.functional as F
 from torch.utils.flop_counter import FlopCounterMode, sdpa_backward_flop_count, sdpa_flop_count
 
 from midas.errors import ConfigError
-from midas.learn.attention import use_plain_evaluation
 from midas.learn.config import TrainConfig
 from midas.learn.learner import Learner
 from midas.learn.memory import keep_freed_memory
@@ -126,18 +125,14 @@ def bench_learner(model: str, seed: int, compile_: bool = False, plain: bool = F
         compile_: Run the forwards on s′ (the lagged network's and the online network's, both
             without gradient) through :func:`torch.compile`.
         plain: The plain implementation: attention blocks evaluated as written
-            (:func:`midas.learn.attention.use_plain_evaluation`) and torch's default Adam;
-            otherwise the trainer's (:func:`midas.learn.update.make_optimizer`).
+            (``evaluation_order="plain"``, :mod:`midas.learn.attention_fast`) and torch's
+            default Adam; otherwise the trainer's (:func:`midas.learn.update.make_optimizer`).
     """
     sim = SimConfig()
     torch.manual_seed(seed)
-    learner = Learner(
+    return Learner(
         TrainConfig(model=model, compile=compile_), sim.max_agents, sim.num_features, plain=plain
     )
-    if plain:
-        use_plain_evaluation(learner.net)
-        use_plain_evaluation(learner.lagged)
-    return learner
 
 
 def _cpu_flash_attention_flops(q: Any, k: Any, v: Any, *args: Any, **kwargs: Any) -> int:

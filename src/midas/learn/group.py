@@ -14,8 +14,9 @@ streams, and its update sees only its own batch and parameters, so a seed gives 
 parameters whichever seeds it is trained beside (a test checks it). It does not give bit for bit
 the parameters of the seed trained alone: the vectorized products sum in another order, and an
 ISAB computes its padded rows too (the alone evaluation skips them) and the social attention
-is written out (vmap cannot batch the fused kernel), so the two differ by float
-rounding, which training then carries on.
+is written out (vmap cannot batch the fused kernel; the networks' ``"vectorized"``
+:attr:`~midas.learn.networks.QNetwork.evaluation_order`), so the two differ by float rounding,
+which training then carries on.
 
 The members' updates must be owed at the same moments: the group needs the ``steps`` update
 schedule (``TrainConfig.update_schedule``), under which every seed owes ``num_worlds`` updates
@@ -38,7 +39,6 @@ from torch import Tensor, nn
 from torch.func import functional_call, vmap
 
 from midas.errors import ConfigError
-from midas.learn.attention import ISAB, EgoAttention
 from midas.learn.config import TrainConfig
 from midas.learn.networks import QNetwork
 from midas.learn.replay import stack_batches
@@ -268,9 +268,7 @@ def _vectorized_forward(network: QNetwork) -> Any:
     """``forward(params, obs, mask, beta)``: ``network``'s function evaluated for each member's
     stacked parameters and inputs at once (``torch.func.vmap``)."""
     template = copy.deepcopy(network).to("meta")  # structure only: the stack supplies values
-    for module in template.modules():
-        if isinstance(module, ISAB | EgoAttention):
-            module.vectorized = True
+    template.evaluation_order = "vectorized"
 
     def one(params: Parameters, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
         out: Tensor = functional_call(template, params, (obs, mask, beta))

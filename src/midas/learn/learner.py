@@ -19,6 +19,7 @@ from typing import Any
 import torch
 
 from midas.errors import CheckpointError
+from midas.learn.attention_fast import EvaluationOrder
 from midas.learn.config import TrainConfig
 from midas.learn.networks import QNetwork, make_network
 from midas.learn.replay import Batch
@@ -27,7 +28,8 @@ from midas.learn.update import Forward, dqn_update, make_optimizer, soft_update
 
 def _frozen_copy(network: QNetwork, config: TrainConfig, shape: tuple[int, int]) -> QNetwork:
     """A network of the same model holding ``network``'s weights, without gradients."""
-    copy = make_network(config.model, *shape).to(next(network.parameters()).device)
+    copy = make_network(config.model, *shape, network.evaluation_order)
+    copy = copy.to(next(network.parameters()).device)
     copy.load_state_dict(network.state_dict())
     copy.requires_grad_(False)
     return copy
@@ -41,8 +43,9 @@ class Learner:
         num_rows: Observation rows (the simulator's ``max_agents``).
         num_features: Features per row.
         device: Where the networks live.
-        plain: The plain implementation, for benchmarks: torch's default Adam instead of the
-            fused one (the caller also switches the attention blocks to their plain evaluation).
+        plain: The plain implementation, for benchmarks: the attention blocks evaluated as
+            written (``evaluation_order="plain"``, :mod:`midas.learn.attention_fast`) and torch's
+            default Adam instead of the fused one.
 
     Attributes:
         net: The online network (trained).
@@ -67,7 +70,8 @@ class Learner:
     ) -> None:
         self.config = config
         shape = (num_rows, num_features)
-        self.net: QNetwork = make_network(config.model, *shape).to(device)
+        order: EvaluationOrder = "plain" if plain else "fast"
+        self.net: QNetwork = make_network(config.model, *shape, order).to(device)
         self.lagged = _frozen_copy(self.net, config, shape)
         self.policy: QNetwork = self.net
         if config.policy_ema > 0:

@@ -6,6 +6,11 @@ Q-values (B, 2, 2): [head, action], action 0 = stop, 1 = go. β is encoded separ
 to the first row of the encoded observation (the ego's token; for the MLP, to its encoding).
 Padded rows are masked out everywhere (the MLP sees them as the zeros they are), and every model
 but the MLP is invariant to permutations of the non-ego rows.
+
+How the attention blocks are evaluated is each network's one switch,
+:attr:`QNetwork.evaluation_order` (:data:`~midas.learn.attention_fast.EvaluationOrder`): their
+readable definition (:mod:`midas.learn.attention`) or the faster orders of the same function
+(:mod:`midas.learn.attention_fast`, the default).
 """
 
 from __future__ import annotations
@@ -17,17 +22,9 @@ from torch import Tensor, nn
 from torch.func import functional_call
 
 from midas.errors import ConfigError
-from midas.learn.attention import (
-    ISAB,
-    PMA,
-    SAB,
-    EgoAttention,
-    grouped_linear,
-    grouped_pma,
-    grouped_sab,
-    stack_modules,
-    use_plain_evaluation,
-)
+from midas.learn import attention_fast as fast
+from midas.learn.attention import ISAB, PMA, SAB, EgoAttention
+from midas.learn.attention_fast import EVALUATION_ORDERS, EvaluationOrder
 from midas.names import MODELS
 
 NUM_ACTIONS = 2
@@ -48,6 +45,12 @@ class QNetwork(nn.Module):
     """Base class: ``forward(obs, mask, beta) -> (B, 2 heads, 2 actions)``."""
 
     model_name: str = ""
+    #: How the attention blocks are evaluated: ``"fast"`` (the default, in training and
+    #: evaluation), ``"plain"`` (each block as written: the benchmark's baseline) or
+    #: ``"vectorized"`` (the order ``torch.func.vmap`` batches); the same function whichever
+    #: (:mod:`midas.learn.attention_fast`). Models without attention ignore it. Not saved in the
+    #: state dict: set it on the network, or through :func:`make_network`.
+    evaluation_order: EvaluationOrder = "fast"
 
     def forward(self, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
         raise NotImplementedError
@@ -123,7 +126,10 @@ class SocialAttentionQNet(QNetwork):
         B = obs.shape[0]
         tokens = _add_beta_to_ego(self.encoder(obs), self.beta_encoder(beta.reshape(B, 1)))
         tokens = self.intermediate(tokens)
-        z = self.attention(tokens[:, 0], tokens, mask)
+        if self.evaluation_order == "vectorized":
+            z = fast.ego_attention_written_out(self.attention, tokens[:, 0], tokens, mask)
+        else:  # the fused kernel is the fast evaluation too
+            z = self.attention(tokens[:, 0], tokens, mask)
         return torch.stack([head(z) for head in self.heads], dim=1)
 
 
@@ -145,45 +151,48 @@ class MidasHead(nn.Module):
 
 
 class MidasHeads(nn.Module):
-    """The Q-value heads of MIDAS: ``forward(tokens, mask) -> (B, heads, 2)``.
+    """The Q-value heads of MIDAS: ``forward(tokens, mask, order) -> (B, heads, 2)``.
 
     The heads' parameters are held stacked (``stacked``, a :class:`MidasHead` whose parameters
-    have a leading head dimension; :func:`midas.learn.attention.stack_modules`), and their blocks
-    are evaluated together (:func:`~midas.learn.attention.grouped_pma`,
-    :func:`~midas.learn.attention.grouped_sab`: half the operations, the same values). In the
-    plain evaluation (:func:`~midas.learn.attention.use_plain_evaluation`) each head runs on its
-    own, as written. Checkpoints with one entry per head (``heads.0.pool…``) load unchanged.
+    have a leading head dimension; :func:`midas.learn.attention_fast.stack_modules`). In the
+    ``"plain"`` evaluation order each head runs on its own, as written; otherwise their blocks
+    are evaluated together (:func:`~midas.learn.attention_fast.grouped_pma`,
+    :func:`~midas.learn.attention_fast.grouped_sab`: half the operations, the same values).
+    Checkpoints with one entry per head (``heads.0.pool…``) load unchanged.
     """
 
     def __init__(self, count: int, dim: int, heads: int) -> None:
         super().__init__()
         self.count = count
-        self.stacked: MidasHead = stack_modules([MidasHead(dim, heads) for _ in range(count)])
+        self.stacked: MidasHead = fast.stack_modules([MidasHead(dim, heads) for _ in range(count)])
         with torch.device("meta"):  # structure only: functional_call supplies the parameters
             template = MidasHead(dim, heads)
-        use_plain_evaluation(template)
         self._template = [template]  # in a list: not a submodule, no parameters of its own
         self.register_load_state_dict_pre_hook(_stack_per_head_entries)  # type: ignore[no-untyped-call]
 
-    def forward(self, tokens: Tensor, mask: Tensor) -> Tensor:
+    def forward(self, tokens: Tensor, mask: Tensor, order: EvaluationOrder) -> Tensor:
+        if order != "plain":
+            return self._grouped(tokens, mask)
+        # Slices detached without grad (a view of a parameter made under no_grad still says it
+        # requires grad, which module hooks such as FlopCounterMode's trip over).
+        grad = torch.is_grad_enabled()
+        stacked = {n: p if grad else p.detach() for n, p in self.stacked.named_parameters()}
+        per_head = [
+            functional_call(
+                self._template[0], {n: p[g] for n, p in stacked.items()}, (tokens, mask)
+            )
+            for g in range(self.count)
+        ]
+        return torch.stack(per_head, dim=1)
+
+    def _grouped(self, tokens: Tensor, mask: Tensor) -> Tensor:
+        """The heads' blocks evaluated together."""
         st = self.stacked
-        if not st.pool.mab.optimized:
-            # Slices detached without grad (a view of a parameter made under no_grad still says
-            # it requires grad, which module hooks such as FlopCounterMode's trip over).
-            grad = torch.is_grad_enabled()
-            stacked = {n: p if grad else p.detach() for n, p in st.named_parameters()}
-            per_head = [
-                functional_call(
-                    self._template[0], {n: p[g] for n, p in stacked.items()}, (tokens, mask)
-                )
-                for g in range(self.count)
-            ]
-            return torch.stack(per_head, dim=1)
-        x = grouped_pma(st.pool, tokens, mask)
-        x = grouped_sab(st.sab1, x)
-        x = grouped_sab(st.sab2, x)
+        x = fast.grouped_pma(st.pool, tokens, mask)
+        x = fast.grouped_sab(st.sab1, x)
+        x = fast.grouped_sab(st.sab2, x)
         G, B, seeds, dim = x.shape
-        q = grouped_linear(st.out, x.reshape(G, B * seeds, dim))
+        q = fast.grouped_linear(st.out, x.reshape(G, B * seeds, dim))
         return q.view(G, B, seeds).transpose(0, 1)
 
 
@@ -215,23 +224,40 @@ class MidasQNet(QNetwork):
 
     def forward(self, obs: Tensor, mask: Tensor, beta: Tensor) -> Tensor:
         B = obs.shape[0]
-        tokens = self.encoder2(self.encoder1(obs, mask), mask)
+        if self.evaluation_order == "plain":
+            tokens = self.encoder2(self.encoder1(obs, mask), mask)
+        else:
+            every_row = self.evaluation_order == "vectorized"
+            tokens = fast.isab(self.encoder1, obs, mask, every_row)
+            tokens = fast.isab(self.encoder2, tokens, mask, every_row)
         tokens = _add_beta_to_ego(tokens, self.beta_encoder(beta.reshape(B, 1)))
-        out: Tensor = self.heads(tokens, mask)
+        out: Tensor = self.heads(tokens, mask, self.evaluation_order)
         return out
 
 
-def make_network(model: str, num_rows: int, num_features: int) -> QNetwork:
-    """The network called ``model`` (one of :data:`MODELS`) for observations (N, F)."""
+def make_network(
+    model: str, num_rows: int, num_features: int, evaluation_order: EvaluationOrder = "fast"
+) -> QNetwork:
+    """The network called ``model`` (one of :data:`MODELS`) for observations (N, F), its
+    attention blocks evaluated in ``evaluation_order`` (:attr:`QNetwork.evaluation_order`)."""
+    if evaluation_order not in EVALUATION_ORDERS:
+        raise ConfigError(
+            f"unknown evaluation order {evaluation_order!r}; choose one of: "
+            f"{', '.join(EVALUATION_ORDERS)}"
+        )
+    network: QNetwork
     if model == "mlp":
-        return MLPQNet(num_rows, num_features)
-    if model == "deepset":
-        return DeepSetQNet(num_features)
-    if model == "social-attention":
-        return SocialAttentionQNet(num_features)
-    if model == "midas":
-        return MidasQNet(num_features)
-    raise ConfigError(f"unknown model {model!r}; choose one of: {', '.join(MODELS)}")
+        network = MLPQNet(num_rows, num_features)
+    elif model == "deepset":
+        network = DeepSetQNet(num_features)
+    elif model == "social-attention":
+        network = SocialAttentionQNet(num_features)
+    elif model == "midas":
+        network = MidasQNet(num_features)
+    else:
+        raise ConfigError(f"unknown model {model!r}; choose one of: {', '.join(MODELS)}")
+    network.evaluation_order = evaluation_order
+    return network
 
 
 def greedy_actions(q: Tensor) -> Tensor:
