@@ -33,6 +33,7 @@ from midas.roads.network import RoadNetwork
 from midas.scenarios.placement import conflict_free, go_horizon, start_is_clear
 from midas.sim.config import SimConfig
 from midas.sim.spec import AgentSpec, EpisodeSpec
+from midas.validate import require_int, require_number, require_positive
 
 
 @dataclass(frozen=True)
@@ -60,9 +61,9 @@ class GenericConfig:
     spawn_horizon_s: float = 1.0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.min_agents, int) and isinstance(self.max_agents, int)):
-            raise ConfigError("min_agents and max_agents must be integers")
-        if not 0 <= self.min_agents <= self.max_agents:
+        require_int("min_agents", self.min_agents, 0)
+        require_int("max_agents", self.max_agents, 0)
+        if self.min_agents > self.max_agents:
             raise ConfigError(
                 f"need 0 ≤ min_agents ≤ max_agents, got {self.min_agents} and {self.max_agents}"
             )
@@ -71,18 +72,11 @@ class GenericConfig:
                 f"intersection_kind must be one of {', '.join(INTERSECTION_KINDS)} or None, "
                 f"got {self.intersection_kind!r}"
             )
-        if (
-            self.ego_start_before_end < 0
-            or self.extra_lanes < 0
-            or self.max_tries < 1
-            or self.max_lane_set_depth < 1
-        ):
-            raise ConfigError(
-                "ego_start_before_end and extra_lanes must be ≥ 0, max_tries and "
-                "max_lane_set_depth ≥ 1"
-            )
-        if not self.spawn_horizon_s > 0:
-            raise ConfigError(f"spawn_horizon_s must be positive, got {self.spawn_horizon_s}")
+        require_number("ego_start_before_end", self.ego_start_before_end, 0.0)
+        require_int("extra_lanes", self.extra_lanes, 0)
+        require_int("max_tries", self.max_tries, 1)
+        require_int("max_lane_set_depth", self.max_lane_set_depth, 1)
+        require_positive("spawn_horizon_s", self.spawn_horizon_s)
 
 
 class GenericEpisodes:
