@@ -12,14 +12,19 @@ TORCH ?= torch==2.13.0
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check $(TORCH)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,peers,learn,ray]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,peers,learn,ray,multi,sb3]'
 	touch $(STAMP)
 
+# Headless Chromium (Debian's package) for the replay viewer's browser tests, installed where it
+# is missing and apt-get and root are at hand; elsewhere those tests are skipped, saying why.
 setup: $(STAMP)
+	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } || \
+	  echo "chromium not installed (needs apt-get and root): the browser tests will be skipped"
 
 # The main job: the data-set suite, Table-1 rows of the rule-based planners (4 trials, action
 # noise 0 and 0.1) on test and test-interaction, 1000 generic episodes, and a GIF of one episode.
-run: $(STAMP)
+run: setup
 	mkdir -p out
 	$(VENV)/bin/midas datasets build --seed 0 --out datasets
 	for planner in oracle car-follower; do \
@@ -61,7 +66,7 @@ learned: $(STAMP)
 	  $(foreach m,$(MODELS),$(foreach s,$(SEEDS),$(RUNS)/$(m)-cpu-seed$(s)))
 	cat out/learned.md
 
-lint: $(STAMP)
+lint: setup
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/ruff format --check src tests benchmarks
 	$(VENV)/bin/mypy

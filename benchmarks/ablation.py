@@ -100,7 +100,7 @@ def _train_and_evaluate(job: tuple[str, str, int, str, str, dict[str, Any]]) -> 
     from midas.learn.config import preset
     from midas.learn.planner import QNetworkPlanner
     from midas.learn.trainer import Trainer
-    from midas.roads.neighborhood import builtin_map
+    from midas.roads.resolve import builtin_map
     from midas.scenarios.suite import load_suite_dataset
     from midas.sim.config import SimConfig
 

@@ -6,6 +6,13 @@ The package is layered; each layer imports only the ones before it (``errors``, 
 ``scenarios`` ← ``viz`` ← ``envs`` ← ``evaluate`` ← ``learn`` ← ``bench`` ← ``reproduce`` ←
 ``cli``.
 ``tests/test_layering.py`` checks it, and that the imports have no cycle.
+
+Importing the package registers the Gymnasium env ids (``midas/Neighborhood-v0``) by name only:
+it imports Gymnasium, not the simulator or torch (:mod:`midas.envs`).
 """
 
+from midas.envs import register_envs as _register_envs
+
 __version__ = "0.1.0"
+
+_register_envs()

@@ -2,12 +2,15 @@
 
 Subcommands:
     simulate        Run generic episodes with a rule-based ego; print outcome rates.
-    render          Write a GIF of one generic episode.
+    render          Write a GIF or an HTML replay page of one generic episode.
     datasets build  Build the standard suite of episode data sets from a seed.
-    eval            Evaluate a planner on a data set: Table-1 rows, JSON, per-episode records.
+    eval            Evaluate a planner on a data set: Table-1 rows, JSON, per-episode records,
+                    HTML replay pages (--replay).
     train           Train a Q-network (mlp, deepset, social-attention, midas).
     bench sim       Simulator throughput (JSON with --json), highway-env measured in the same run.
     bench train     Milliseconds per DQN update of each network, plain eager vs ours.
+    map show        Draw a map: lane ids and directions, intersections, conflict points.
+    map check       Validate a map file, listing every problem; summarize a valid one.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from typing import Any
 from midas.errors import MidasError
 from midas.io import write_atomic
 from midas.names import (
+    BUILTIN_MAPS,
     DEFAULT_DATASETS_DIR,
     DEVICES,
     INTERSECTION_KINDS,
@@ -111,6 +115,15 @@ def _planner_name(text: str) -> str:
     )
 
 
+def _episode_names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(","))
+    if not all(names):
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated episode positions or ids, got {text!r}"
+        )
+    return names
+
+
 def _model_names(text: str) -> tuple[str, ...]:
     names = tuple(n.strip() for n in text.split(","))
     bad = [n for n in names if n not in MODELS]
@@ -167,11 +180,10 @@ def _check_output_dir(path: str) -> None:
         raise MidasError(f"{path}: {existing} is not writable")
 
 
-def _network(map_path: str | None) -> Any:
-    from midas.roads.mapfile import load_map
-    from midas.roads.neighborhood import builtin_map
+def _network(map_name_or_path: str | None) -> Any:
+    from midas.roads.resolve import resolve_map
 
-    return load_map(map_path) if map_path else builtin_map()
+    return resolve_map(map_name_or_path)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -220,24 +232,39 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from midas.sim.world import OUTCOMES, World
     from midas.viz.render import MAX_FPS, MIN_FPS, Renderer, save_gif
 
-    _check_output(args.out, ".gif")
+    out = args.out if args.out is not None else f"episode.{args.format}"
+    suffix = f".{args.format}"
+    given = Path(out).suffix.lower()
+    other = {".gif": "gif", ".html": "html"}.get(given)
+    if other is not None and given != suffix:
+        raise MidasError(
+            f"{out}: --format {args.format} writes {suffix} files; name the output *{suffix}, "
+            f"or pass --format {other}"
+        )
+    _check_output(out, suffix)
     if not MIN_FPS <= args.fps <= MAX_FPS:
         raise MidasError(f"--fps must lie in [{MIN_FPS}, {MAX_FPS}], got {args.fps}")
     network = _network(args.map)
     sim = SimConfig(action_noise=args.action_noise)
     spec = GenericEpisodes(network, sim).draw(np.random.default_rng(args.seed), args.agents)
+    planner = make_planner(args.ego)
+    if args.format == "html":
+        from midas.evaluate.replay import generic_replay
+        from midas.viz.html import save_replay
+
+        replay = generic_replay(network, sim, planner, spec, args.seed)
+        save_replay(out, network, sim, replay, fps=args.fps, follow_ego=args.view == "ego")
+        print(f"wrote {out}: {replay.num_steps + 1} frames, outcome {replay.outcome}")
+        return 0
     world = World(network, sim, num_worlds=1)
     world.load(0, spec)
-    planner = make_planner(args.ego)
     renderer = Renderer(network, sim)
     frames = [renderer.frame(world, 0, view=args.view)]
     while not world.done[0]:
         world.step(planner.act(world), observe=False)
         frames.append(renderer.frame(world, 0, view=args.view))
-    save_gif(frames, args.out, fps=args.fps)
-    print(
-        f"wrote {args.out}: {len(frames)} frames, outcome {OUTCOMES[int(world.state.outcome[0])]}"
-    )
+    save_gif(frames, out, fps=args.fps)
+    print(f"wrote {out}: {len(frames)} frames, outcome {OUTCOMES[int(world.state.outcome[0])]}")
     return 0
 
 
@@ -291,10 +318,33 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     _check_output(args.json)
     _check_output(args.records)
+    replay_flags = [
+        flag
+        for flag, value in (
+            ("--replay-episodes", args.replay_episodes),
+            ("--replay-count", args.replay_count),
+            ("--replay-trial", args.replay_trial),
+        )
+        if value is not None
+    ]
+    if args.replay is None and replay_flags:
+        raise MidasError(f"{', '.join(replay_flags)}: give --replay DIR too (where to write)")
+    if args.replay is not None:
+        _check_output_dir(args.replay)
+        if (args.replay_trial or 0) >= args.trials:
+            raise MidasError(
+                f"--replay-trial {args.replay_trial}: the evaluation runs trials 0–"
+                f"{args.trials - 1} (--trials {args.trials})"
+            )
     network = _network(args.map)
     sim = SimConfig()
     dataset = load_suite_dataset(args.dataset, network, args.datasets_dir, sim)
     dataset = dataset.with_tie_break(args.tie_break)
+    replayed: list[int] = []
+    if args.replay is not None:
+        from midas.evaluate.replay import select_episodes
+
+        replayed = select_episodes(dataset, args.replay_episodes, args.replay_count)
     options = EvalOptions(
         trials=args.trials,
         action_noise=args.action_noise,
@@ -302,7 +352,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         epsilon=args.epsilon,
         num_worlds=args.worlds,
     )
-    evaluation = evaluate(network, sim, _planner(args.planner, sim, args.device), dataset, options)
+    planner = _planner(args.planner, sim, args.device)
+    evaluation = evaluate(network, sim, planner, dataset, options)
     result = {**evaluation.result(), "tie_break": args.tie_break}
     print(
         f"{result['planner']} on {result['dataset']} ({result['episodes']} episodes, "
@@ -327,7 +378,39 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         write_atomic(args.json, (json.dumps(result, indent=2) + "\n").encode())
     if args.records:
         evaluation.save_records(args.records)
+    if args.replay is not None:
+        _write_replays(args.replay, network, sim, planner, dataset, replayed, options, args)
     return 0
+
+
+def _write_replays(
+    directory: str,
+    network: Any,
+    sim: Any,
+    planner: Any,
+    dataset: Any,
+    indices: list[int],
+    options: Any,
+    args: argparse.Namespace,
+) -> None:
+    """``eval --replay``: one HTML replay page per chosen episode, and an index page."""
+    from midas.evaluate.evaluation import eval_config
+    from midas.evaluate.replay import dataset_replays
+    from midas.viz.html import page_name, save_replay, save_replay_index
+
+    trial = args.replay_trial or 0
+    replays = dataset_replays(network, sim, planner, dataset, indices, options, trial)
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    config = eval_config(sim, options)
+    suffix = f"-trial{trial}" if trial else ""
+    pages = []
+    for k, replay in zip(indices, replays, strict=True):
+        name = page_name(dataset.episodes[k].id, suffix)
+        save_replay(out / name, network, config, replay)
+        pages.append((name, replay))
+    index = save_replay_index(out, f"{planner.name} on {dataset.name}: replays", pages)
+    print(f"wrote {len(pages)} replay page(s) to {out} ({index.name} lists them)")
 
 
 def _planner(name: str, sim: Any, device: str = "cpu") -> Any:
@@ -490,7 +573,11 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
     from midas.bench.sim import run_sim_benchmark
 
     result = run_sim_benchmark(
-        worlds=args.worlds, seconds=args.seconds, seed=args.seed, peer_seconds=args.peer_seconds
+        worlds=args.worlds,
+        seconds=args.seconds,
+        seed=args.seed,
+        peer_seconds=args.peer_seconds,
+        multi_agent=args.multi_agent,
     )
     if args.json:
         print(json.dumps(result))
@@ -502,6 +589,12 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
         )
     g = result["gym_env"]
     print(f"Gymnasium env (1 world): {g['env_steps_per_s']:,.0f} steps/s")
+    if "multi_agent_env" in result:
+        m = result["multi_agent_env"]
+        print(
+            f"PettingZoo env (every vehicle external): {m['agent_steps_per_s']:,.0f} agent-steps/s "
+            f"({m['agents_per_step']:.1f} agents per step)"
+        )
     peer = result["highway_env"]
     if peer is None:
         print("highway-env not installed (pip install 'midas[peers]') — no peer comparison")
@@ -536,8 +629,69 @@ def _cmd_bench_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_map_show(args: argparse.Namespace) -> int:
+    from midas.viz.mapview import save_map_png
+
+    _check_output(args.out, ".png")  # before any work, when given
+    network = _network(args.map)
+    out = args.out
+    if out is None:
+        out = f"{network.name}.png"
+        _check_output(out, ".png")
+    width, height = save_map_png(network, out, args.width)
+    print(f"wrote {out}: {network.name}, {width} × {height} px")
+    return 0
+
+
+def _cmd_map_check(args: argparse.Namespace) -> int:
+    from midas.roads.resolve import check_map
+    from midas.scenarios.interaction import conflict_sites
+
+    check = check_map(args.map)
+    network = check.network
+    if network is None:
+        count = len(check.problems)
+        print(f"{check.source}: {count} problem{'s' * (count != 1)}")
+        for problem in check.problems:
+            print(f"  - {problem}")
+        return 1
+    kinds: list[str] = [it.kind for it in network.intersections]
+    points: list[str] = [cp.kind for cp in network.conflict_points]
+    sites = conflict_sites(network)
+    arcs = sum(not lane.is_straight for lane in network.lanes)
+    print(f"ok: {args.map}: map {network.name!r}, content hash {network.content_hash()[:12]}")
+    print(f"  lanes: {len(network.lanes)} ({len(network.lanes) - arcs} straight, {arcs} arcs)")
+    print(
+        f"  intersections: {len(kinds)} ("
+        + ", ".join(f"{kinds.count(k)} {k}" for k in INTERSECTION_KINDS)
+        + ")"
+    )
+    print(
+        f"  conflict points: {len(points)} ({points.count('cross')} cross, "
+        f"{points.count('merge')} merge)"
+    )
+    three = sum(len(site.lanes) == 3 for site in sites)
+    print(f"  interaction sites: {len(sites)} ({three} with three lanes)")
+    if not sites:
+        print(
+            "  note: no interaction site (lanes of one T-intersection or roundabout that cross or "
+            "merge): `midas datasets build` cannot build the suite's interaction episodes here"
+        )
+    elif not three:
+        print(
+            "  note: no three-lane site: `midas datasets build` cannot build the suite's "
+            "setting-3 interaction episodes here"
+        )
+    return 0
+
+
 def _map_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--map", default=None, help="map file (default: the built-in neighborhood)")
+    p.add_argument(
+        "--map",
+        default=None,
+        metavar="NAME|FILE",
+        help=f"a built-in map ({', '.join(BUILTIN_MAPS)}) or a map file (default: neighborhood)",
+    )
 
 
 def _datasets_dir_option(p: argparse.ArgumentParser) -> None:
@@ -599,15 +753,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, metavar="PATH", help="also write the summary as JSON")
     p.set_defaults(func=_cmd_simulate)
 
-    p = sub.add_parser("render", help="write a GIF of one generic episode")
+    p = sub.add_parser(
+        "render", help="write a GIF or an HTML replay page (--format html) of one generic episode"
+    )
     rules(p)
-    p.add_argument("--out", default="episode.gif", help="GIF to write (default: episode.gif)")
-    p.add_argument("--fps", type=_positive_float, default=10.0, help="frames per second (10)")
+    p.add_argument(
+        "--format",
+        choices=("gif", "html"),
+        default="gif",
+        help="gif (default) or html: a self-contained page to play, pause, step and scrub",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help="file to write, its suffix the format's (default: episode.gif or episode.html)",
+    )
+    p.add_argument(
+        "--fps",
+        type=_positive_float,
+        default=10.0,
+        help="frames per second of the GIF, or of the page at speed 1× (default: 10)",
+    )
     p.add_argument(
         "--view",
         choices=("map", "ego"),
         default="map",
-        help="whole map or a window around the ego (default: map)",
+        help="whole map or a window around the ego; in a page, the view it opens in (default: map)",
     )
     p.set_defaults(func=_cmd_render)
 
@@ -670,6 +841,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, metavar="PATH", help="write the result as JSON")
     p.add_argument(
         "--records", default=None, metavar="PATH", help="write the per-episode records as CSV"
+    )
+    p.add_argument(
+        "--replay",
+        default=None,
+        metavar="DIR",
+        help="also write an HTML replay page of chosen episodes (--replay-episodes or "
+        "--replay-count; default: the first) into DIR, with an index.html",
+    )
+    chosen = p.add_mutually_exclusive_group()
+    chosen.add_argument(
+        "--replay-episodes",
+        type=_episode_names,
+        default=None,
+        metavar="LIST",
+        help="comma-separated episodes to replay, each by its position in the data set (from "
+        "0) or its id, e.g. 0,5,7",
+    )
+    chosen.add_argument(
+        "--replay-count",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="replay the data set's first N episodes",
+    )
+    p.add_argument(
+        "--replay-trial",
+        type=_non_negative_int,
+        default=None,
+        metavar="T",
+        help="the trial replayed (default: 0), as the evaluation ran it",
     )
     p.set_defaults(func=_cmd_eval)
 
@@ -808,6 +1009,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds of highway-env measurement (default: 10)",
     )
     b.add_argument("--seed", type=_non_negative_int, default=0, help="seed of the episode pool")
+    b.add_argument(
+        "--multi-agent",
+        action="store_true",
+        help="also measure the PettingZoo env, every vehicle an agent (needs the multi extra)",
+    )
     b.set_defaults(func=_cmd_bench_sim)
     b = bench.add_parser("train", help="ms per DQN update: plain eager vs ours, against GEMM peak")
     b.add_argument("--json", action="store_true", help="print one JSON object")
@@ -822,6 +1028,23 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--threads", type=_positive_int, default=None, help="torch threads")
     b.add_argument("--no-compile", action="store_true", help="skip the torch.compile variant")
     b.set_defaults(func=_cmd_bench_train)
+
+    p = sub.add_parser("map", help="road maps: draw one, check one")
+    maps = p.add_subparsers(dest="map_command", required=True)
+    q = maps.add_parser(
+        "show", help="draw a map: lane ids and directions, intersections, conflict points"
+    )
+    q.add_argument("map", metavar="NAME|FILE", help="a built-in map or a map file")
+    q.add_argument("--out", default=None, help="PNG to write (default: <map name>.png)")
+    q.add_argument(
+        "--width", type=_positive_int, default=2400, help="image width, pixels (default: 2400)"
+    )
+    q.set_defaults(func=_cmd_map_show)
+    q = maps.add_parser(
+        "check", help="validate a map, listing every problem (exit status 1 if there is any)"
+    )
+    q.add_argument("map", metavar="NAME|FILE", help="a built-in map or a map file")
+    q.set_defaults(func=_cmd_map_check)
     return parser
 
 

@@ -19,6 +19,9 @@ TD_VARIANTS: tuple[str, ...] = ("twin", "double", "clipped", "dqn")
 PRESETS: tuple[str, ...] = ("paper", "cpu", "smoke")
 #: The rule-based planners (:mod:`midas.planners`).
 RULE_PLANNERS: tuple[str, ...] = ("oracle", "car-follower")
+#: The built-in maps (:func:`midas.roads.resolve.builtin_map`); the first is the default of
+#: every command.
+BUILTIN_MAPS: tuple[str, ...] = ("neighborhood", "twin-roundabouts")
 #: Kinds of intersection of a map.
 INTERSECTION_KINDS: tuple[str, ...] = ("t-intersection", "roundabout", "corner")
 #: Variants of an interaction episode (:mod:`midas.scenarios.interaction`).

@@ -38,7 +38,7 @@ def require_number(
     """``value`` as a float, if it is a finite real number (an int or a float, not a bool)
     within [low, high]."""
     if not is_finite_number(value):
-        raise ConfigError(f"{name} must be a finite number, got {_short(value)}")
+        raise ConfigError(f"{name} must be a finite number, got {short_repr(value)}")
     assert isinstance(value, int | float)
     if (low is not None and value < low) or (high is not None and value > high):
         raise ConfigError(f"{name} must be a number in {_bounds(low, high)}, got {value!r}")
@@ -60,7 +60,7 @@ def require_bool(name: str, value: object) -> bool:
     return value
 
 
-def _short(value: object) -> str:
+def short_repr(value: object) -> str:
     """``repr(value)``, shortened for messages (a hostile value may be huge)."""
     text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge integer"
     return text if len(text) <= 80 else text[:77] + "..."

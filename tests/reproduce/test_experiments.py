@@ -107,15 +107,43 @@ def test_rows_over_seeds_and_over_trials() -> None:
     assert X.over_runs([result(90.0)])["success"]["std"] == 0.0
 
 
-def test_typical_episodes_prefer_interaction_episodes_with_most_disagreement() -> None:
-    episode = np.array([0, 0, 1, 1, 1, 2, 2])
-    tau = np.array([1.0, 1.0, 1.0, 1.0, 3.0, 0.5, 0.5])
-    oracle = np.array([0, 0, 0, 0, 0, 0, 0])
-    model = np.array([1, 1, 1, 0, 1, 1, 1])
-    kinds = ["generic", "interaction", "interaction"]
-    # Episode 2 disagrees twice below 2 s, episode 1 once (its τ = 3 s step does not count),
-    # generic episode 0 twice but comes after the interaction ones.
-    assert X.typical_episodes(episode, tau, oracle, model, kinds, count=3) == [2, 1, 0]
+def test_illustrations_pick_a_following_and_a_left_turn_episode_by_disagreement() -> None:
+    # 5 episodes; the Oracle always stops, the model goes except where marked 0.
+    episode = np.array([0, 0, 1, 1, 1, 2, 2, 3, 3, 3, 4])
+    tau = np.array([1.0, 1.0, 1.0, 1.0, 3.0, 0.5, 0.5, 1.0, 1.0, 1.0, 1.0])
+    gap = np.array([5.0, 5.0, 5.0, 50.0, 5.0, np.inf, np.inf, 8.0, 8.0, 20.0, 1.0])
+    oracle = np.zeros(11, np.int8)
+    model = np.array([1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1], np.int8)
+    kinds = ["generic", "interaction", "interaction", "interaction", "interaction"]
+    left = [True, False, True, True, False]
+    picks = X.illustrative_episodes(episode, tau, gap, oracle, model, kinds, left, 10.0)
+    # Following steps (disagreeing, τ₁₀ < 2 s, a car ahead within 10 m): episode 0: 2 (generic,
+    # so last), 1: 1 (the 50 m and τ = 3 s steps do not count), 3: 2, 4: 1 → episode 3.
+    assert picks["car-following"] == 3
+    # Left turns: 0 (generic), 2 (2 steps), 3 (taken) → episode 2.
+    assert picks["left-turn"] == 2
+    # No disagreement at all: nothing to draw.
+    none = X.illustrative_episodes(episode, tau, gap, oracle, oracle, kinds, left, 10.0)
+    assert none == {"car-following": None, "left-turn": None}
+    # Only generic episodes qualify: they are taken.
+    only = X.illustrative_episodes(episode, tau, gap, oracle, model, ["generic"] * 5, left, 10.0)
+    assert only == {"car-following": 0, "left-turn": 3}  # ties by index; 3 has 3 steps
+    with pytest.raises(ValueError, match="left_turn"):
+        X.illustrative_episodes(episode, tau, gap, oracle, model, kinds, left[:2], 10.0)
+
+
+def test_illustration_steps_span_the_disagreement_with_a_margin() -> None:
+    t = np.arange(40)
+    tau = np.full(40, 1.0)
+    oracle = np.zeros(40, np.int8)
+    model = np.zeros(40, np.int8)
+    model[[12, 20]] = 1
+    assert X.illustration_steps(t, tau, oracle, model) == [7, 16, 25]
+    model[:] = 0
+    model[[1, 38]] = 1  # the margin stops at the episode's ends
+    assert X.illustration_steps(t, tau, oracle, model) == [0, 20, 39]
+    tau[[1, 38]] = 5.0  # not highly interactive: no disagreement, the whole episode is spread
+    assert X.illustration_steps(t, tau, oracle, model) == [0, 20, 39]
 
 
 def test_mean_and_std_over_runs_skip_the_missing_points() -> None:

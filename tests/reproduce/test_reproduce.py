@@ -32,6 +32,7 @@ FIGURES = (
     "fig8-driver-type",
     "fig5-6-influence",
     "fig7-interactive",
+    "fig7-episodes",
     "a1-reward-by-agents",
     "training-curves",
 )
@@ -98,6 +99,12 @@ def test_smoke_budget_end_to_end(tmp_path: Path, tiny_suite: Path) -> None:
         assert all(math.isfinite(v) for v in entry["regions"].values()), name
         assert entry["precedes_s"] == [2.0, 1.0, 0.0, -1.0, -2.0][::-1]
     assert set(results["agreement"]) == set(MODELS)
+    # Experiment 4's typical episodes: drawn from frames, which stay out of results.json.
+    assert "illustration_frames" not in results
+    drawn = results["typical_episodes"]["midas"]
+    assert drawn and {ep["role"] for ep in drawn} <= {"car-following", "left-turn"}
+    for ep in drawn:
+        assert len(ep["frame_steps"]) == 3 and set(ep["frame_steps"]) <= set(ep["t"])
     provenance = record["provenance"]
     assert provenance["command"] == "midas reproduce --budget smoke"
     assert set(provenance["dataset_hashes"]) >= {"test", "test-interaction", "validation"}

@@ -276,7 +276,7 @@ LOOP_CASES: list[tuple[str, Edit, list[str]]] = [
     ("dead-end lane", lambda d: (d["lanes"].append(
         {"id": "Y", "shape": "straight", "start": [15.0, 0.0], "end": [25.0, 0.0]}
     ), lane_record(d, "S0")["successors"].append("Y")), ["lane 'Y'", "dead end"]),
-    ("loop broken", _set(("K3", "successors"), []), ["lane 'K0'", "dead end"]),
+    ("loop broken", _set(("K3", "successors"), []), ["lane 'K3' is a dead end", "lane 'S0' is unreachable"]),
     ("unknown successor", _set(("S2", "successors"), ["K9"]), ["lane 'S2'", "'K9'"]),
     ("intersection naming an unknown lane", _set(("intersections", 0, "lanes"), ["K0", "Q"]), ["intersection 'k0'", "'Q'"]),
     ("unknown intersection kind", _set(("intersections", 0, "kind"), "junction"), ["intersection 'k0'", "'junction'"]),
@@ -365,3 +365,25 @@ def test_an_intersection_without_lanes_is_refused() -> None:
     doc["intersections"][0]["lanes"] = []
     with pytest.raises(MapError, match="non-empty list of lane ids"):
         map_from_dict(doc)
+
+
+def test_a_network_whose_points_drift_is_saved_as_it_loads_back(tmp_path: Path) -> None:
+    from midas.roads import Intersection, Lane
+    from midas.roads.mapfile import settled
+
+    # A loop of two half circles, shifted by an awkward offset: rebuilding a lane from the points
+    # written for it moves them by a rounding error.
+    dx = math.pi * 7.123456789
+    lanes = [
+        Lane.arc("A", (dx + 10.0, 0.0), (dx - 10.0, 0.0), (dx, 0.0), "left"),
+        Lane.arc("B", (dx - 10.0, 0.0), (dx + 10.0, 0.0), (dx, 0.0), "left"),
+    ]
+    net = RoadNetwork(
+        "drift", lanes, {"A": ["B"], "B": ["A"]}, [Intersection("a", "corner", ("A",))]
+    )
+    path = tmp_path / "drift.json"
+    save_map(net, path)
+    loaded = load_map(path)  # the hash written is the hash of what loads back
+    assert loaded.content_hash() == json.loads(path.read_text())["content_hash"]
+    assert settled(loaded) is loaded
+    assert_same_network(net, loaded)

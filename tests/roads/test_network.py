@@ -403,7 +403,7 @@ def test_small_loop_is_valid_and_routes_around() -> None:
         (square_loop(), LOOP_SUCC, [Intersection("k", "corner", ("K0",)), Intersection("j", "corner", ("K0",))], "'K0' belongs to two intersections"),
         (square_loop(), LOOP_SUCC, [Intersection("k", "clover", ("K0",))], "kind 'clover'"),  # type: ignore[arg-type]
         (square_loop(), LOOP_SUCC, [Intersection("k", "corner", ("K7",))], "'k': lane 'K7'"),
-        (square_loop(), {**LOOP_SUCC, "K3": []}, [], "'K0' is a dead end"),
+        (square_loop(), {**LOOP_SUCC, "K3": []}, [], "'K3' is a dead end: it has no successor"),
         ([*square_loop(), Lane.straight("X", (-5, 0), (5, 0))], {**LOOP_SUCC, "X": ["S0"]}, [], "'X' is unreachable"),
         ([*square_loop(), Lane.straight("Y", (15, 0), (25, 0))], {**LOOP_SUCC, "S0": ["K0", "Y"]}, [], "'Y' is a dead end"),
     ],

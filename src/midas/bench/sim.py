@@ -4,6 +4,9 @@ Every world is filled with 25 agents plus the ego, and every vehicle (the ego in
 the Oracle each step, so the figure includes prediction, the TTC tables, planning, stepping and
 the ego's observation. A world whose episode ends takes the next episode of a pre-drawn pool
 (the reload is timed too). Agent-steps count the vehicles present at each step.
+
+With ``multi_agent``, the PettingZoo env is measured too, every vehicle an agent of the caller's
+(:func:`measure_multi_agent_env`).
 """
 
 from __future__ import annotations
@@ -14,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from midas.bench.highway import measure_highway_intersection
+from midas.errors import ConfigError
 from midas.planners.oracle import Oracle
-from midas.roads.neighborhood import builtin_map
+from midas.roads.resolve import builtin_map
 from midas.scenarios.generic import GenericEpisodes
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
@@ -110,19 +114,76 @@ def measure_gym_env(pool: list[EpisodeSpec], seconds: float) -> dict[str, float]
     }
 
 
+def measure_multi_agent_env(pool: list[EpisodeSpec], seconds: float) -> dict[str, float]:
+    """Agent-steps per second of one ``NeighborhoodParallelEnv`` with every vehicle external.
+
+    Every vehicle of the pool's episodes (the ego and 25 agents) is an agent of the env, and each
+    agent's action is the Oracle's decision for it, read from the world: the figure is the env's
+    own cost (the multi-agent step, one observation per agent, the PettingZoo dicts), not a
+    policy's. Resets start the pool's episodes in turn and are timed too. Agent-steps count the
+    agents acting at each step.
+
+    Raises:
+        ConfigError: PettingZoo is not installed.
+    """
+    try:
+        from midas.envs.multi import NeighborhoodParallelEnv
+    except ImportError:
+        raise ConfigError(
+            "the multi-agent benchmark needs PettingZoo: pip install 'midas[multi]'"
+        ) from None
+
+    env = NeighborhoodParallelEnv(controlled="all")
+    stop = env.world.state.oracle_stop[0]
+    slot = {agent: env.vehicle_of(agent) for agent in env.possible_agents}
+
+    def oracle_actions() -> dict[str, int]:
+        return {agent: int(not stop[slot[agent]]) for agent in env.agents}
+
+    env.reset(seed=0, options={"episode": pool[0]})
+    for _ in range(3):  # warm-up: first calls compile or load the kernels
+        env.step(oracle_actions())
+    cursor = 0
+    steps = 0
+    agent_steps = 0
+    start = time.perf_counter()
+    elapsed = 0.0
+    while elapsed < seconds or steps < 10:
+        if not env.agents:
+            cursor += 1
+            env.reset(options={"episode": pool[cursor % len(pool)]})
+        agent_steps += len(env.agents)
+        env.step(oracle_actions())
+        steps += 1
+        elapsed = time.perf_counter() - start
+    env.close()
+    return {
+        "agents": env.sim_config.max_agents,
+        "steps": steps,
+        "wall_s": elapsed,
+        "agent_steps_per_s": agent_steps / elapsed,
+        "env_steps_per_s": steps / elapsed,
+        "agents_per_step": agent_steps / steps,
+    }
+
+
 def run_sim_benchmark(
     worlds: tuple[int, ...] = (1, 64, 256),
     seconds: float = 3.0,
     pool_size: int = 64,
     seed: int = 0,
     peer_seconds: float = 10.0,
+    multi_agent: bool = False,
 ) -> dict[str, Any]:
     """The full benchmark as one JSON-ready dict (see the module docstring)."""
     pool = _episode_pool(pool_size, seed)
     results = [measure_world(b, pool, seconds) for b in worlds]
     gym_env = measure_gym_env(pool, seconds)
+    multi_agent_env = measure_multi_agent_env(pool, seconds) if multi_agent else None
     peer = measure_highway_intersection(seconds=peer_seconds, seed=seed)
     out: dict[str, Any] = {"results": results, "gym_env": gym_env, "highway_env": peer}
+    if multi_agent_env is not None:
+        out["multi_agent_env"] = multi_agent_env
     if peer is not None:
         best = max(r["vehicle_seconds_per_s"] for r in results)
         out["speedup_vs_highway_env"] = {

@@ -58,7 +58,7 @@ from midas.learn.memory import keep_freed_memory
 from midas.learn.replay import Batch, ReplayBuffer
 from midas.names import MODELS
 from midas.planners.oracle import Oracle
-from midas.roads.neighborhood import builtin_map
+from midas.roads.resolve import builtin_map
 from midas.scenarios.generic import GenericEpisodes
 from midas.sim.config import SimConfig
 from midas.sim.world import World

@@ -5,6 +5,7 @@ Both are thin: one :class:`~midas.sim.world.World` (B = 1 or B = ``num_envs``) d
 
 from __future__ import annotations
 
+import os
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -14,9 +15,16 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from midas.envs.common import (
+    Episodes,
+    EpisodeSource,
+    check_seed,
+    observation_space,
+    reset_options,
+    resolve_settings,
+)
 from midas.errors import ConfigError
-from midas.roads.mapfile import load_map
-from midas.roads.neighborhood import builtin_map
+from midas.names import DEFAULT_DATASETS_DIR
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericConfig, GenericEpisodes
 from midas.sim.config import REWARD_TERMS, SimConfig
@@ -24,75 +32,6 @@ from midas.sim.spec import EpisodeSpec
 from midas.sim.world import OUTCOMES, World
 
 Observation = dict[str, NDArray[Any]]
-
-_RESET_OPTIONS = ("episode", "num_agents")
-
-
-def _resolve(
-    road_map: str | RoadNetwork,
-    sim_config: SimConfig | dict[str, Any] | None,
-    generic_config: GenericConfig | dict[str, Any] | None,
-) -> tuple[RoadNetwork, SimConfig, GenericConfig]:
-    if isinstance(road_map, RoadNetwork):
-        network = road_map
-    elif isinstance(road_map, str) and road_map.endswith(".json"):
-        network = load_map(road_map)
-    elif isinstance(road_map, str):
-        network = builtin_map(road_map)
-    else:
-        raise ConfigError("road_map must be a built-in map name, a .json map file or a RoadNetwork")
-    if sim_config is None:
-        sim = SimConfig()
-    elif isinstance(sim_config, SimConfig):
-        sim = sim_config
-    elif isinstance(sim_config, dict):
-        sim = SimConfig.from_dict(sim_config)
-    else:
-        raise ConfigError("sim_config must be a SimConfig, a dict of its fields, or None")
-    if generic_config is None:
-        generic = GenericConfig(max_agents=min(25, sim.max_agents - 1))
-    elif isinstance(generic_config, GenericConfig):
-        generic = generic_config
-    elif isinstance(generic_config, dict):
-        try:
-            generic = GenericConfig(**generic_config)
-        except TypeError as exc:
-            raise ConfigError(f"generic_config: {exc}") from None
-    else:
-        raise ConfigError("generic_config must be a GenericConfig, a dict of its fields, or None")
-    return network, sim, generic
-
-
-def _observation_space(sim: SimConfig) -> spaces.Dict:
-    n, f = sim.max_agents, sim.num_features
-    return spaces.Dict(
-        {
-            "agents": spaces.Box(-1.0, 1.0, (n, f), np.float32),
-            "mask": spaces.MultiBinary(n),
-            "beta": spaces.Box(-1.0, 1.0, (1,), np.float32),
-        }
-    )
-
-
-def _spec_from_options(options: dict[str, Any] | None) -> tuple[EpisodeSpec | None, int | None]:
-    if options is None:
-        return None, None
-    if not isinstance(options, dict):
-        raise ConfigError("reset options must be a dict")
-    unknown = sorted(set(options) - set(_RESET_OPTIONS))
-    if unknown:
-        raise ConfigError(
-            f"unknown reset option(s) {', '.join(unknown)}; known: {', '.join(_RESET_OPTIONS)}"
-        )
-    episode = options.get("episode")
-    if isinstance(episode, dict):
-        episode = EpisodeSpec.from_dict(episode)
-    if episode is not None and not isinstance(episode, EpisodeSpec):
-        raise ConfigError("reset option 'episode' must be an EpisodeSpec or its dict form")
-    num_agents = options.get("num_agents")
-    if num_agents is not None and (not isinstance(num_agents, int) or isinstance(num_agents, bool)):
-        raise ConfigError("reset option 'num_agents' must be an integer")
-    return episode, num_agents
 
 
 class NeighborhoodEnv(gym.Env[Observation, np.int64]):
@@ -128,14 +67,22 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
     1 success, 2 collision, 3 timeout; 4, no episode, only before the first reset), ``t``, ``num_agents``, ``background_collisions`` (agents
     removed by collisions among themselves) and the reward terms.
 
-    **Reset** ``options``: ``{"episode": EpisodeSpec | dict}`` starts that episode; otherwise a
-    generic episode is drawn from ``self.np_random`` (``{"num_agents": n}`` fixes its agent count).
+    **Reset** ``options``: ``{"episode": EpisodeSpec | dict}`` starts that episode. Otherwise,
+    without ``episodes``, a generic episode is drawn from ``self.np_random`` (``{"num_agents": n}``
+    fixes its agent count); with ``episodes`` (``gymnasium.make("midas/Neighborhood-v0",
+    episodes="test-interaction")``), the data set's episodes are played in order, one per reset,
+    and ``reset(seed=s)`` starts episode ``s mod len`` (see
+    :class:`~midas.envs.common.EpisodeSource`); the reset ``info`` then names it (``dataset``,
+    ``episode_index``, ``episode_id``).
 
     Args:
         render_mode: None or ``"rgb_array"``.
         road_map: Built-in map name, path of a ``.json`` map file, or a RoadNetwork.
         sim_config: Simulator settings (SimConfig or a dict of its fields).
         generic_config: Settings of the generic episodes drawn at reset.
+        episodes: None (generic episodes), a suite data-set name (looked up in ``datasets_dir``),
+            a data-set file, a Dataset or a sequence of EpisodeSpec.
+        datasets_dir: Where ``midas datasets build`` wrote the suite (default ``datasets``).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012 (Gymnasium API)
@@ -146,16 +93,21 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
         road_map: str | RoadNetwork = "neighborhood",
         sim_config: SimConfig | dict[str, Any] | None = None,
         generic_config: GenericConfig | dict[str, Any] | None = None,
+        episodes: Episodes | None = None,
+        datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.network, self.sim_config, self.generic_config = _resolve(
+        self.network, self.sim_config, self.generic_config = resolve_settings(
             road_map, sim_config, generic_config
         )
         self.world = World(self.network, self.sim_config, num_worlds=1)
-        self.generator = GenericEpisodes(self.network, self.sim_config, self.generic_config)
-        self.observation_space = _observation_space(self.sim_config)  # type: ignore[assignment]
+        self.episodes = EpisodeSource(
+            self.network, self.sim_config, self.generic_config, episodes, datasets_dir
+        )
+        self.generator = self.episodes.generator
+        self.observation_space = observation_space(self.sim_config)  # type: ignore[assignment]
         self.action_space = spaces.Discrete(2)
         self.episode: EpisodeSpec | None = None
         self._renderer: Any = None
@@ -165,12 +117,13 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Observation, dict[str, Any]]:
         super().reset(seed=seed)
-        episode, num_agents = _spec_from_options(options)
+        episode, num_agents = reset_options(options)
+        index = None
         if episode is None:
-            episode = self.generator.draw(self.np_random, num_agents)
+            episode, index = self.episodes.next(self.np_random, seed, num_agents)
         self.world.load(0, episode)
         self.episode = episode
-        return self._observation(), self._info()
+        return self._observation(), {**self._info(), **self.episodes.info(index)}
 
     def step(
         self, action: np.int64 | int
@@ -228,14 +181,6 @@ def _info_at(world: World, b: int) -> dict[str, Any]:
     return info
 
 
-def _check_seed(seed: object) -> None:
-    """A reset seed is None or a non-negative integer (Gymnasium's rule for ``reset``)."""
-    if seed is not None and (
-        isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
-    ):
-        raise ConfigError(f"seed must be None or a non-negative integer, got {seed!r}")
-
-
 class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[Any]]):
     """``num_envs`` copies of :class:`NeighborhoodEnv` stepped as one batched world.
 
@@ -265,12 +210,12 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.num_envs = num_envs
         self.render_mode = render_mode
-        self.network, self.sim_config, self.generic_config = _resolve(
+        self.network, self.sim_config, self.generic_config = resolve_settings(
             road_map, sim_config, generic_config
         )
         self.world = World(self.network, self.sim_config, num_worlds=num_envs)
         self.generator = GenericEpisodes(self.network, self.sim_config, self.generic_config)
-        self.single_observation_space = _observation_space(self.sim_config)
+        self.single_observation_space = observation_space(self.sim_config)
         self.single_action_space = spaces.Discrete(2)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -288,10 +233,10 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
             if len(seed) != self.num_envs:
                 raise ConfigError(f"seed list must have {self.num_envs} entries")
             for s in seed:
-                _check_seed(s)
+                check_seed(s)
             self._rngs = [np.random.default_rng(s) for s in seed]
         else:
-            _check_seed(seed)
+            check_seed(seed)
             children = np.random.SeedSequence(seed).spawn(self.num_envs)
             self._rngs = [np.random.default_rng(c) for c in children]
         specs = [self.generator.draw(rng) for rng in self._rngs]

@@ -80,6 +80,18 @@ def _trial_spec(spec: EpisodeSpec, trial: int, ego_beta: float | None) -> Episod
     return dataclasses.replace(spec, ego=ego, seed=trial_seed(spec.seed, trial))
 
 
+def trial_specs(dataset: Dataset, options: EvalOptions, trial: int) -> list[EpisodeSpec]:
+    """The episodes of ``dataset`` as :func:`evaluate` runs them in trial ``trial``: the trial's
+    seeds and the ego's driver type of ``options``."""
+    return [_trial_spec(ep.spec, trial, options.ego_beta) for ep in dataset.episodes]
+
+
+def eval_config(sim: SimConfig, options: EvalOptions) -> SimConfig:
+    """The simulator settings :func:`evaluate` runs with: ``sim`` with the options' action
+    noise."""
+    return dataclasses.replace(sim, action_noise=options.action_noise)
+
+
 @dataclass(frozen=True)
 class Evaluation:
     """The result of evaluating one planner on one data set."""
@@ -153,12 +165,8 @@ def evaluate(
     options = options if options is not None else EvalOptions()
     if len(dataset) == 0:
         raise ConfigError(f"data set {dataset.name!r} has no episodes")
-    config = dataclasses.replace(sim, action_noise=options.action_noise)
-    specs = [
-        _trial_spec(ep.spec, t, options.ego_beta)
-        for t in range(options.trials)
-        for ep in dataset.episodes
-    ]
+    config = eval_config(sim, options)
+    specs = [spec for t in range(options.trials) for spec in trial_specs(dataset, options, t)]
     res = rollout(network, config, planner, specs, options.num_worlds, options.epsilon)
     records: list[dict[str, Any]] = []
     n = len(dataset)

@@ -60,6 +60,35 @@ def observation_reach(config: SimConfig) -> float:
     return config.observation_range + 2.0 * config.footprint_radius
 
 
+def check_epsilon(epsilon: float) -> None:
+    """Raise :class:`ConfigError` unless ``epsilon`` is a probability."""
+    if not 0.0 <= epsilon <= 1.0:
+        raise ConfigError(f"epsilon must be a probability in [0, 1], got {epsilon}")
+
+
+def explore(
+    st: WorldState, actions: NDArray[np.int64], epsilon: float, draws: NDArray[np.float64]
+) -> NDArray[np.int64]:
+    """ε-greedy exploration of the ego: each world's action replaced by a uniformly random one
+    with probability ``epsilon``, drawn from the world's seed and step (so an episode explores
+    alike in any batch).
+
+    Args:
+        st: The worlds' state before the step.
+        actions: (B,) the planner's actions.
+        epsilon: Probability of a random action.
+        draws: (2, B) float64 scratch buffer.
+
+    Returns:
+        (B,) the actions to take.
+    """
+    if epsilon <= 0.0:
+        return actions
+    K.uniform_hash_batch(st.seed, st.t, _EXPLORE_SLOT, draws[0])
+    K.uniform_hash_batch(st.seed, st.t, _EXPLORE_ACTION_SLOT, draws[1])
+    return np.where(draws[0] < epsilon, (draws[1] < 0.5).astype(np.int64), actions)
+
+
 def rollout(
     network: RoadNetwork,
     config: SimConfig,
@@ -77,8 +106,7 @@ def rollout(
     """
     if not episodes:
         raise ConfigError("no episodes to run")
-    if not 0.0 <= epsilon <= 1.0:
-        raise ConfigError(f"epsilon must be a probability in [0, 1], got {epsilon}")
+    check_epsilon(epsilon)
     E = len(episodes)
     for spec in episodes:
         spec.validate(network, config)
@@ -100,8 +128,7 @@ def rollout(
     observe = bool(getattr(planner, "needs_observation", False))
     st = world.state
     reach = observation_reach(config)
-    explore = np.zeros(B)
-    explore_action = np.zeros(B)
+    draws = np.zeros((2, B))
     while live.any():
         running = np.flatnonzero(live & (st.outcome == K.RUNNING))
         e_run = slot_episode[running]
@@ -110,11 +137,7 @@ def rollout(
         np.maximum.at(in_range_max, e_run, count)
         ttc_now = st.ttc[running, K.HYP_CURRENT, 0, 1:].min(axis=1, initial=np.inf)
         np.minimum.at(min_ttc, e_run, ttc_now)
-        actions = np.asarray(planner.act(world), dtype=np.int64)
-        if epsilon > 0.0:
-            K.uniform_hash_batch(st.seed, st.t, _EXPLORE_SLOT, explore)
-            K.uniform_hash_batch(st.seed, st.t, _EXPLORE_ACTION_SLOT, explore_action)
-            actions = np.where(explore < epsilon, (explore_action < 0.5).astype(np.int64), actions)
+        actions = explore(st, np.asarray(planner.act(world), dtype=np.int64), epsilon, draws)
         ego_actions[e_run, st.t[running]] = actions[running]
         world.step(actions, observe=observe)
         finished = np.flatnonzero(live & (st.outcome != K.RUNNING))

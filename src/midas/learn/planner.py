@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from midas.errors import CheckpointError, ConfigError
 from midas.learn.checkpoint import check_finite, load_checkpoint
-from midas.learn.networks import QNetwork, greedy_actions, make_network
+from midas.learn.networks import NUM_ACTIONS, NUM_HEADS, QNetwork, greedy_actions, make_network
 from midas.names import MODELS
 from midas.sim import kernels as K
 from midas.sim.config import OBSERVATION_FIELDS, SimConfig
@@ -45,7 +45,11 @@ def require_device(device: str) -> None:
 
 
 class QNetworkPlanner:
-    """Greedy in the average of the two heads (paper eq. 7)."""
+    """Greedy in the average of the two heads (paper eq. 7).
+
+    A :class:`midas.planners.base.QValuedPlanner`: after each :meth:`act`,
+    :attr:`last_q_values` holds the network's (B, 2 heads, 2 actions) Q-values of that call.
+    """
 
     needs_observation = True
 
@@ -54,6 +58,9 @@ class QNetworkPlanner:
         self.network = network.eval()
         self.name = name
         self.device = torch.device(device)
+        #: (B, 2, 2) float32: Q-values (head, action) of the last :meth:`act`; NaN for the
+        #: worlds whose episode was not running; None before the first call.
+        self.last_q_values: NDArray[np.float32] | None = None
 
     @classmethod
     def from_checkpoint(
@@ -112,9 +119,12 @@ class QNetworkPlanner:
         running only (the others' actions, 0, are never applied)."""
         running = np.flatnonzero(world.state.outcome == K.RUNNING)
         actions = np.zeros(world.num_worlds, np.int8)
+        scores = np.full((world.num_worlds, NUM_HEADS, NUM_ACTIONS), np.nan, np.float32)
         if running.size:
             q = q_values(self.network, world, self.device, running)
             actions[running] = greedy_actions(q).cpu().numpy()
+            scores[running] = q.float().cpu().numpy()
+        self.last_q_values = scores
         return actions
 
 

@@ -177,7 +177,7 @@ def export_policy(
     from midas.evaluate.evaluation import EvalOptions, evaluate
     from midas.evaluate.runner import rollout
     from midas.learn.trainer import spread_indices
-    from midas.roads.neighborhood import builtin_map
+    from midas.roads.resolve import builtin_map
     from midas.scenarios.datasets import dataset_to_bytes
     from midas.scenarios.suite import load_suite_dataset
     from midas.sim.config import SimConfig
@@ -290,7 +290,7 @@ def check_policy(
     """Re-evaluate a shipped policy on its check episodes: (outcomes, lengths, card); a policy is
     intact when they equal the card's ``check``."""
     from midas.evaluate.runner import rollout
-    from midas.roads.neighborhood import builtin_map
+    from midas.roads.resolve import builtin_map
     from midas.scenarios.datasets import load_dataset
     from midas.sim.config import SimConfig
 

@@ -82,7 +82,7 @@ class Trainer:
         progress: bool = True,
         tensorboard: bool = True,
     ) -> None:
-        from midas.roads.neighborhood import builtin_map
+        from midas.roads.resolve import builtin_map
 
         if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
             raise ConfigError(f"device must be 'cpu' or 'cuda', got {device!r}")

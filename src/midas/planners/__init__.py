@@ -1,7 +1,7 @@
 """Rule-based planners for the ego: the TTC Oracle and the Car Follower."""
 
-from midas.planners.base import Planner, make_planner
+from midas.planners.base import Planner, QValuedPlanner, last_q_values, make_planner
 from midas.planners.car_follower import CarFollower
 from midas.planners.oracle import Oracle
 
-__all__ = ["CarFollower", "Oracle", "Planner", "make_planner"]
+__all__ = ["CarFollower", "Oracle", "Planner", "QValuedPlanner", "last_q_values", "make_planner"]

@@ -113,7 +113,7 @@ def reproduce(
         budget: Train the policies first (``smoke``, ``cpu`` or ``paper``) into ``out/runs``;
             then ``policies`` must be ``pretrained`` (it is not used).
         datasets_dir: The suite.
-        map_path: A map file (None: the built-in neighborhood).
+        map_path: A built-in map's name or a map file (None: the built-in neighborhood).
         workers, backend, ray_address: How the jobs run (:func:`midas.reproduce.jobs.run_jobs`).
         progress: Show the jobs' progress on stderr.
         sets: Role → data set, for smaller suites in tests.
@@ -131,13 +131,11 @@ def reproduce(
     hashes = suite_hashes(datasets_dir, wanted)
     code = {"code": code_hash()}
     if map_path is not None:
-        from midas.roads.mapfile import load_map
+        from midas.roads.resolve import resolve_map
 
-        load_map(map_path)  # a bad map fails here, naming the problem, not in every job
-        try:
-            code["map"] = hashlib.sha256(Path(map_path).read_bytes()).hexdigest()
-        except OSError as exc:
-            raise ConfigError(f"--map {map_path!r}: cannot read it ({exc.strerror})") from None
+        # A bad map fails here, naming the problem, not in every job. The jobs' cache key holds
+        # the map's content hash, so a built-in map and a file copy of it share results.
+        code["map"] = resolve_map(map_path).content_hash()
     if budget is not None and policies != "pretrained":
         raise ConfigError("--budget trains the policies itself: leave --policies out")
     chosen: list[Policy] = []

@@ -178,20 +178,78 @@ def rule_row(result: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def typical_episodes(
-    episode: NDArray[np.int64],
-    tau10: NDArray[np.float64],
-    reference: NDArray[np.int8],
-    other: NDArray[np.int8],
+#: Experiment 4's illustrations (the paper's fig. 7 and appendix D.2), in the order drawn.
+ILLUSTRATIONS: tuple[str, ...] = ("car-following", "left-turn")
+#: τ₁₀ below which a step counts as highly interactive for the illustrations, seconds.
+ILLUSTRATION_TAU10_S = 2.0
+#: Frames rendered of each illustration.
+ILLUSTRATION_FRAMES = 3
+#: Steps shown before the first and after the last disagreement of an illustration's frames.
+ILLUSTRATION_MARGIN_STEPS = 5
+
+
+def illustrative_episodes(
+    episode: ArrayLike,
+    tau10: ArrayLike,
+    front_gap: ArrayLike,
+    reference: ArrayLike,
+    other: ArrayLike,
     episode_kinds: Sequence[str],
-    count: int = 2,
-) -> list[int]:
-    """Experiment 4's illustrations: the episodes of kind ``interaction`` (else any) with the
-    most steps at which ``other`` and ``reference`` disagree while τ₁₀ < 2 s; ties by index."""
-    disagree = (reference != other) & (tau10 < 2.0)
-    counts = np.bincount(episode[disagree], minlength=len(episode_kinds))
-    order = sorted(
-        range(len(episode_kinds)),
-        key=lambda e: (episode_kinds[e] != "interaction", -int(counts[e]), e),
+    left_turn: Sequence[bool],
+    follow_range: float,
+) -> dict[str, int | None]:
+    """Experiment 4's two typical episodes, as the paper draws them (fig. 7, appendix D.2).
+
+    A step *disagrees* when ``other`` does not take ``reference``'s action while τ₁₀ is below
+    :data:`ILLUSTRATION_TAU10_S`. Interaction episodes come first (any kind if none qualifies),
+    then the most such steps, then the lower index:
+
+    - ``car-following``: counting the disagreeing steps with a vehicle ahead on the ego's route
+      within ``follow_range`` metres (``front_gap``, per step);
+    - ``left-turn``: among the episodes whose ego turns left at a T-intersection
+      (``left_turn``, per episode), counting every disagreeing step; never the car-following one.
+
+    Returns:
+        Role → episode index, None where no episode has such a step.
+    """
+    ep = np.asarray(episode, np.int64)
+    disagree = (np.asarray(reference) != np.asarray(other)) & (
+        np.asarray(tau10, np.float64) < ILLUSTRATION_TAU10_S
     )
-    return [e for e in order if counts[e] > 0][:count]
+    following = disagree & (np.asarray(front_gap, np.float64) < follow_range)
+    count = len(episode_kinds)
+    turns = np.asarray(left_turn, np.bool_)
+    if turns.shape != (count,):
+        raise ValueError(f"left_turn has {turns.shape} entries for {count} episodes")
+
+    def best(counts: NDArray[np.int64], allowed: NDArray[np.bool_]) -> int | None:
+        order = sorted(
+            (e for e in range(count) if allowed[e] and counts[e] > 0),
+            key=lambda e: (episode_kinds[e] != "interaction", -int(counts[e]), e),
+        )
+        return order[0] if order else None
+
+    everyone = np.ones(count, np.bool_)
+    follow = best(np.bincount(ep[following], minlength=count), everyone)
+    others = everyone.copy()
+    if follow is not None:
+        others[follow] = False
+    turn = best(np.bincount(ep[disagree], minlength=count), turns & others)
+    return {"car-following": follow, "left-turn": turn}
+
+
+def illustration_steps(
+    t: ArrayLike, tau10: ArrayLike, reference: ArrayLike, other: ArrayLike
+) -> list[int]:
+    """The steps at which an illustration's frames are drawn: :data:`ILLUSTRATION_FRAMES`
+    steps evenly spread from :data:`ILLUSTRATION_MARGIN_STEPS` before its first disagreeing
+    step to as many after its last (within the episode), given the episode's per-step ``t``,
+    ``tau10`` and actions."""
+    steps = np.asarray(t, np.int64)
+    disagree = (np.asarray(reference) != np.asarray(other)) & (
+        np.asarray(tau10, np.float64) < ILLUSTRATION_TAU10_S
+    )
+    marked = steps[disagree] if disagree.any() else steps
+    lo = max(int(steps.min()), int(marked.min()) - ILLUSTRATION_MARGIN_STEPS)
+    hi = min(int(steps.max()), int(marked.max()) + ILLUSTRATION_MARGIN_STEPS)
+    return [round(float(x)) for x in np.linspace(lo, hi, ILLUSTRATION_FRAMES)]

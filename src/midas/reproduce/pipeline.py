@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from midas.errors import ConfigError
 from midas.evaluate.metrics import episode_metrics, mean_std
@@ -34,6 +35,8 @@ BETA_SWEEP: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
 RULE_TRIALS = 4
 #: Seed of the influence episodes.
 INFLUENCE_SEED = 0
+#: Key of :func:`assemble`'s output that holds images, not plain data.
+FRAMES_KEY = "illustration_frames"
 #: The data sets of Table 1.
 TABLE_SETS: tuple[str, ...] = ("test", "test-interaction")
 
@@ -115,7 +118,7 @@ def plan(
         policies: The planners.
         dataset_hashes: Content hash of every data set read (keys of the cache).
         datasets_dir: Where the suite lies.
-        map_path: A map file (None: the built-in neighborhood).
+        map_path: A built-in map's name or a map file (None: the built-in neighborhood).
         sets: Role → data set name: ``test``, ``test-interaction`` (default: the suite's names;
             tests give smaller ones).
         influence_shifts: The agent's arrival shifts of experiment 3, steps (default:
@@ -261,7 +264,9 @@ def model_groups(policies: Sequence[Policy]) -> dict[str, list[Policy]]:
 def assemble(
     policies: Sequence[Policy], results: Mapping[str, Any], sim: SimConfig | None = None
 ) -> dict[str, Any]:
-    """Every table and series of the report from the jobs' results (missing jobs leave gaps)."""
+    """Every table and series of the report from the jobs' results (missing jobs leave gaps):
+    plain data, but for :data:`FRAMES_KEY` (model → the rendered frames of its illustrations,
+    (K, F, H, W, 3) uint8, drawn into the figures and kept out of ``results.json``)."""
     sim = sim or SimConfig()
     groups = model_groups(policies)
     out: dict[str, Any] = {}
@@ -360,6 +365,7 @@ def assemble(
     # Experiment 4: agreement with the Oracle in highly interactive situations.
     agree: dict[str, Any] = {}
     typical: dict[str, Any] = {}
+    frames: dict[str, NDArray[np.uint8]] = {}
     for model in MODELS:
         r = results.get(f"shadow/{model}")
         if r is None:
@@ -372,19 +378,23 @@ def assemble(
             "agree_pct_std": std,
             "steps": per_seed[0]["steps"],
         }
-        picks = X.typical_episodes(
-            r["episode"], r["tau10"], r["action"], r["shadow_actions"][0], r["episode_kinds"]
-        )
-        typical[model] = [
-            {
-                "episode": r["episode_ids"][e],
-                "t": r["t"][r["episode"] == e].tolist(),
-                "oracle": r["action"][r["episode"] == e].tolist(),
-                "model": r["shadow_actions"][0][r["episode"] == e].tolist(),
-                "tau10": [float(x) for x in r["tau10"][r["episode"] == e]],
-            }
-            for e in picks
-        ]
+        typical[model] = []
+        for pick in r["illustrations"]:
+            rows = r["episode"] == pick["episode"]
+            typical[model].append(
+                {
+                    "role": pick["role"],
+                    "episode": r["episode_ids"][pick["episode"]],
+                    "t": r["t"][rows].tolist(),
+                    "oracle": r["action"][rows].tolist(),
+                    "model": r["shadow_actions"][0][rows].tolist(),
+                    "tau10": [float(x) for x in r["tau10"][rows]],
+                    "front_gap": [float(x) for x in r["front_gap"][rows]],
+                    "frame_steps": list(pick["frame_steps"]),
+                }
+            )
+        frames[model] = np.asarray(r["frames"], np.uint8)
     out["agreement"] = agree
     out["typical_episodes"] = typical
+    out[FRAMES_KEY] = frames
     return out

@@ -21,7 +21,7 @@ from midas.io import write_atomic
 from midas.names import INTERSECTION_KINDS, MODEL_DISPLAY_NAMES, TIE_BREAKS
 from midas.reproduce import paper
 from midas.reproduce.experiments import INFLUENCE_REGION_BOUNDS, INFLUENCE_REGIONS
-from midas.reproduce.pipeline import BETA_SWEEP, NOISE_SWEEP, TABLE_SETS
+from midas.reproduce.pipeline import BETA_SWEEP, FRAMES_KEY, NOISE_SWEEP, TABLE_SETS
 
 _METRIC_TITLES = {
     "time_to_finish": "Time-to-finish",
@@ -302,16 +302,8 @@ def _influence_figure(data: Mapping[str, Any]) -> Any:
 def _agreement_figure(data: Mapping[str, Any]) -> Any:
     import matplotlib.pyplot as plt
 
-    models = list(data["agreement"])
-    typical: Mapping[str, list[dict[str, Any]]] = data["typical_episodes"]
-    episodes: list[dict[str, Any]] = typical.get("midas") or next(iter(typical.values()), [])
-    fig, axes = plt.subplots(
-        1, 1 + len(episodes), figsize=(5 + 5 * len(episodes), 3.8), constrained_layout=True
-    )
-    axes = np.atleast_1d(axes)
-    ax = axes[0]
-    for model in models:
-        entry = data["agreement"][model]
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    for model, entry in data["agreement"].items():
         xs = [x if math.isfinite(x) else 4.0 for x in entry["threshold_s"]]
         ax.errorbar(
             xs,
@@ -326,23 +318,52 @@ def _agreement_figure(data: Mapping[str, Any]) -> Any:
     ax.set_title("Experiment 4: highly interactive situations")
     ax.legend(fontsize=8)
     _style(ax)
-    who = (
-        "midas"
-        if data["typical_episodes"].get("midas")
-        else next(iter(data["typical_episodes"]), "")
-    )
-    for ax, ep in zip(axes[1:], episodes, strict=True):
-        t = np.asarray(ep["t"]) * 0.1
+    return fig
+
+
+def _illustrated_model(data: Mapping[str, Any]) -> str | None:
+    """The model whose typical episodes are drawn: MIDAS, else the first one with any."""
+    typical: Mapping[str, list[Any]] = data["typical_episodes"]
+    if typical.get("midas"):
+        return "midas"
+    return next((m for m, episodes in typical.items() if episodes), None)
+
+
+def _episodes_figure(data: Mapping[str, Any], model: str) -> Any:
+    """Fig. 7 / appendix D.2: per typical episode, frames of the ego's view (the Oracle drives)
+    and the Oracle's and the model's actions with τ₁₀ over time, the frames' times marked."""
+    import matplotlib.pyplot as plt
+
+    episodes: list[dict[str, Any]] = data["typical_episodes"][model]
+    frames = data.get(FRAMES_KEY, {}).get(model)
+    count = 0 if frames is None or frames.ndim != 5 else frames.shape[1]
+    fig = plt.figure(figsize=(2.6 * count + 6.5, 3.2 * len(episodes)), constrained_layout=True)
+    grid = fig.add_gridspec(len(episodes), count + 1, width_ratios=[1.0] * count + [2.5])
+    dt = 0.1
+    for row, ep in enumerate(episodes):
+        for col in range(count):
+            ax = fig.add_subplot(grid[row, col])
+            ax.imshow(frames[row, col])
+            ax.set_axis_off()
+            ax.set_title(f"t = {ep['frame_steps'][col] * dt:.1f} s", fontsize=9)
+        ax = fig.add_subplot(grid[row, count])
+        t = np.asarray(ep["t"]) * dt
         ax.step(t, np.asarray(ep["oracle"]) + 0.04, where="post", color="tab:blue", label="Oracle")
         ax.step(
-            t, np.asarray(ep["model"]) - 0.04, where="post", color="tab:red", label=display(who)
+            t, np.asarray(ep["model"]) - 0.04, where="post", color="tab:red", label=display(model)
         )
         tau = np.asarray(ep["tau10"], np.float64)
         ax.plot(t, np.where(np.isfinite(tau), tau, np.nan), color="tab:green", label="τ₁₀ (s)")
+        for step in ep["frame_steps"][:count]:
+            ax.axvline(step * dt, color="0.6", linestyle=":", linewidth=1)
         ax.set_xlabel("time (s)")
-        ax.set_title(f"episode {ep['episode']}: actions (0 stop, 1 go) and τ₁₀")
+        ax.set_title(f"{ep['role']}, episode {ep['episode']}: actions (0 stop, 1 go) and τ₁₀")
         ax.legend(fontsize=7)
         _style(ax)
+    fig.suptitle(
+        f"Typical episodes where {display(model)} differs from the Oracle (the Oracle drives; "
+        "ego cyan, agents blue)"
+    )
     return fig
 
 
@@ -414,8 +435,15 @@ def figures(data: Mapping[str, Any]) -> dict[str, tuple[str, Any]]:
         )
     if data["agreement"]:
         out["fig7-interactive"] = (
-            "Fig. 7 / appendix D.2: agreement with the Oracle in highly interactive situations, and two typical episodes",
+            "Experiment 4: agreement with the Oracle in highly interactive situations",
             _agreement_figure(data),
+        )
+    model = _illustrated_model(data)
+    if model is not None:
+        out["fig7-episodes"] = (
+            "Fig. 7 / appendix D.2: a car-following and a left-turn episode where "
+            f"{display(model)} differs from the Oracle",
+            _episodes_figure(data, model),
         )
     if data["reward_by_agents"]:
         out["a1-reward-by-agents"] = (
@@ -457,10 +485,16 @@ def write_report(
         write_atomic(out / name, data_bytes)
         written.append(out / name)
 
+    plain = {k: v for k, v in data.items() if k != FRAMES_KEY}
+
     put(
         "results.json",
         (
-            json.dumps({"provenance": provenance, "results": data}, indent=1, default=_json_default)
+            json.dumps(
+                {"provenance": provenance, "results": plain},
+                indent=1,
+                default=_json_default,
+            )
             + "\n"
         ).encode(),
     )

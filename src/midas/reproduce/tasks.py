@@ -1,8 +1,8 @@
 """The job functions of ``midas reproduce``: each takes a JSON config, returns a dict (JSON values
 and NumPy arrays), and runs in a worker of :func:`midas.reproduce.jobs.run_jobs`.
 
-Common config fields: ``map`` (a map file, or None for the built-in neighborhood),
-``datasets_dir`` and ``tie_break`` (:data:`midas.names.TIE_BREAKS`).
+Common config fields: ``map`` (a built-in map's name or a map file, or None for the built-in
+neighborhood), ``datasets_dir`` and ``tie_break`` (:data:`midas.names.TIE_BREAKS`).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from midas.errors import ConfigError
+from midas.errors import ConfigError, MidasError
 from midas.evaluate.evaluation import trial_seed
 from midas.evaluate.trace import StepTrace, trace
 from midas.names import INTERSECTION_KINDS
@@ -27,11 +27,9 @@ NO_SHIFT = -(10**6)
 
 
 def _network(config: dict[str, Any]) -> RoadNetwork:
-    from midas.roads.mapfile import load_map
-    from midas.roads.neighborhood import builtin_map
+    from midas.roads.resolve import resolve_map
 
-    path = config.get("map")
-    return load_map(path) if path else builtin_map()
+    return resolve_map(config.get("map"))
 
 
 def _planner(name: str, sim: SimConfig) -> Any:
@@ -170,8 +168,13 @@ def shadow_task(config: dict[str, Any]) -> dict[str, Any]:
     of ``shadows`` (planner names) records what it would have done at every step.
 
     Returns per step: ``episode``, ``t``, ``action`` (the driver's), ``shadow_actions`` (one row
-    per shadow), ``tau10``; per episode: ``episode_ids``, ``episode_kinds``, ``outcome``.
+    per shadow), ``tau10``, ``front_gap``; per episode: ``episode_ids``, ``episode_kinds``,
+    ``left_turn``, ``outcome``; and the typical episodes of the first shadow
+    (:func:`midas.reproduce.experiments.illustrative_episodes`): ``illustrations`` (role,
+    episode index, the steps drawn) and ``frames`` ((K, F, H, W, 3) uint8: F frames of each of
+    the K illustrations, the ego's view, replayed with the driver).
     """
+    from midas.reproduce import experiments as X
     from midas.scenarios.suite import load_suite_dataset
 
     network, sim = _network(config), SimConfig()
@@ -182,17 +185,96 @@ def shadow_task(config: dict[str, Any]) -> dict[str, Any]:
         dataclasses.replace(ep.spec, seed=trial_seed(ep.spec.seed, 0)) for ep in dataset.episodes
     ]
     shadows = [_planner(name, sim) for name in config["shadows"]]
-    tr = trace(network, sim, _planner(config["driver"], sim), specs, shadows, num_worlds=2048)
+    driver = _planner(config["driver"], sim)
+    tr = trace(network, sim, driver, specs, shadows, num_worlds=2048)
+    kinds = [ep.kind for ep in dataset.episodes]
+    left_turn = [_turns_left_at_t_intersection(network, spec.ego.route) for spec in specs]
+    picks = X.illustrative_episodes(
+        tr.episode,
+        tr.tau10,
+        tr.front_gap,
+        tr.action,
+        tr.shadow_actions[0],
+        kinds,
+        left_turn,
+        sim.observation_range,
+    )
+    illustrations: list[dict[str, Any]] = []
+    frames = []
+    for role in X.ILLUSTRATIONS:
+        e = picks[role]
+        if e is None:
+            continue
+        rows = tr.episode == e
+        steps = X.illustration_steps(
+            tr.t[rows], tr.tau10[rows], tr.action[rows], tr.shadow_actions[0][rows]
+        )
+        frames.append(_replay_frames(network, sim, driver, specs[e], tr.action[rows], steps))
+        illustrations.append({"role": role, "episode": int(e), "frame_steps": steps})
     return {
         "episode": tr.episode.astype(np.int32),
         "t": tr.t.astype(np.int16),
         "action": tr.action,
         "shadow_actions": tr.shadow_actions,
         "tau10": tr.tau10.astype(np.float32),
+        "front_gap": tr.front_gap.astype(np.float32),
         "outcome": tr.outcome,
         "episode_ids": [ep.id for ep in dataset.episodes],
-        "episode_kinds": [ep.kind for ep in dataset.episodes],
+        "episode_kinds": kinds,
+        "left_turn": left_turn,
+        "illustrations": illustrations,
+        "frames": np.stack(frames) if frames else np.zeros((0, 0, 0, 0, 3), np.uint8),
     }
+
+
+#: Side of an illustration's frames, pixels (the ego's view, :data:`midas.viz.render.EGO_VIEW_M`).
+ILLUSTRATION_FRAME_PX = 320
+
+
+def _turns_left_at_t_intersection(network: RoadNetwork, route: Sequence[str]) -> bool:
+    """Whether a route takes a left-turning lane inside a T-intersection."""
+    inside = {
+        lane
+        for inter in network.intersections
+        if inter.kind == "t-intersection"
+        for lane in inter.lanes
+    }
+    return any(lane in inside and network.lane(lane).turn == "left" for lane in route)
+
+
+def _replay_frames(
+    network: RoadNetwork,
+    sim: SimConfig,
+    driver: Any,
+    spec: EpisodeSpec,
+    actions: np.ndarray,
+    steps: Sequence[int],
+) -> np.ndarray:
+    """Drive ``spec`` alone with ``driver`` again and render the ego's view before the action
+    of each of ``steps`` (steps of the traced episode): (len(steps), H, W, 3) uint8.
+
+    Raises:
+        MidasError: if the replay's actions differ from the traced ``actions`` (the episode would
+            not be the one traced).
+    """
+    from midas.sim import kernels as K
+    from midas.sim.world import World
+    from midas.viz.render import Renderer
+
+    world = World(network, sim, num_worlds=1)
+    world.reset([spec], validate=False)
+    renderer = Renderer(network, sim, size_px=ILLUSTRATION_FRAME_PX, view="ego")
+    wanted = set(steps)
+    images: dict[int, np.ndarray] = {}
+    observe = bool(getattr(driver, "needs_observation", False))
+    for t, traced in enumerate(actions):
+        if t in wanted:
+            images[t] = renderer.frame(world)
+        action = np.asarray(driver.act(world), np.int64)
+        if int(action[0]) != int(traced) or world.state.outcome[0] != K.RUNNING:
+            raise MidasError(f"replaying an illustration diverged from its trace at step {t}")
+        world.step(action, observe=observe)
+    return np.stack([images[t] for t in steps])
 
 
 def train_task(config: dict[str, Any]) -> dict[str, Any]:

@@ -62,6 +62,244 @@ class ConflictPoint:
     point: tuple[float, float]
 
 
+#: At most this many lane ids are named in one problem message (the rest are counted).
+_IDS_SHOWN = 8
+
+
+def describe_problems(problems: Sequence[str]) -> str:
+    """One message for a list of map problems: the problem itself when there is one, else a count
+    and one problem per line."""
+    if len(problems) == 1:
+        return problems[0]
+    return f"{len(problems)} problems:\n" + "\n".join(f"  - {p}" for p in problems)
+
+
+def _lane_list(ids: Sequence[str]) -> str:
+    """``lane 'a'`` or ``lanes 'a', 'b' (and 3 more)``."""
+    shown = ", ".join(repr(i) for i in ids[:_IDS_SHOWN])
+    more = f" (and {len(ids) - _IDS_SHOWN} more)" if len(ids) > _IDS_SHOWN else ""
+    return f"lane {shown}" if len(ids) == 1 else f"lanes {shown}{more}"
+
+
+def network_problems(
+    lanes: Sequence[Lane],
+    successors: Mapping[str, Sequence[str]],
+    intersections: Sequence[Intersection] = (),
+    *,
+    unbuilt: Sequence[str] = (),
+    check_graph: bool = True,
+) -> list[str]:
+    """Every problem of a road network, each a message naming the lane or intersection.
+
+    Checked: lane ids are unique and lengths positive; successors name known lanes, once each;
+    every join is continuous (the end of a lane and the start of its successor at most
+    ``JOIN_TOLERANCE_M`` apart, headings within ``JOIN_TOLERANCE_RAD``); every lane has a successor
+    and a predecessor, and every lane can be reached from every other (agents route between any
+    two lanes); intersection ids are unique, their kinds known, their lanes known, non-empty, and
+    no lane is in two intersections.
+
+    Args:
+        lanes: The lanes, in map order.
+        successors: For each lane id, the ids of the lanes it continues into.
+        intersections: Named intersections.
+        unbuilt: Ids of lanes that the map defines but whose geometry could not be built (their
+            problems are reported by the caller): references to them are not problems, and joins
+            with them are not checked.
+        check_graph: Check reachability. A caller sets it False when some lane's successors could
+            not be read, so that the graph is not what the map meant and its gaps would only
+            repeat that problem.
+
+    Returns:
+        The problems, in map order (empty for a valid network).
+    """
+    problems: list[str] = []
+    if not lanes and not unbuilt:
+        return ["the map has no lanes"]
+    unbuilt_ids = set(unbuilt)
+    by_id: dict[str, Lane] = {}
+    for lane in lanes:
+        if lane.id in by_id or lane.id in unbuilt_ids:
+            problems.append(f"lane {lane.id!r} is defined twice")
+        else:
+            by_id[lane.id] = lane
+    built = list(by_id.values())
+    good_length: set[str] = set()
+    for lane in built:
+        if lane.length > 0 and math.isfinite(lane.length):
+            good_length.add(lane.id)
+        else:
+            problems.append(f"lane {lane.id!r}: length must be positive, got {lane.length}")
+    known = [lane.id for lane in built] + [i for i in dict.fromkeys(unbuilt) if i not in by_id]
+    known_set = set(known)
+    for lane_id in successors:
+        if lane_id not in known_set:
+            problems.append(f"successors are given for {lane_id!r}, which is not a lane of the map")
+    graph_ok = check_graph
+    for lane_id in known:
+        ids = list(successors.get(lane_id, ()))
+        for nxt in ids:
+            if nxt not in known_set:
+                problems.append(f"lane {lane_id!r}: successor {nxt!r} is not a lane of this map")
+                graph_ok = False
+        if len(set(ids)) != len(ids):
+            problems.append(f"lane {lane_id!r}: a successor is listed twice")
+        if lane_id not in good_length:
+            continue  # unbuilt, or its length is already a problem
+        for nxt in dict.fromkeys(ids):
+            if nxt in good_length:
+                problems.extend(_join_problems(by_id[lane_id], by_id[nxt]))
+    if graph_ok:
+        problems.extend(_graph_problems(known, successors))
+    problems.extend(_intersection_problems(intersections, known_set))
+    return problems
+
+
+def _join_problems(lane: Lane, nxt: Lane) -> list[str]:
+    ex, ey = lane.end
+    gap = math.hypot(nxt.start[0] - ex, nxt.start[1] - ey)
+    if not gap <= JOIN_TOLERANCE_M:
+        return [
+            f"lane {lane.id!r}: its end is {gap:.4f} m from the start of its successor "
+            f"{nxt.id!r} (at most {JOIN_TOLERANCE_M} m allowed)"
+        ]
+    turn = abs(float(wrap_angle(nxt.heading - lane.end_heading)))
+    if not turn <= JOIN_TOLERANCE_RAD:
+        return [
+            f"lane {lane.id!r}: heading jumps by {turn:.4f} rad into its successor "
+            f"{nxt.id!r} (at most {JOIN_TOLERANCE_RAD} rad allowed)"
+        ]
+    return []
+
+
+def _graph_problems(ids: Sequence[str], successors: Mapping[str, Sequence[str]]) -> list[str]:
+    """Lanes without successors or predecessors; else the lanes outside the map's main strongly
+    connected component (the largest; the earliest in map order on a tie), one problem per other
+    component."""
+    position = {lane_id: i for i, lane_id in enumerate(ids)}
+    succ = [sorted({position[n] for n in successors.get(i, ())}) for i in ids]
+    pred: list[list[int]] = [[] for _ in ids]
+    for i, nexts in enumerate(succ):
+        for j in nexts:
+            pred[j].append(i)
+    problems = [
+        f"lane {ids[i]!r} is a dead end: it has no successor" for i, s in enumerate(succ) if not s
+    ]
+    problems += [
+        f"lane {ids[i]!r} is unreachable: no lane leads into it"
+        for i, p in enumerate(pred)
+        if not p
+    ]
+    if problems:
+        return problems
+    component = _strong_components(succ, pred)
+    sizes: dict[int, int] = {}
+    for c in component:
+        sizes[c] = sizes.get(c, 0) + 1
+    if len(sizes) == 1:
+        return []
+    main = max(sizes, key=lambda c: (sizes[c], -component.index(c)))
+    downstream = _reach([i for i, c in enumerate(component) if c == main], succ)
+    upstream = _reach([i for i, c in enumerate(component) if c == main], pred)
+    first = ids[component.index(main)]
+    rest = f"lane {first!r} and the rest of the map"
+    for c in sorted(set(component) - {main}, key=component.index):
+        members = [ids[i] for i, ci in enumerate(component) if ci == c]
+        one = len(members) == 1
+        these, them = _lane_list(members), "it" if one else "them"
+        if component.index(c) in downstream:
+            problems.append(
+                f"{these} {'is' if one else 'form'} a dead end: no route leads from {them} back "
+                f"to {rest}"
+            )
+        elif component.index(c) in upstream:
+            problems.append(
+                f"{these} {'is' if one else 'are'} unreachable: no route leads to {them} from {rest}"
+            )
+        else:
+            problems.append(
+                f"{these} {'is' if one else 'are'} cut off: no route leads between {them} and {rest}"
+            )
+    return problems
+
+
+def _reach(start: Sequence[int], adjacency: Sequence[Sequence[int]]) -> set[int]:
+    seen = set(start)
+    stack = list(start)
+    while stack:
+        for j in adjacency[stack.pop()]:
+            if j not in seen:
+                seen.add(j)
+                stack.append(j)
+    return seen
+
+
+def _strong_components(succ: Sequence[Sequence[int]], pred: Sequence[Sequence[int]]) -> list[int]:
+    """Component number of every node of a directed graph (Kosaraju's algorithm, iterative)."""
+    n = len(succ)
+    order: list[int] = []
+    visited = [False] * n
+    for root in range(n):
+        if visited[root]:
+            continue
+        visited[root] = True
+        stack = [(root, 0)]
+        while stack:
+            node, k = stack.pop()
+            if k < len(succ[node]):
+                stack.append((node, k + 1))
+                nxt = succ[node][k]
+                if not visited[nxt]:
+                    visited[nxt] = True
+                    stack.append((nxt, 0))
+            else:
+                order.append(node)
+    component = [-1] * n
+    count = 0
+    for root in reversed(order):
+        if component[root] >= 0:
+            continue
+        component[root] = count
+        stack2 = [root]
+        while stack2:
+            for j in pred[stack2.pop()]:
+                if component[j] < 0:
+                    component[j] = count
+                    stack2.append(j)
+        count += 1
+    return component
+
+
+def _intersection_problems(intersections: Sequence[Intersection], known: set[str]) -> list[str]:
+    problems: list[str] = []
+    seen: set[str] = set()
+    owner: dict[str, str] = {}
+    for inter in intersections:
+        if inter.id in seen:
+            problems.append(f"intersection {inter.id!r} is defined twice")
+            continue
+        seen.add(inter.id)
+        if inter.kind not in INTERSECTION_KINDS:
+            problems.append(
+                f"intersection {inter.id!r}: kind {inter.kind!r} is not one of "
+                f"{', '.join(INTERSECTION_KINDS)}"
+            )
+        if not inter.lanes:
+            problems.append(f"intersection {inter.id!r} has no lanes")
+        for lane_id in inter.lanes:
+            if lane_id not in known:
+                problems.append(
+                    f"intersection {inter.id!r}: lane {lane_id!r} is not a lane of this map"
+                )
+            elif lane_id in owner:
+                problems.append(
+                    f"lane {lane_id!r} belongs to two intersections "
+                    f"({owner[lane_id]!r} and {inter.id!r})"
+                )
+            else:
+                owner[lane_id] = inter.id
+    return problems
+
+
 class RoadNetwork:
     """A validated map of one-way lanes.
 
@@ -72,10 +310,11 @@ class RoadNetwork:
         intersections: Named intersections.
 
     Raises:
-        MapError: naming the lane, if ids repeat, a successor or intersection lane is unknown, a
-            join is broken (end of a lane and start of its successor farther apart than
-            ``JOIN_TOLERANCE_M`` or headings differing by more than ``JOIN_TOLERANCE_RAD``), or some
-            lane cannot be reached from every other lane (agents route between any two lanes).
+        MapError: listing every problem that :func:`network_problems` finds: repeated ids, an
+            unknown successor or intersection lane, a broken join (end of a lane and start of its
+            successor farther apart than ``JOIN_TOLERANCE_M`` or headings differing by more than
+            ``JOIN_TOLERANCE_RAD``), or a lane that cannot be reached from every other lane
+            (agents route between any two lanes).
     """
 
     def __init__(
@@ -85,107 +324,24 @@ class RoadNetwork:
         successors: Mapping[str, Sequence[str]],
         intersections: Sequence[Intersection] = (),
     ) -> None:
+        problems = network_problems(lanes, successors, intersections)
+        if problems:
+            raise MapError(f"map {name!r}: {describe_problems(problems)}")
         self.name = name
         self.lanes: tuple[Lane, ...] = tuple(lanes)
-        if not self.lanes:
-            raise MapError(f"map {name!r} has no lanes")
-        self.index: dict[str, int] = {}
-        for i, lane in enumerate(self.lanes):
-            if lane.id in self.index:
-                raise MapError(f"lane {lane.id!r} is defined twice")
-            if not (lane.length > 0 and math.isfinite(lane.length)):
-                raise MapError(f"lane {lane.id!r}: length must be positive, got {lane.length}")
-            self.index[lane.id] = i
-        for lane_id in successors:
-            if lane_id not in self.index:
-                raise MapError(
-                    f"successors are given for {lane_id!r}, which is not a lane of the map"
-                )
-        succ: list[tuple[int, ...]] = []
-        for lane in self.lanes:
-            ids = tuple(successors.get(lane.id, ()))
-            for nxt in ids:
-                if nxt not in self.index:
-                    raise MapError(f"lane {lane.id!r}: successor {nxt!r} is not a lane of this map")
-            if len(set(ids)) != len(ids):
-                raise MapError(f"lane {lane.id!r}: a successor is listed twice")
-            succ.append(tuple(self.index[n] for n in ids))
-        self.successor_index: tuple[tuple[int, ...], ...] = tuple(succ)
+        self.index: dict[str, int] = {lane.id: i for i, lane in enumerate(self.lanes)}
+        self.successor_index: tuple[tuple[int, ...], ...] = tuple(
+            tuple(self.index[n] for n in successors.get(lane.id, ())) for lane in self.lanes
+        )
         pred: list[list[int]] = [[] for _ in self.lanes]
-        for i, nxts in enumerate(succ):
+        for i, nxts in enumerate(self.successor_index):
             for j in nxts:
                 pred[j].append(i)
         self.predecessor_index: tuple[tuple[int, ...], ...] = tuple(tuple(p) for p in pred)
-        self._check_joins()
-        self._check_reachable()
         self.intersections: tuple[Intersection, ...] = tuple(intersections)
-        self.intersection_of_lane: dict[str, str] = {}
-        seen: set[str] = set()
-        for inter in self.intersections:
-            if inter.id in seen:
-                raise MapError(f"intersection {inter.id!r} is defined twice")
-            seen.add(inter.id)
-            if inter.kind not in INTERSECTION_KINDS:
-                raise MapError(
-                    f"intersection {inter.id!r}: kind {inter.kind!r} is not one of "
-                    f"{', '.join(INTERSECTION_KINDS)}"
-                )
-            for lane_id in inter.lanes:
-                if lane_id not in self.index:
-                    raise MapError(
-                        f"intersection {inter.id!r}: lane {lane_id!r} is not a lane of this map"
-                    )
-                if lane_id in self.intersection_of_lane:
-                    raise MapError(
-                        f"lane {lane_id!r} belongs to two intersections "
-                        f"({self.intersection_of_lane[lane_id]!r} and {inter.id!r})"
-                    )
-                self.intersection_of_lane[lane_id] = inter.id
-
-    # ----------------------------------------------------------------- validation
-    def _check_joins(self) -> None:
-        for i, lane in enumerate(self.lanes):
-            ex, ey = lane.end
-            eh = lane.end_heading
-            for j in self.successor_index[i]:
-                nxt = self.lanes[j]
-                gap = math.hypot(nxt.start[0] - ex, nxt.start[1] - ey)
-                if gap > JOIN_TOLERANCE_M:
-                    raise MapError(
-                        f"lane {lane.id!r}: its end is {gap:.4f} m from the start of its successor "
-                        f"{nxt.id!r} (at most {JOIN_TOLERANCE_M} m allowed)"
-                    )
-                turn = abs(float(wrap_angle(nxt.heading - eh)))
-                if turn > JOIN_TOLERANCE_RAD:
-                    raise MapError(
-                        f"lane {lane.id!r}: heading jumps by {turn:.4f} rad into its successor "
-                        f"{nxt.id!r} (at most {JOIN_TOLERANCE_RAD} rad allowed)"
-                    )
-
-    def _check_reachable(self) -> None:
-        def reach(adjacency: tuple[tuple[int, ...], ...]) -> set[int]:
-            seen = {0}
-            stack = [0]
-            while stack:
-                for j in adjacency[stack.pop()]:
-                    if j not in seen:
-                        seen.add(j)
-                        stack.append(j)
-            return seen
-
-        first = self.lanes[0].id
-        forward = reach(self.successor_index)
-        for i, lane in enumerate(self.lanes):
-            if i not in forward:
-                raise MapError(
-                    f"lane {lane.id!r} is unreachable: no route leads to it from {first!r}"
-                )
-        backward = reach(self.predecessor_index)
-        for i, lane in enumerate(self.lanes):
-            if i not in backward:
-                raise MapError(
-                    f"lane {lane.id!r} is a dead end: no route leads from it to {first!r}"
-                )
+        self.intersection_of_lane: dict[str, str] = {
+            lane_id: inter.id for inter in self.intersections for lane_id in inter.lanes
+        }
 
     # ----------------------------------------------------------------- queries
     def lane(self, lane_id: str) -> Lane:

@@ -207,7 +207,7 @@ def build_suite(
 
     Files are written atomically, the manifest last, so a suite whose manifest exists is whole.
     """
-    from midas.roads.neighborhood import builtin_map
+    from midas.roads.resolve import builtin_map
 
     network = network if network is not None else builtin_map()
     return write_suite(out_dir, build_suite_datasets(network, seed, sizes=sizes), seed, network)

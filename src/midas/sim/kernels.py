@@ -7,6 +7,11 @@ each other's state, so world b of a batch evolves exactly as it would alone.
 
 State layout (B worlds, N vehicle slots with the ego in slot 0, R route lanes, H horizon steps):
 see :class:`midas.sim.world.WorldState`.
+
+The single-agent step (:func:`step_world`, the ego driven from outside) and the multi-agent step
+(:func:`step_vehicles_world`, any set of vehicles driven from outside) share the action noise,
+the stalemate breaker, the motion and the reward terms; :func:`observe_world` observes from any
+slot.
 """
 
 from __future__ import annotations
@@ -327,15 +332,23 @@ def _break_stalemates(
     forced: np.ndarray,
     queue: np.ndarray,
     parent: np.ndarray,
+    controlled: np.ndarray | None = None,
 ) -> None:
     """Force one agent of every cycle of vehicles waiting on each other to go.
 
     The graph has an edge i → j when vehicle i stands still this step and the Oracle's rule says
-    it waits for j (``stop_weight[i, j]`` ≥ 0). The ego takes part when it stands still, with the
-    edges of the Oracle's rule evaluated for it, but it is never forced: in each cycle, the source
-    of the heaviest edge leaving an agent (the largest τ₁₀: the most room to go) is forced to go
-    and loses its out-edges. Repeat until no cycle is left.
+    it waits for j (``stop_weight[i, j]`` ≥ 0). Controlled vehicles (the ego; in the multi-agent
+    step, every vehicle the caller drives) take part when they stand still, with the edges of the
+    Oracle's rule evaluated for them, but are never forced: in each cycle, the source of the
+    heaviest edge leaving an Oracle-driven agent (the largest τ₁₀: the most room to go) is forced
+    to go and loses its out-edges. Repeat until no cycle is left; a cycle of controlled vehicles
+    only is left to them. ``controlled``: (N,) bool; None means the ego (slot 0) only.
     """
+    if controlled is None:
+        never_forced = np.zeros(act.shape[0], np.bool_)
+        never_forced[0] = True
+    else:
+        never_forced = controlled
     n_slots = act.shape[0]
     for i in range(n_slots):
         forced[i] = False
@@ -376,22 +389,146 @@ def _break_stalemates(
             # Cycle: start → … → closing → start. Find its heaviest edge leaving an agent.
             best_src = -1
             best_w = -1.0
-            if closing != 0:
+            if not never_forced[closing]:
                 best_src = closing
                 best_w = stop_weight[closing, start]
             v = closing
             while v != start:
                 p = parent[v]
-                if p != 0 and stop_weight[p, v] > best_w:
+                if not never_forced[p] and stop_weight[p, v] > best_w:
                     best_w = stop_weight[p, v]
                     best_src = p
                 v = p
+            if best_src < 0:
+                continue
             forced[best_src] = True
             act[best_src] = True
             found = True
             break
         if not found:
             return
+
+
+@njit(cache=True, inline="always")
+def _apply_noise(
+    seed: np.uint64,
+    step: int,
+    act: np.ndarray,
+    active: np.ndarray,
+    controlled: np.ndarray,
+    noise: float,
+) -> None:
+    """Flip each Oracle-driven agent's action with probability ``noise`` (controlled vehicles'
+    actions are never flipped)."""
+    if noise > 0.0:
+        for i in range(act.shape[0]):
+            if active[i] and not controlled[i] and uniform_hash(seed, step, i) < noise:
+                act[i] = not act[i]
+
+
+@njit(cache=True, inline="always")
+def _advance(
+    i: int,
+    lane_params: np.ndarray,
+    route_lane: np.ndarray,
+    route_start: np.ndarray,
+    route_n: np.ndarray,
+    s: np.ndarray,
+    lane_slot: np.ndarray,
+    speed: np.ndarray,
+    horizon: np.ndarray,
+    dt: float,
+    goal_tol: float,
+) -> bool:
+    """Move vehicle i by v·dt along its route (across lane joins) and shift its go-horizon by one
+    step; whether it has reached its goal (within ``goal_tol`` of the route's end)."""
+    h1 = horizon.shape[1]
+    n = route_n[i]
+    goal = route_start[i, n]
+    s_new = min(s[i] + speed[i] * dt, goal)
+    s[i] = s_new
+    while lane_slot[i] + 1 < n and s_new >= route_start[i, lane_slot[i] + 1]:
+        lane_slot[i] += 1
+    for k in range(h1 - 1):
+        horizon[i, k, 0] = horizon[i, k + 1, 0]
+        horizon[i, k, 1] = horizon[i, k + 1, 1]
+        horizon[i, k, 2] = horizon[i, k + 1, 2]
+    s_end = min(s_new + (h1 - 1) * speed[i] * dt, goal)
+    x, y, h, _slot = route_pose(lane_params, route_lane[i], route_start[i], n, lane_slot[i], s_end)
+    horizon[i, h1 - 1, 0] = x
+    horizon[i, h1 - 1, 1] = y
+    horizon[i, h1 - 1, 2] = h
+    return bool(s_new >= goal - goal_tol)
+
+
+@njit(cache=True, inline="always")
+def _stands_still(
+    i: int,
+    act: np.ndarray,
+    active: np.ndarray,
+    horizon: np.ndarray,
+    geom: np.ndarray,
+    params: np.ndarray,
+) -> bool:
+    """Whether vehicle i and every vehicle within its observation range stood still this step."""
+    if act[i]:
+        return False
+    xe, ye = horizon[i, 0, 0], horizon[i, 0, 1]
+    rng = params[P_OBS_RANGE] + 2.0 * geom[G_RADIUS]
+    for j in range(act.shape[0]):
+        if j != i and active[j] and act[j]:
+            dx = horizon[j, 0, 0] - xe
+            dy = horizon[j, 0, 1] - ye
+            if dx * dx + dy * dy <= rng * rng:
+                return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _reward_terms(
+    i: int,
+    beta: float,
+    went: bool,
+    stalemate_count: int,
+    collided: bool,
+    timed_out: bool,
+    route_lane: np.ndarray,
+    route_start: np.ndarray,
+    route_n: np.ndarray,
+    lane_slot: np.ndarray,
+    s: np.ndarray,
+    active: np.ndarray,
+    horizon: np.ndarray,
+    geom: np.ndarray,
+    params: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Vehicle i's reward terms of this step into ``out`` (zeroed before), with its driver type β:
+    time; speed when it went; stalemate after ``stalemate_steps`` standstill steps; follow while the
+    car ahead on its route is within range; collision; timeout (the last two exclusive)."""
+    out[R_TIME] = params[P_W_TIME] * beta + params[P_B_TIME]
+    if went:
+        out[R_SPEED] = params[P_W_SPEED] * beta + params[P_B_SPEED]
+    if stalemate_count >= params[P_STALEMATE_STEPS]:
+        out[R_STALEMATE] = params[P_W_STALE] * beta + params[P_B_STALE]
+    gap = front_gap_world(
+        route_lane,
+        route_start,
+        route_n,
+        lane_slot,
+        s,
+        active,
+        horizon,
+        i,
+        params[P_LOOKAHEAD],
+        geom[G_RADIUS],
+    )
+    if gap <= params[P_FOLLOW_RANGE]:
+        out[R_FOLLOW] = params[P_FOLLOW_WEIGHT] * (math.tanh(max(gap, 0.0) / 2.0) - 1.0)
+    if collided:
+        out[R_COLLISION] = params[P_W_COLL] * beta + params[P_B_COLL]
+    elif timed_out:
+        out[R_TIMEOUT] = params[P_W_TIMEOUT] * beta + params[P_B_TIMEOUT]
 
 
 @njit(cache=True)
@@ -417,6 +554,7 @@ def step_world(
     stalemate_count: np.ndarray,
     reward_terms: np.ndarray,
     action_taken: np.ndarray,
+    ego_only: np.ndarray,
     forced: np.ndarray,
     removed: np.ndarray,
     queue: np.ndarray,
@@ -428,26 +566,23 @@ def step_world(
 
     Order: actions (ego given, agents by the Oracle), stalemate breaker, action noise, motion along
     the routes, goals, collisions, reward terms, time limit. ``t``, ``outcome``, ``bg_collisions``
-    and ``stalemate_count`` are length-1 views into the batch arrays.
+    and ``stalemate_count`` are length-1 views into the batch arrays; ``ego_only`` is the (N,)
+    mask of slot 0.
     """
     for q in range(reward_terms.shape[0]):
         reward_terms[q] = 0.0
     if outcome[0] != RUNNING:
         return
-    n_slots, h1, _ = horizon.shape
-    dt = params[P_DT]
+    n_slots = active.shape[0]
     act = action_taken
     for i in range(n_slots):
         act[i] = False
         if active[i]:
             act[i] = not oracle_stop[i]
     act[0] = ego_action != 0
-    _break_stalemates(stop_weight, act, active, forced, queue, parent)
-    noise = params[P_NOISE]
-    if noise > 0.0:
-        for i in range(1, n_slots):
-            if active[i] and uniform_hash(seed, t[0], i) < noise:
-                act[i] = not act[i]
+    _break_stalemates(stop_weight, act, active, forced, queue, parent, ego_only)
+    _apply_noise(seed, t[0], act, active, ego_only, params[P_NOISE])
+    dt = params[P_DT]
     goal_tol = params[P_GOAL_TOL]
     ego_done = False
     for i in range(n_slots):
@@ -457,24 +592,19 @@ def step_world(
         moving[i] = act[i]
         if not act[i]:
             continue
-        n = route_n[i]
-        goal = route_start[i, n]
-        s_new = min(s[i] + speed[i] * dt, goal)
-        s[i] = s_new
-        while lane_slot[i] + 1 < n and s_new >= route_start[i, lane_slot[i] + 1]:
-            lane_slot[i] += 1
-        for k in range(h1 - 1):
-            horizon[i, k, 0] = horizon[i, k + 1, 0]
-            horizon[i, k, 1] = horizon[i, k + 1, 1]
-            horizon[i, k, 2] = horizon[i, k + 1, 2]
-        s_end = min(s_new + (h1 - 1) * speed[i] * dt, goal)
-        x, y, h, _slot = route_pose(
-            lane_params, route_lane[i], route_start[i], n, lane_slot[i], s_end
-        )
-        horizon[i, h1 - 1, 0] = x
-        horizon[i, h1 - 1, 1] = y
-        horizon[i, h1 - 1, 2] = h
-        if s_new >= goal - goal_tol:
+        if _advance(
+            i,
+            lane_params,
+            route_lane,
+            route_start,
+            route_n,
+            s,
+            lane_slot,
+            speed,
+            horizon,
+            dt,
+            goal_tol,
+        ):
             if i == 0:
                 ego_done = True
                 outcome[0] = SUCCESS
@@ -512,26 +642,16 @@ def step_world(
                 bg_collisions[0] += 1
     t[0] += 1
     # Stalemate: the ego and everyone in its observation range stood still this step.
-    radius = geom[G_RADIUS]
-    still = not act[0]
-    if still:
-        xe, ye = horizon[0, 0, 0], horizon[0, 0, 1]
-        rng = params[P_OBS_RANGE] + 2.0 * radius
-        for j in range(1, n_slots):
-            if active[j] and act[j]:
-                dx = horizon[j, 0, 0] - xe
-                dy = horizon[j, 0, 1] - ye
-                if dx * dx + dy * dy <= rng * rng:
-                    still = False
-                    break
+    still = _stands_still(0, act, active, horizon, geom, params)
     stalemate_count[0] = stalemate_count[0] + 1 if still else 0
-    b = beta_ego
-    reward_terms[R_TIME] = params[P_W_TIME] * b + params[P_B_TIME]
-    if act[0]:
-        reward_terms[R_SPEED] = params[P_W_SPEED] * b + params[P_B_SPEED]
-    if stalemate_count[0] >= params[P_STALEMATE_STEPS]:
-        reward_terms[R_STALEMATE] = params[P_W_STALE] * b + params[P_B_STALE]
-    gap = front_gap_world(
+    timed_out = not ego_collision and outcome[0] == RUNNING and t[0] >= params[P_MAX_STEPS]
+    _reward_terms(
+        0,
+        beta_ego,
+        act[0],
+        stalemate_count[0],
+        ego_collision,
+        timed_out,
         route_lane,
         route_start,
         route_n,
@@ -539,18 +659,164 @@ def step_world(
         s,
         active,
         horizon,
-        0,
-        params[P_LOOKAHEAD],
-        radius,
+        geom,
+        params,
+        reward_terms,
     )
-    if gap <= params[P_FOLLOW_RANGE]:
-        reward_terms[R_FOLLOW] = params[P_FOLLOW_WEIGHT] * (math.tanh(max(gap, 0.0) / 2.0) - 1.0)
     if ego_collision:
         outcome[0] = COLLISION
-        reward_terms[R_COLLISION] = params[P_W_COLL] * b + params[P_B_COLL]
-    elif outcome[0] == RUNNING and t[0] >= params[P_MAX_STEPS]:
+    elif timed_out:
         outcome[0] = TIMEOUT
-        reward_terms[R_TIMEOUT] = params[P_W_TIMEOUT] * b + params[P_B_TIMEOUT]
+
+
+@njit(cache=True)
+def step_vehicles_world(
+    actions: np.ndarray,
+    controlled: np.ndarray,
+    lane_params: np.ndarray,
+    route_lane: np.ndarray,
+    route_start: np.ndarray,
+    route_n: np.ndarray,
+    s: np.ndarray,
+    lane_slot: np.ndarray,
+    speed: np.ndarray,
+    beta: np.ndarray,
+    active: np.ndarray,
+    moving: np.ndarray,
+    horizon: np.ndarray,
+    oracle_stop: np.ndarray,
+    stop_weight: np.ndarray,
+    seed: np.uint64,
+    t: np.ndarray,
+    outcome: np.ndarray,
+    bg_collisions: np.ndarray,
+    vehicle_outcome: np.ndarray,
+    vehicle_stalemate: np.ndarray,
+    vehicle_reward_terms: np.ndarray,
+    action_taken: np.ndarray,
+    live: np.ndarray,
+    forced: np.ndarray,
+    removed: np.ndarray,
+    queue: np.ndarray,
+    parent: np.ndarray,
+    geom: np.ndarray,
+    params: np.ndarray,
+) -> None:
+    """Advance one world by one multi-agent step (skipped when its episode is over).
+
+    Every vehicle with ``controlled[i]`` takes ``actions[i]`` (never flipped by noise, never forced
+    by the stalemate breaker); the others act by the Oracle. Then motion; a vehicle reaching its
+    goal leaves the world (outcome success); every vehicle of a colliding pair leaves it (outcome
+    collision; Oracle-driven ones count as background collisions); each controlled vehicle that
+    was running gets its reward terms with its own β (:func:`_reward_terms`) and its own stalemate
+    count; at the time limit the running ones time out. The world's episode is over when no
+    controlled vehicle is running: ``outcome`` is then timeout if one timed out, else collision if
+    one collided, else success. ``t``, ``outcome`` and ``bg_collisions`` are length-1 views.
+    """
+    n_slots = active.shape[0]
+    for i in range(n_slots):
+        for q in range(vehicle_reward_terms.shape[1]):
+            vehicle_reward_terms[i, q] = 0.0
+    if outcome[0] != RUNNING:
+        return
+    act = action_taken
+    for i in range(n_slots):
+        live[i] = controlled[i] and active[i] and vehicle_outcome[i] == RUNNING
+        if controlled[i]:
+            act[i] = active[i] and actions[i] != 0
+        else:
+            act[i] = active[i] and not oracle_stop[i]
+    _break_stalemates(stop_weight, act, active, forced, queue, parent, controlled)
+    _apply_noise(seed, t[0], act, active, controlled, params[P_NOISE])
+    dt = params[P_DT]
+    goal_tol = params[P_GOAL_TOL]
+    for i in range(n_slots):
+        removed[i] = False
+        if not active[i]:
+            continue
+        moving[i] = act[i]
+        if act[i] and _advance(
+            i,
+            lane_params,
+            route_lane,
+            route_start,
+            route_n,
+            s,
+            lane_slot,
+            speed,
+            horizon,
+            dt,
+            goal_tol,
+        ):
+            vehicle_outcome[i] = SUCCESS
+            removed[i] = True
+    for i in range(n_slots):
+        if removed[i]:
+            active[i] = False
+            removed[i] = False
+    for i in range(n_slots):
+        if not active[i]:
+            continue
+        for j in range(i + 1, n_slots):
+            if active[j] and collides(
+                geom,
+                horizon[i, 0, 0],
+                horizon[i, 0, 1],
+                horizon[i, 0, 2],
+                horizon[j, 0, 0],
+                horizon[j, 0, 1],
+                horizon[j, 0, 2],
+            ):
+                removed[i] = True
+                removed[j] = True
+    for i in range(n_slots):
+        if removed[i]:
+            active[i] = False
+            vehicle_outcome[i] = COLLISION
+            if not controlled[i]:
+                bg_collisions[0] += 1
+    t[0] += 1
+    limit = t[0] >= params[P_MAX_STEPS]
+    for i in range(n_slots):
+        if not live[i]:
+            continue
+        still = _stands_still(i, act, active, horizon, geom, params)
+        vehicle_stalemate[i] = vehicle_stalemate[i] + 1 if still else 0
+        timed_out = limit and vehicle_outcome[i] == RUNNING
+        _reward_terms(
+            i,
+            beta[i],
+            act[i],
+            vehicle_stalemate[i],
+            vehicle_outcome[i] == COLLISION,
+            timed_out,
+            route_lane,
+            route_start,
+            route_n,
+            lane_slot,
+            s,
+            active,
+            horizon,
+            geom,
+            params,
+            vehicle_reward_terms[i],
+        )
+        if timed_out:
+            vehicle_outcome[i] = TIMEOUT
+    any_timeout = False
+    any_collision = False
+    for i in range(n_slots):
+        if controlled[i]:
+            if vehicle_outcome[i] == RUNNING:
+                return
+            any_timeout = any_timeout or vehicle_outcome[i] == TIMEOUT
+            any_collision = any_collision or vehicle_outcome[i] == COLLISION
+    if any_timeout:
+        outcome[0] = TIMEOUT
+    elif any_collision:
+        outcome[0] = COLLISION
+    else:
+        outcome[0] = SUCCESS
 
 
 # --------------------------------------------------------------------------- observation
@@ -571,14 +837,16 @@ def observe_world(
     params: np.ndarray,
     feat_off: np.ndarray,
     num_waypoints: int,
+    ego: int,
     obs: np.ndarray,
     mask: np.ndarray,
     order: np.ndarray,
     dist: np.ndarray,
 ) -> None:
-    """The ego's observation: rows of the ego (row 0) and the agents in range, nearest first.
+    """The observation of vehicle ``ego`` (slot 0 for the ego; any slot in the multi-agent env):
+    rows of that vehicle (row 0) and the other vehicles in its range, nearest first.
 
-    Features are in the ego's frame (x forward, y left), scaled and clipped to [−1, 1]; their
+    Features are in that vehicle's frame (x forward, y left), scaled and clipped to [−1, 1]; their
     groups are :data:`midas.sim.config.FEATURE_GROUPS` (the columns of each:
     ``World.feature_slices``).
     """
@@ -589,14 +857,14 @@ def observe_world(
         for f in range(n_feat):
             obs[r, f] = 0.0
     radius = geom[G_RADIUS]
-    xe, ye, he = horizon[0, 0, 0], horizon[0, 0, 1], horizon[0, 0, 2]
+    xe, ye, he = horizon[ego, 0, 0], horizon[ego, 0, 1], horizon[ego, 0, 2]
     ce, se = math.cos(he), math.sin(he)
-    ve = speed[0] if moving[0] else 0.0
+    ve = speed[ego] if moving[ego] else 0.0
     vex, vey = ve * ce, ve * se
     rng = params[P_OBS_RANGE] + 2.0 * radius
     count = 0
-    for j in range(1, n_slots):
-        if not active[j]:
+    for j in range(n_slots):
+        if j == ego or not active[j]:
             continue
         dx = horizon[j, 0, 0] - xe
         dy = horizon[j, 0, 1] - ye
@@ -615,7 +883,7 @@ def observe_world(
     vscale = params[P_VEL_SCALE]
     spacing = params[P_WP_SPACING]
     for r in range(count + 1):
-        j = 0 if r == 0 else order[r - 1]
+        j = ego if r == 0 else order[r - 1]
         mask[r] = True
         xj, yj, hj = horizon[j, 0, 0], horizon[j, 0, 1], horizon[j, 0, 2]
         if feat_off[F_POS] >= 0:
@@ -624,8 +892,8 @@ def observe_world(
             obs[r, feat_off[F_POS] + 1] = _clip1((-se * dx + ce * dy) / pscale)
         if feat_off[F_VEL] >= 0:
             vj = speed[j] if moving[j] else 0.0
-            if j == 0:
-                rvx, rvy = vex, vey  # the ego's own velocity
+            if j == ego:
+                rvx, rvy = vex, vey  # the observer's own velocity
             else:
                 rvx, rvy = vj * math.cos(hj) - vex, vj * math.sin(hj) - vey
             obs[r, feat_off[F_VEL]] = _clip1((ce * rvx + se * rvy) / vscale)
@@ -645,9 +913,9 @@ def observe_world(
                 obs[r, feat_off[F_WP] + 2 * k + 1] = _clip1((-se * dx + ce * dy) / pscale)
         if feat_off[F_TTC] >= 0:
             for q in range(4):
-                tau = ttc[q, 0, j] if j != 0 else np.inf
+                tau = ttc[q, ego, j] if j != ego else np.inf
                 obs[r, feat_off[F_TTC] + q] = 1.0 if tau == np.inf else math.tanh(tau / 2.0)
-        if feat_off[F_GAP] >= 0 and j != 0:
+        if feat_off[F_GAP] >= 0 and j != ego:
             obs[r, feat_off[F_GAP]] = math.tanh((dist[r - 1] - 2.0 * radius) / 2.0)
 
 
@@ -733,6 +1001,7 @@ def _make_drivers(parallel: bool):
         stalemate_count,
         reward_terms,
         action_taken,
+        ego_only,
         forced,
         removed,
         queue,
@@ -763,6 +1032,7 @@ def _make_drivers(parallel: bool):
                 stalemate_count[b : b + 1],
                 reward_terms[b],
                 action_taken[b],
+                ego_only,
                 forced[b],
                 removed[b],
                 queue[b],
@@ -812,17 +1082,154 @@ def _make_drivers(parallel: bool):
                 params,
                 feat_off,
                 num_waypoints,
+                0,
                 obs[b],
                 mask[b],
                 order[b],
                 dist[b],
             )
 
+    def step_vehicles_batch(
+        actions,
+        controlled,
+        lane_params,
+        route_lane,
+        route_start,
+        route_n,
+        s,
+        lane_slot,
+        speed,
+        beta,
+        active,
+        moving,
+        horizon,
+        oracle_stop,
+        stop_weight,
+        seed,
+        t,
+        outcome,
+        bg_collisions,
+        vehicle_outcome,
+        vehicle_stalemate,
+        vehicle_reward_terms,
+        action_taken,
+        live,
+        forced,
+        removed,
+        queue,
+        parent,
+        geom,
+        params,
+    ):
+        for b in loop(actions.shape[0]):
+            step_vehicles_world(
+                actions[b],
+                controlled[b],
+                lane_params,
+                route_lane[b],
+                route_start[b],
+                route_n[b],
+                s[b],
+                lane_slot[b],
+                speed[b],
+                beta[b],
+                active[b],
+                moving[b],
+                horizon[b],
+                oracle_stop[b],
+                stop_weight[b],
+                seed[b],
+                t[b : b + 1],
+                outcome[b : b + 1],
+                bg_collisions[b : b + 1],
+                vehicle_outcome[b],
+                vehicle_stalemate[b],
+                vehicle_reward_terms[b],
+                action_taken[b],
+                live[b],
+                forced[b],
+                removed[b],
+                queue[b],
+                parent[b],
+                geom,
+                params,
+            )
+
+    def observe_vehicles_batch(
+        observers,
+        lane_params,
+        route_lane,
+        route_start,
+        route_n,
+        s,
+        lane_slot,
+        speed,
+        active,
+        moving,
+        horizon,
+        ttc,
+        geom,
+        params,
+        feat_off,
+        num_waypoints,
+        obs,
+        mask,
+        order,
+        dist,
+    ):
+        for b in loop(observers.shape[0]):
+            for m in range(observers.shape[1]):
+                e = observers[b, m]
+                if e < 0:
+                    obs[b, m] = 0.0
+                    mask[b, m] = False
+                    continue
+                observe_world(
+                    lane_params,
+                    route_lane[b],
+                    route_start[b],
+                    route_n[b],
+                    s[b],
+                    lane_slot[b],
+                    speed[b],
+                    active[b],
+                    moving[b],
+                    horizon[b],
+                    ttc[b],
+                    geom,
+                    params,
+                    feat_off,
+                    num_waypoints,
+                    e,
+                    obs[b, m],
+                    mask[b, m],
+                    order[b],
+                    dist[b],
+                )
+
     def jit(fn: Any) -> Any:
         return njit(cache=True, parallel=parallel)(fn)
 
-    return jit(predict_batch), jit(step_batch), jit(observe_batch)
+    return (
+        jit(predict_batch),
+        jit(step_batch),
+        jit(observe_batch),
+        jit(step_vehicles_batch),
+        jit(observe_vehicles_batch),
+    )
 
 
-predict_serial, step_serial, observe_serial = _make_drivers(False)
-predict_parallel, step_parallel, observe_parallel = _make_drivers(True)
+(
+    predict_serial,
+    step_serial,
+    observe_serial,
+    step_vehicles_serial,
+    observe_vehicles_serial,
+) = _make_drivers(False)
+(
+    predict_parallel,
+    step_parallel,
+    observe_parallel,
+    step_vehicles_parallel,
+    observe_vehicles_parallel,
+) = _make_drivers(True)

@@ -13,6 +13,9 @@ One step of every world (dt = 0.1 s):
 6. the ego's reward terms; the time limit;
 7. prediction for the next step: go-horizons, TTC tables, the Oracle's decisions, the gap to the
    car ahead of the ego; then, when asked, the ego's observation.
+
+:meth:`World.step_vehicles` is the multi-agent step: the caller drives any set of vehicles, each
+with its own outcome and reward; :meth:`World.observe_vehicles` observes from any vehicle.
 """
 
 from __future__ import annotations
@@ -163,11 +166,19 @@ class World:
                 K.step_parallel,
                 K.observe_parallel,
             )
+            self._step_vehicles, self._observe_vehicles = (
+                K.step_vehicles_parallel,
+                K.observe_vehicles_parallel,
+            )
         else:
             self._predict, self._step, self._observe = (
                 K.predict_serial,
                 K.step_serial,
                 K.observe_serial,
+            )
+            self._step_vehicles, self._observe_vehicles = (
+                K.step_vehicles_serial,
+                K.observe_vehicles_serial,
             )
         self._lane_params = np.ascontiguousarray(network.lane_params)
         self._geom = self._geometry(cfg)
@@ -189,6 +200,17 @@ class World:
         self.reward_terms = np.zeros((B, len(REWARD_TERMS)), np.float64)
         #: (B, N) bool: the action each vehicle executed in the last step (True = go).
         self.action_taken = np.zeros((B, N), np.bool_)
+        #: (B, N) int8: each vehicle's own outcome under :meth:`step_vehicles` (codes of
+        #: ``OUTCOMES``; 4 for an empty slot): running while in the world, success once it reached
+        #: its goal, collision, timeout. :meth:`step` leaves it as :meth:`load` set it.
+        self.vehicle_outcome = np.full((B, N), K.EMPTY, np.int8)
+        #: (B, N, len(REWARD_TERMS)) float64: each controlled vehicle's reward terms of the last
+        #: :meth:`step_vehicles` (zero for the others).
+        self.vehicle_reward_terms = np.zeros((B, N, len(REWARD_TERMS)), np.float64)
+        self._vehicle_stalemate = np.zeros((B, N), np.int64)
+        self._live = np.zeros((B, N), np.bool_)
+        self._ego_only = np.zeros(N, np.bool_)
+        self._ego_only[0] = True
         self._forced = np.zeros((B, N), np.bool_)
         self._removed = np.zeros((B, N), np.bool_)
         self._queue = np.zeros((B, N), np.int64)
@@ -301,6 +323,10 @@ class World:
         st.num_agents[b] = len(spec.agents)
         self.reward_terms[b] = 0.0
         self.action_taken[b] = False
+        self.vehicle_outcome[b] = K.EMPTY
+        self.vehicle_outcome[b, : len(spec.vehicles)] = K.RUNNING
+        self.vehicle_reward_terms[b] = 0.0
+        self._vehicle_stalemate[b] = 0
         K.fill_horizon_world(
             self._lane_params,
             st.route_lane[b],
@@ -355,6 +381,7 @@ class World:
             st.stalemate_count,
             self.reward_terms,
             self.action_taken,
+            self._ego_only,
             self._forced,
             self._removed,
             self._queue,
@@ -363,6 +390,75 @@ class World:
             self._params,
         )
         self._predict_and_observe(running, observe=observe)
+
+    def step_vehicles(
+        self, actions: NDArray[np.integer] | NDArray[np.bool_], controlled: NDArray[np.bool_]
+    ) -> None:
+        """The multi-agent step: advance every running world by one step, the caller driving the
+        vehicles of ``controlled``.
+
+        Controlled vehicles take their actions as given (action noise and the stalemate breaker
+        leave them alone); the other vehicles act by the Oracle. A vehicle that reaches its goal
+        leaves the world (:attr:`vehicle_outcome` success), as does every vehicle of a colliding
+        pair (collision; the Oracle-driven ones count in ``state.bg_collisions``). Each controlled
+        vehicle that was running gets the reward terms of :class:`~midas.sim.config.RewardConfig`
+        in :attr:`vehicle_reward_terms`, with its own β, its own stalemate count and the car
+        ahead on its own route; at the time limit the running ones time out. A world's episode is
+        over when none of its controlled vehicles is running; ``state.outcome`` then reads
+        timeout if one timed out, else collision if one collided, else success. Nothing is
+        observed: call :meth:`observe_vehicles`. (:meth:`snapshot` covers :meth:`step` only.)
+
+        Args:
+            actions: (B, N) integers, 0 = stop, 1 = go, for every slot (read where controlled).
+            controlled: (B, N) bool: the vehicles the caller drives; every running world must
+                have one that is running.
+        """
+        B, N = self.num_worlds, self.config.max_agents
+        a = np.asarray(actions)
+        c = np.asarray(controlled)
+        if a.shape != (B, N) or a.dtype.kind not in "iub" or not np.all((a == 0) | (a == 1)):
+            raise ConfigError(f"actions must be a ({B}, {N}) array of integers, each 0 or 1")
+        if c.shape != (B, N) or c.dtype != np.bool_:
+            raise ConfigError(f"controlled must be a ({B}, {N}) bool array")
+        st = self.state
+        running = st.outcome == K.RUNNING
+        driven = (c & (self.vehicle_outcome == K.RUNNING)).any(axis=1)
+        if (running & ~driven).any():
+            b = int(np.flatnonzero(running & ~driven)[0])
+            raise ConfigError(f"world {b} is running but none of its controlled vehicles is")
+        self._step_vehicles(
+            a.astype(np.int64, copy=False),
+            np.ascontiguousarray(c),
+            self._lane_params,
+            st.route_lane,
+            st.route_start,
+            st.route_n,
+            st.s,
+            st.lane_slot,
+            st.speed,
+            st.beta,
+            st.active,
+            st.moving,
+            st.horizon,
+            st.oracle_stop,
+            st.stop_weight,
+            st.seed,
+            st.t,
+            st.outcome,
+            st.bg_collisions,
+            self.vehicle_outcome,
+            self._vehicle_stalemate,
+            self.vehicle_reward_terms,
+            self.action_taken,
+            self._live,
+            self._forced,
+            self._removed,
+            self._queue,
+            self._parent,
+            self._geom,
+            self._params,
+        )
+        self._predict_and_observe(running, observe=False)
 
     def _predict_and_observe(self, which: NDArray[np.bool_], *, observe: bool) -> None:
         st = self.state
@@ -413,6 +509,66 @@ class World:
             self.config.num_waypoints,
             self.obs,
             self.mask,
+            self._order,
+            self._dist,
+        )
+
+    def observe_vehicles(
+        self,
+        vehicles: NDArray[np.integer],
+        obs: NDArray[np.float32],
+        mask: NDArray[np.bool_],
+    ) -> None:
+        """Observations from any vehicles, each in its own frame, batched over worlds.
+
+        Vehicle ``vehicles[b, m]`` of world b observes as the ego does in :attr:`obs` (itself in
+        row 0, then the vehicles in its range, nearest first; the same features, scales and TTC
+        hypotheses, with itself in the ego's place) into ``obs[b, m]`` and ``mask[b, m]``. A vehicle
+        that has left the world observes from where it left; −1 writes zeros.
+
+        Args:
+            vehicles: (B, M) integer slots in [−1, N).
+            obs: (B, M, N, F) float32, written.
+            mask: (B, M, N) bool, written.
+        """
+        B, N, F = self.num_worlds, self.config.max_agents, self.config.num_features
+        v = np.asarray(vehicles)
+        if v.ndim != 2 or v.shape[0] != B or v.dtype.kind not in "iu":
+            raise ConfigError(f"vehicles must be a ({B}, M) integer array, got {v.dtype} {v.shape}")
+        if v.size and (v.min() < -1 or v.max() >= N):
+            raise ConfigError(f"vehicle slots must lie in [-1, {N}) (−1: none)")
+        M = v.shape[1]
+        for name, array, shape, dtype in (
+            ("obs", obs, (B, M, N, F), np.float32),
+            ("mask", mask, (B, M, N), np.bool_),
+        ):
+            if (
+                not isinstance(array, np.ndarray)
+                or array.shape != shape
+                or array.dtype != dtype
+                or not array.flags.c_contiguous
+            ):
+                raise ConfigError(f"{name} must be a C-contiguous {np.dtype(dtype)} array {shape}")
+        st = self.state
+        self._observe_vehicles(
+            v.astype(np.int64, copy=False),
+            self._lane_params,
+            st.route_lane,
+            st.route_start,
+            st.route_n,
+            st.s,
+            st.lane_slot,
+            st.speed,
+            st.active,
+            st.moving,
+            st.horizon,
+            st.ttc,
+            self._geom,
+            self._params,
+            self._feat_off,
+            self.config.num_waypoints,
+            obs,
+            mask,
             self._order,
             self._dist,
         )

@@ -1,5 +1,6 @@
-"""Rendering: top-down RGB frames of a world and GIF export."""
+"""Rendering: top-down RGB frames of a world and GIF export; the HTML replay viewer."""
 
+from midas.viz.html import Replay, replay_page, save_replay
 from midas.viz.render import Renderer, save_gif
 
-__all__ = ["Renderer", "save_gif"]
+__all__ = ["Renderer", "Replay", "replay_page", "save_gif", "save_replay"]

@@ -79,9 +79,9 @@ _ROUTE_PX = 3.5
 _LABEL_PX = 11.0
 _TITLE_FONT_PX = 14.0
 #: Road surface width drawn under each centreline, metres.
-_ROAD_WIDTH_M = 4.4
+ROAD_WIDTH_M = 4.4
 #: Margin around the map's lanes in the ``"map"`` view, metres.
-_MAP_MARGIN_M = 4.0
+MAP_MARGIN_M = 4.0
 #: Arc-length spacing of the samples of curved lanes, metres.
 _ARC_STEP_M = 0.25
 
@@ -102,7 +102,22 @@ def lane_polyline(lane: Lane, s_from: float = 0.0) -> NDArray[np.float64]:
     return np.stack([x, y], axis=-1)
 
 
-def _convex_hull(points: NDArray[np.float64]) -> NDArray[np.float64]:
+def map_limits(
+    lane_lines: Sequence[NDArray[np.float64]],
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The square ((x0, x1), (y0, y1)) of the ``"map"`` view, metres: the lanes' bounding box
+    (of their (P, 2) centreline points) squared about its centre, with a margin."""
+    pts = np.concatenate(lane_lines)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre = (lo + hi) / 2.0
+    half = float((hi - lo).max()) / 2.0 + MAP_MARGIN_M
+    return (
+        (float(centre[0]) - half, float(centre[0]) + half),
+        (float(centre[1]) - half, float(centre[1]) + half),
+    )
+
+
+def convex_hull(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Convex hull of (P, 2) points, counter-clockwise, (Q, 2) (Andrew's monotone chain)."""
     pts = np.unique(points, axis=0)
     if len(pts) < 3:
@@ -196,14 +211,7 @@ class Renderer:
         self.height_px = size_px + title_px
 
         self._lane_lines = [lane_polyline(lane) for lane in network.lanes]
-        pts = np.concatenate(self._lane_lines)
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        centre = (lo + hi) / 2.0
-        half = float((hi - lo).max()) / 2.0 + _MAP_MARGIN_M
-        self._map_limits = (
-            (float(centre[0]) - half, float(centre[0]) + half),
-            (float(centre[1]) - half, float(centre[1]) + half),
-        )
+        self._map_limits = map_limits(self._lane_lines)
 
         self._figure = Figure(
             figsize=(self.width_px / _DPI, self.height_px / _DPI),
@@ -246,7 +254,7 @@ class Renderer:
         ax.add_collection(self._road, autolim=False)
         for inter in net.intersections:
             pts = np.concatenate([self._lane_lines[net.index[lid]] for lid in inter.lanes])
-            hull = _convex_hull(pts)
+            hull = convex_hull(pts)
             if len(hull) >= 3:
                 ax.add_patch(
                     Polygon(
@@ -398,7 +406,7 @@ class Renderer:
         self._ax.set_xlim(x0, x1)
         self._ax.set_ylim(y0, y1)
         px_per_m = self.width_px / (x1 - x0)
-        self._road.set_linewidth(_ROAD_WIDTH_M * px_per_m * 72.0 / _DPI)
+        self._road.set_linewidth(ROAD_WIDTH_M * px_per_m * 72.0 / _DPI)
         diagonal_px = math.hypot(self.config.vehicle_length, self.config.vehicle_width) * px_per_m
         self._ego_halo.set_markersize(max(26.0 * self._scale, 1.6 * diagonal_px) * 72.0 / _DPI)
         self._canvas.draw()

@@ -1,0 +1,264 @@
+"""Stable-Baselines3's DQN (or PPO) on midas/Neighborhood-v0, then greedy on the test set.
+
+Trains on generic episodes of the env as registered, its ``Dict`` observation read by SB3's
+``MultiInputPolicy`` (``--flatten``: Gymnasium's ``FlattenObservation``, one (833,) float32
+vector, and ``MlpPolicy``), then plays every episode of a data set (default ``test``, 500
+episodes) once with the deterministic policy and prints success / collision / timeout in % and
+the mean episode length in steps, the metrics of ``midas eval``.
+
+    python examples/sb3_dqn.py                          # DQN, MultiInputPolicy, 24k steps
+    python examples/sb3_dqn.py --flatten --seed 1       # DQN, MlpPolicy
+    python examples/sb3_dqn.py --algo ppo --json out/sb3-ppo.json
+
+24k environment steps is the budget of our own learners' ``cpu`` preset (``midas train --preset
+cpu``). SB3's defaults are kept except where they assume a far longer run (:data:`DQN_CHANGES`).
+Needs the ``sb3`` extra (``pip install -e '.[sb3]'``) and the data-set suite (``midas datasets
+build --seed 0 --out datasets``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import stable_baselines3
+import torch
+from gymnasium.wrappers import FlattenObservation
+from stable_baselines3 import DQN, PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from midas.envs import ENV_ID
+from midas.envs.common import Episodes
+from midas.errors import ConfigError, MidasError
+from midas.evaluate.metrics import episode_metrics
+from midas.io import write_atomic
+from midas.names import DEFAULT_DATASETS_DIR
+
+ALGOS = ("dqn", "ppo")
+
+#: What differs from SB3's DQN defaults; every other setting is SB3's (lr 1e-4, batch 32,
+#: γ 0.99, train_freq 4, learning_starts 100, ε 1 → 0.05 over the first 10 % of the steps, …).
+DQN_CHANGES: dict[str, Any] = {
+    # SB3's 10k suits Atari's 10M steps; in 24k it would sync the target network twice, leaving
+    # the first 10k steps bootstrapped from the random initial network.
+    "target_update_interval": 1_000,
+}
+
+
+def _setting(default: Any, doc: str) -> Any:
+    """A field of :class:`Settings` whose ``doc`` is its ``--help`` text."""
+    return dataclasses.field(default=default, metadata={"help": doc})
+
+
+@dataclass(frozen=True)
+class Settings:
+    """One training run and its evaluation (each field's ``help`` is its command-line help)."""
+
+    algo: str = _setting("dqn", "SB3 algorithm")
+    flatten: bool = _setting(
+        False, "train MlpPolicy on FlattenObservation instead of MultiInputPolicy on the Dict"
+    )
+    steps: int = _setting(24_000, "environment steps of training")
+    seed: int = _setting(0, "seed of SB3 (torch, NumPy, action space) and of the training episodes")
+    dataset: str = _setting("test", "data set evaluated on: a suite name or a data-set file")
+    datasets_dir: str = _setting(
+        DEFAULT_DATASETS_DIR, "where `midas datasets build` wrote the suite"
+    )
+    eval_episodes: int | None = _setting(None, "evaluate on the first N episodes only")
+    threads: int = _setting(1, "torch threads (1 leaves the simulator a core of two)")
+    device: str = _setting("cpu", "torch device (SB3's small networks are fastest on the CPU)")
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ConfigError(f"algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
+        for name, low in (("steps", 1), ("seed", 0), ("threads", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+        if self.eval_episodes is not None and (
+            isinstance(self.eval_episodes, bool)
+            or not isinstance(self.eval_episodes, int)
+            or self.eval_episodes < 1
+        ):
+            raise ConfigError(
+                f"eval_episodes must be None or an integer >= 1, got {self.eval_episodes!r}"
+            )
+        try:
+            torch.device(self.device)
+        except (RuntimeError, TypeError):
+            raise ConfigError(
+                f"device must be a torch device such as cpu or cuda, got {self.device!r}"
+            ) from None
+
+    @property
+    def policy(self) -> str:
+        """The SB3 policy that reads this observation."""
+        return "MlpPolicy" if self.flatten else "MultiInputPolicy"
+
+
+def make_env(flatten: bool, **kwargs: Any) -> gym.Env[Any, Any]:
+    """``midas/Neighborhood-v0`` as registered, with ``FlattenObservation`` when ``flatten``.
+
+    The flat vector is the Dict's parts in its key order: ``agents`` (26 × 31, row-major),
+    ``beta`` (1), ``mask`` (26), float32.
+    """
+    env = gym.make(ENV_ID, **kwargs)
+    return FlattenObservation(env) if flatten else env
+
+
+def algorithm(settings: Settings, env: gym.Env[Any, Any], **overrides: Any) -> BaseAlgorithm:
+    """The SB3 model of ``settings`` on ``env``: SB3's defaults, :data:`DQN_CHANGES` for DQN and
+    ``overrides`` (tests shrink PPO's rollout with them)."""
+    common: dict[str, Any] = {"seed": settings.seed, "device": settings.device, "verbose": 0}
+    if settings.algo == "dqn":
+        # Every transition of the run fits, as in SB3's 1M default, without reserving 1M slots of
+        # two (26, 31) observations (6.7 GB).
+        kwargs = {"buffer_size": max(settings.steps, 2), **DQN_CHANGES, **overrides}
+        return DQN(settings.policy, env, **common, **kwargs)
+    return PPO(settings.policy, env, **common, **overrides)
+
+
+def train(settings: Settings, **overrides: Any) -> tuple[BaseAlgorithm, float]:
+    """Train on generic episodes; the model and the training wall time in seconds."""
+    torch.set_num_threads(settings.threads)
+    model = algorithm(settings, make_env(settings.flatten), **overrides)
+    start = time.perf_counter()
+    model.learn(total_timesteps=settings.steps)
+    return model, time.perf_counter() - start
+
+
+def evaluation_env(
+    flatten: bool,
+    episodes: Episodes = "test",
+    datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
+) -> gym.Env[Any, Any]:
+    """The env that plays a data set's episodes, one per reset (a missing data set fails here,
+    before any training)."""
+    return make_env(flatten, episodes=episodes, datasets_dir=datasets_dir)
+
+
+def evaluate(
+    model: BaseAlgorithm, env: gym.Env[Any, Any], limit: int | None = None
+) -> dict[str, Any]:
+    """Play each episode of ``env``'s data set once (the first ``limit``) with the greedy policy.
+
+    Returns ``midas eval``'s metrics (``success``, ``collision``, ``timeout`` in %,
+    ``time_to_finish``: mean episode length in steps over all episodes), ``episodes`` and the
+    wall time ``eval_s``.
+    """
+    total = len(env.unwrapped.episodes.specs)  # type: ignore[attr-defined]
+    count = total if limit is None else min(limit, total)
+    outcome = np.zeros(count, np.int64)
+    length = np.zeros(count, np.int64)
+    start = time.perf_counter()
+    for k in range(count):
+        obs, _ = env.reset(seed=k)  # the data set's episode k
+        done = False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(int(action))
+            done = terminated or truncated
+        # Terminated: success or collision; truncated: the 200-step timeout.
+        outcome[k], length[k] = info["outcome"], info["t"]
+    return {
+        "episodes": count,
+        **episode_metrics(outcome, length),
+        "eval_s": time.perf_counter() - start,
+    }
+
+
+def run(settings: Settings) -> dict[str, Any]:
+    """Train, evaluate and describe the run as a JSON-ready dict."""
+    env = evaluation_env(settings.flatten, settings.dataset, settings.datasets_dir)
+    model, train_s = train(settings)
+    result = evaluate(model, env, settings.eval_episodes)
+    env.close()
+    hyper = {
+        name: getattr(model, name)
+        for name in (
+            "learning_rate",
+            "buffer_size",
+            "learning_starts",
+            "batch_size",
+            "gamma",
+            "train_freq",
+            "gradient_steps",
+            "target_update_interval",
+            "exploration_fraction",
+            "exploration_initial_eps",
+            "exploration_final_eps",
+            "n_steps",
+            "n_epochs",
+            "gae_lambda",
+            "ent_coef",
+        )
+        if hasattr(model, name)
+    }
+    if "train_freq" in hyper:
+        hyper["train_freq"] = [hyper["train_freq"].frequency, hyper["train_freq"].unit.value]
+    return {
+        **dataclasses.asdict(settings),
+        "policy": settings.policy,
+        "dataset": settings.dataset,
+        **result,
+        "train_s": train_s,
+        "hyperparameters": hyper,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "machine": platform.processor() or platform.machine(),
+    }
+
+
+def parse_args(argv: Sequence[str] | None = None) -> tuple[Settings, str | None]:
+    """The run's settings and the ``--json`` path from the command line."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    for field in dataclasses.fields(Settings):
+        flag, doc = f"--{field.name.replace('_', '-')}", field.metadata["help"]
+        if field.name == "flatten":
+            parser.add_argument(flag, action="store_true", help=doc)
+        elif field.name == "algo":
+            parser.add_argument(flag, choices=ALGOS, default=field.default, help=doc)
+        else:
+            kind = int if field.type in ("int", "int | None") else str
+            shown = "all" if field.default is None else field.default
+            parser.add_argument(
+                flag, type=kind, default=field.default, help=f"{doc} (default: {shown})"
+            )
+    parser.add_argument("--json", metavar="PATH", help="also write the result as a JSON file")
+    args = parser.parse_args(argv)
+    try:
+        settings = Settings(**{f.name: getattr(args, f.name) for f in dataclasses.fields(Settings)})
+    except ConfigError as exc:
+        parser.error(str(exc))
+    return settings, args.json
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    settings, json_path = parse_args(argv)
+    try:
+        result = run(settings)
+    except MidasError as exc:
+        raise SystemExit(f"sb3_dqn.py: error: {exc}") from None
+    print(
+        f"SB3 {settings.algo.upper()} ({settings.policy}), {settings.steps:,} steps, seed "
+        f"{settings.seed}: on {result['dataset']} ({result['episodes']} episodes) success "
+        f"{result['success']:.2f} %, collision {result['collision']:.2f} %, timeout "
+        f"{result['timeout']:.2f} %, mean {result['time_to_finish']:.1f} steps "
+        f"[training {result['train_s']:.0f} s, evaluation {result['eval_s']:.0f} s]"
+    )
+    if json_path:
+        write_atomic(json_path, (json.dumps(result, indent=2) + "\n").encode())
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,94 @@
+"""Smoke runs of `midas map show` and `midas map check`, and `--map NAME` on other commands."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+from midas.cli import main
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "maps" / "loop.json"
+
+
+@pytest.mark.parametrize("name", ["twin-roundabouts", str(EXAMPLE)])
+def test_map_show_writes_a_png(
+    name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "map.png"
+    assert main(["map", "show", name, "--out", str(out), "--width", "500"]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    assert out.stat().st_size > 0
+    with Image.open(out) as im:
+        assert im.format == "PNG" and im.size[0] == 500
+
+
+def test_map_show_names_the_file_after_the_map(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["map", "show", str(EXAMPLE), "--width", "400"]) == 0
+    assert (tmp_path / "loop.png").stat().st_size > 0
+    assert main(["map", "show", "neighborhood", "--out", "m.gif"]) == 2
+    assert "writes .png files" in capsys.readouterr().err
+    assert main(["map", "show", "town"]) == 2
+    assert "unknown map 'town'" in capsys.readouterr().err
+
+
+def test_map_check_summarizes_a_valid_map(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["map", "check", "twin-roundabouts"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("ok: twin-roundabouts")
+    assert "lanes: 150 (86 straight, 64 arcs)" in out
+    assert "intersections: 18 (6 t-intersection, 8 roundabout, 4 corner)" in out
+    assert "conflict points: 44 (18 cross, 26 merge)" in out
+    assert "interaction sites: 32 (6 with three lanes)" in out and "note" not in out
+    assert main(["map", "check", str(EXAMPLE)]) == 0
+    out = capsys.readouterr().out
+    assert "lanes: 8 (4 straight, 4 arcs)" in out and "note: no interaction site" in out
+
+
+def test_map_check_lists_every_problem(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = json.loads(EXAMPLE.read_text())
+    data["lanes"][0]["start"] = [5.0, "0"]  # S0: a text coordinate
+    data["lanes"][3]["turn"] = "around"  # K1
+    data["intersections"][0]["lanes"] = []
+    data["colour"] = "blue"
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(data))
+    assert main(["map", "check", str(path)]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"{path}: 4 problems"
+    assert len(lines) == 5 and all(line.startswith("  - ") for line in lines[1:])
+    text = "\n".join(lines)
+    for part in ("unknown field 'colour'", "lane 'S0', field 'start'", "lane 'K1'", "'around'",
+                 "intersection 'k0'"):  # fmt: skip
+        assert part in text, part
+    path.write_text("{not json")
+    assert main(["map", "check", str(path)]) == 1
+    assert "not valid JSON" in capsys.readouterr().out
+    assert main(["map", "check", str(tmp_path / "absent.json")]) == 1
+    assert "cannot read the map file" in capsys.readouterr().out
+
+
+def test_map_subcommand_needs_an_action(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["map"])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit):
+        main(["map", "show", "neighborhood", "--width", "0"])
+    assert "positive integer" in capsys.readouterr().err
+
+
+def test_other_commands_take_a_builtin_map_by_name(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "s.json"
+    argv = ["simulate", "--episodes", "4", "--worlds", "4", "--agents", "3", "--json", str(out)]
+    assert main([*argv, "--map", "twin-roundabouts"]) == 0
+    assert json.loads(out.read_text())["episodes"] == 4
+    assert main([*argv, "--map", str(EXAMPLE)]) == 0
+    assert main([*argv, "--map", "twin"]) == 2
+    assert "unknown map 'twin'" in capsys.readouterr().err
