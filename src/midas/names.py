@@ -19,9 +19,15 @@ TD_VARIANTS: tuple[str, ...] = ("twin", "double", "clipped", "dqn")
 PRESETS: tuple[str, ...] = ("paper", "cpu", "smoke")
 #: The rule-based planners (:mod:`midas.planners`).
 RULE_PLANNERS: tuple[str, ...] = ("oracle", "car-follower")
-#: The built-in maps (:func:`midas.roads.resolve.builtin_map`); the first is the default of
-#: every command.
+#: How tables and figures write them.
+RULE_PLANNER_DISPLAY_NAMES: dict[str, str] = {"oracle": "Oracle", "car-follower": "Car Follower"}
+#: How a learned planner's name begins: ``checkpoint:PATH`` (a network of ``midas train``) or
+#: ``pretrained:MODEL[/SEED]`` (a shipped one, :mod:`midas.learn.pretrained`).
+LEARNED_PLANNER_PREFIXES: tuple[str, ...] = ("checkpoint:", "pretrained:")
+#: The built-in maps (:func:`midas.roads.resolve.builtin_map`).
 BUILTIN_MAPS: tuple[str, ...] = ("neighborhood", "twin-roundabouts")
+#: The map of a command, env or function given none.
+DEFAULT_MAP = BUILTIN_MAPS[0]
 #: Kinds of intersection of a map.
 INTERSECTION_KINDS: tuple[str, ...] = ("t-intersection", "roundabout", "corner")
 #: Variants of an interaction episode (:mod:`midas.scenarios.interaction`).
@@ -32,5 +38,13 @@ INTERACTION_VARIANTS: tuple[str, ...] = ("essential", "basic")
 TIE_BREAKS: tuple[str, ...] = ("uniform", "original")
 #: torch devices a run may ask for.
 DEVICES: tuple[str, ...] = ("cpu", "cuda")
+#: The data sets of the standard suite (:mod:`midas.scenarios.suite`).
+SUITE_NAMES: tuple[str, ...] = (
+    "train-collision",
+    "train-interaction",
+    "validation",
+    "test",
+    "test-interaction",
+)
 #: Where ``midas datasets build`` writes the standard suite, and where every command looks.
 DEFAULT_DATASETS_DIR = "datasets"

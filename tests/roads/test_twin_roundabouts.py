@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from midas.errors import MapError
-from midas.names import BUILTIN_MAPS
+from midas.names import BUILTIN_MAPS, DEFAULT_MAP
 from midas.roads import (
     RoadNetwork,
     build_twin_roundabouts,
@@ -20,7 +20,7 @@ from midas.roads import (
 )
 from midas.roads import neighborhood as nb
 from midas.roads.neighborhood import CENTER as C
-from midas.roads.resolve import BUILDERS, DEFAULT_MAP
+from midas.roads.resolve import BUILDERS
 from midas.roads.twin_roundabouts import EAST_OFFSET as D
 
 EAST = {"E": "R", "H": "J", "B": "K"}

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from midas.errors import ConfigError, DatasetError
+from midas.names import SUITE_NAMES
 from midas.roads import builtin_map
 from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.suite import (
-    SUITE_NAMES,
     SuiteSizes,
     TrainingMix,
     _stratified_split,

@@ -9,11 +9,12 @@ import pytest
 
 from midas.errors import DatasetError
 from midas.evaluate.runner import rollout
+from midas.names import SUITE_NAMES
 from midas.planners import make_planner
 from midas.roads import RoadNetwork, builtin_map
 from midas.scenarios import GenericEpisodes, collision_episodes, conflict_sites
 from midas.scenarios.collision import always_go_outcomes
-from midas.scenarios.suite import SUITE_NAMES, SuiteSizes, build_suite, load_suite_dataset
+from midas.scenarios.suite import SuiteSizes, build_suite, load_suite_dataset
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 

@@ -63,7 +63,8 @@ from midas.scenarios.generic import GenericEpisodes
 from midas.sim.config import SimConfig
 from midas.sim.world import World
 
-VARIANTS: tuple[str, ...] = ("eager", "optimized", "compiled")
+#: The ways each network's update is run (the module's docstring), the plain one first.
+UPDATE_VARIANTS: tuple[str, ...] = ("eager", "optimized", "compiled")
 #: Seconds the compiled variant may spend compiling (its warm-up) before it is given up.
 COMPILE_LIMIT_S = 120.0
 _WARMUP = 3
@@ -303,7 +304,7 @@ def run_train_benchmark(
         torch.set_num_threads(threads if threads is not None else previous_threads)
         rng = np.random.default_rng(seed)
         num_rows = SimConfig().max_agents
-        variants = VARIANTS if compile_ else VARIANTS[:2]
+        variants = UPDATE_VARIANTS if compile_ else UPDATE_VARIANTS[:2]
         samples = {}
         for model in models:
             timed = [buffer.sample(batch, rng) for _ in range(repeats)]

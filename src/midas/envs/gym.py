@@ -24,7 +24,7 @@ from midas.envs.common import (
     resolve_settings,
 )
 from midas.errors import ConfigError
-from midas.names import DEFAULT_DATASETS_DIR
+from midas.names import DEFAULT_DATASETS_DIR, DEFAULT_MAP
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericConfig, GenericEpisodes
 from midas.sim.config import REWARD_TERMS, SimConfig
@@ -90,7 +90,7 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
     def __init__(
         self,
         render_mode: str | None = None,
-        road_map: str | RoadNetwork = "neighborhood",
+        road_map: str | RoadNetwork = DEFAULT_MAP,
         sim_config: SimConfig | dict[str, Any] | None = None,
         generic_config: GenericConfig | dict[str, Any] | None = None,
         episodes: Episodes | None = None,
@@ -200,7 +200,7 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         self,
         num_envs: int = 1,
         render_mode: str | None = None,
-        road_map: str | RoadNetwork = "neighborhood",
+        road_map: str | RoadNetwork = DEFAULT_MAP,
         sim_config: SimConfig | dict[str, Any] | None = None,
         generic_config: GenericConfig | dict[str, Any] | None = None,
     ) -> None:

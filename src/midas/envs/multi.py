@@ -26,7 +26,7 @@ from midas.envs.common import (
     resolve_settings,
 )
 from midas.errors import ConfigError
-from midas.names import DEFAULT_DATASETS_DIR
+from midas.names import DEFAULT_DATASETS_DIR, DEFAULT_MAP
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericConfig
 from midas.sim import kernels as K
@@ -163,7 +163,7 @@ class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: igno
     def __init__(
         self,
         render_mode: str | None = None,
-        road_map: str | RoadNetwork = "neighborhood",
+        road_map: str | RoadNetwork = DEFAULT_MAP,
         sim_config: SimConfig | dict[str, Any] | None = None,
         generic_config: GenericConfig | dict[str, Any] | None = None,
         controlled: str | int | Sequence[int] = "all",

@@ -43,7 +43,7 @@ from midas.learn.networks import greedy_actions
 from midas.learn.nstep import NStepWindows
 from midas.learn.planner import QNetworkPlanner, q_values
 from midas.learn.replay import Batch, ReplayBuffer
-from midas.names import DEFAULT_DATASETS_DIR
+from midas.names import DEFAULT_DATASETS_DIR, DEVICES
 from midas.provenance import git_commit, versions
 from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
@@ -84,8 +84,8 @@ class Trainer:
     ) -> None:
         from midas.roads.resolve import builtin_map
 
-        if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
-            raise ConfigError(f"device must be 'cpu' or 'cuda', got {device!r}")
+        if device not in DEVICES and not device.startswith("cuda:"):
+            raise ConfigError(f"device must be {' or '.join(map(repr, DEVICES))}, got {device!r}")
         if device.startswith("cuda") and not torch.cuda.is_available():
             raise ConfigError("device 'cuda' asked for, but torch sees no CUDA device")
         self.config = config

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from midas.errors import ConfigError, DatasetError
-from midas.names import MODELS
+from midas.names import DEFAULT_DATASETS_DIR, MODELS
 from midas.provenance import versions
 from midas.reproduce.jobs import Job, JobReport, run_jobs
 from midas.reproduce.pipeline import (
@@ -94,7 +94,7 @@ def reproduce(
     *,
     policies: str = "pretrained",
     budget: str | None = None,
-    datasets_dir: str = "datasets",
+    datasets_dir: str = DEFAULT_DATASETS_DIR,
     map_path: str | None = None,
     workers: int | None = None,
     backend: str = "local",

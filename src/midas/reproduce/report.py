@@ -18,7 +18,13 @@ from typing import Any
 import numpy as np
 
 from midas.io import write_atomic
-from midas.names import INTERSECTION_KINDS, MODEL_DISPLAY_NAMES, TIE_BREAKS
+from midas.names import (
+    INTERSECTION_KINDS,
+    MODEL_DISPLAY_NAMES,
+    RULE_PLANNER_DISPLAY_NAMES,
+    RULE_PLANNERS,
+    TIE_BREAKS,
+)
 from midas.reproduce import paper
 from midas.reproduce.experiments import INFLUENCE_REGION_BOUNDS, INFLUENCE_REGIONS
 from midas.reproduce.pipeline import BETA_SWEEP, FRAMES_KEY, NOISE_SWEEP, TABLE_SETS
@@ -29,12 +35,11 @@ _METRIC_TITLES = {
     "timeout": "Timeout (%)",
     "success": "Success (%)",
 }
-_RULE_NAMES = {"oracle": "Oracle", "car-follower": "Car Follower"}
 
 
 def display(name: str) -> str:
     """How tables and figures name a planner."""
-    return MODEL_DISPLAY_NAMES.get(name, _RULE_NAMES.get(name, name))
+    return MODEL_DISPLAY_NAMES.get(name, RULE_PLANNER_DISPLAY_NAMES.get(name, name))
 
 
 def _cell(entry: Mapping[str, Any] | tuple[float, float] | None) -> str:
@@ -97,7 +102,7 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
             t.add(
                 [
                     display(name),
-                    f"ours ({runs} {'seeds' if name not in _RULE_NAMES else 'trials'})",
+                    f"ours ({runs} {'seeds' if name not in RULE_PLANNERS else 'trials'})",
                     *cells,
                 ]
             )

@@ -16,7 +16,7 @@ import numpy as np
 from midas.errors import ConfigError, MidasError
 from midas.evaluate.evaluation import trial_seed
 from midas.evaluate.trace import StepTrace, trace
-from midas.names import INTERSECTION_KINDS
+from midas.names import DEFAULT_DATASETS_DIR, INTERSECTION_KINDS, LEARNED_PLANNER_PREFIXES
 from midas.roads.network import RoadNetwork
 from midas.scenarios.datasets import EPISODE_KINDS, with_tie_break
 from midas.sim.config import SimConfig
@@ -33,7 +33,7 @@ def _network(config: dict[str, Any]) -> RoadNetwork:
 
 
 def _planner(name: str, sim: SimConfig) -> Any:
-    if name.startswith(("checkpoint:", "pretrained:")):
+    if name.startswith(LEARNED_PLANNER_PREFIXES):
         from midas.learn.pretrained import planner_by_name
 
         return planner_by_name(name, sim)
@@ -108,7 +108,9 @@ def run_task(config: dict[str, Any]) -> dict[str, Any]:
         raise ConfigError(f"block names must be unique, got {names}")
     episodes = _Episodes()
     for b, block in enumerate(blocks):
-        listed = _block_episodes(block, network, sim, config.get("datasets_dir", "datasets"))
+        listed = _block_episodes(
+            block, network, sim, config.get("datasets_dir", DEFAULT_DATASETS_DIR)
+        )
         for t in range(int(block.get("trials", trials))):
             for spec, kind, ikind, shift in listed:
                 spec = with_tie_break(spec, mode)
@@ -179,7 +181,7 @@ def shadow_task(config: dict[str, Any]) -> dict[str, Any]:
 
     network, sim = _network(config), SimConfig()
     dataset = load_suite_dataset(
-        config["dataset"], network, config.get("datasets_dir", "datasets"), sim
+        config["dataset"], network, config.get("datasets_dir", DEFAULT_DATASETS_DIR), sim
     ).with_tie_break(config.get("tie_break", "uniform"))
     specs = [
         dataclasses.replace(ep.spec, seed=trial_seed(ep.spec.seed, 0)) for ep in dataset.episodes
@@ -296,7 +298,7 @@ def train_task(config: dict[str, Any]) -> dict[str, Any]:
         trainer = Trainer(
             train_config,
             run_dir,
-            datasets_dir=config.get("datasets_dir", "datasets"),
+            datasets_dir=config.get("datasets_dir", DEFAULT_DATASETS_DIR),
             progress=False,
             tensorboard=False,
             resume=resume,

@@ -14,7 +14,7 @@ from functools import cache
 from pathlib import Path
 
 from midas.errors import MapError
-from midas.names import BUILTIN_MAPS
+from midas.names import BUILTIN_MAPS, DEFAULT_MAP
 from midas.roads.mapfile import MapCheck, check_map_dict, check_map_file, load_map, map_to_dict
 from midas.roads.neighborhood import build_neighborhood
 from midas.roads.network import RoadNetwork
@@ -25,8 +25,6 @@ BUILDERS: dict[str, Callable[[], RoadNetwork]] = {
     "neighborhood": build_neighborhood,
     "twin-roundabouts": build_twin_roundabouts,
 }
-#: The map of a command given no ``--map``.
-DEFAULT_MAP = BUILTIN_MAPS[0]
 
 
 def builtin_map(name: str = DEFAULT_MAP) -> RoadNetwork:

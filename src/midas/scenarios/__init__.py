@@ -1,5 +1,6 @@
 """Scenario generators (generic, collision, interaction), data-set files and the standard suite."""
 
+from midas.names import SUITE_NAMES
 from midas.scenarios.collision import collision_episodes
 from midas.scenarios.datasets import Dataset, EpisodeRecord, load_dataset, save_dataset
 from midas.scenarios.generic import GenericConfig, GenericEpisodes
@@ -10,7 +11,7 @@ from midas.scenarios.interaction import (
     InteractionEpisodes,
     conflict_sites,
 )
-from midas.scenarios.suite import SUITE_NAMES, TrainingMix, build_suite, load_suite_dataset
+from midas.scenarios.suite import TrainingMix, build_suite, load_suite_dataset
 
 __all__ = [
     "PAPER_COUNTS",

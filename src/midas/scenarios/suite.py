@@ -31,7 +31,7 @@ import numpy as np
 
 from midas.errors import ConfigError, DatasetError
 from midas.io import write_atomic
-from midas.names import DEFAULT_DATASETS_DIR
+from midas.names import DEFAULT_DATASETS_DIR, SUITE_NAMES
 from midas.provenance import versions
 from midas.roads.network import RoadNetwork
 from midas.scenarios.collision import collision_episodes
@@ -48,14 +48,6 @@ from midas.sim.spec import EpisodeSpec
 
 SUITE_FORMAT = "midas-suite"
 SUITE_VERSION = 1
-SUITE_NAMES: tuple[str, ...] = (
-    "train-collision",
-    "train-interaction",
-    "validation",
-    "test",
-    "test-interaction",
-)
-#: Default directory of `midas datasets build` and of suite look-ups.
 COLLISION_AGENT_COUNTS: tuple[int, ...] = (5, 10, 15, 20, 25)
 #: The validation set's 100 interaction episodes, in the proportions of the paper's 1917 (basic
 #: blocks rounded to whole sign patterns).

@@ -1,0 +1,5 @@
+"""``python -m midas.cli``: the ``midas`` console script."""
+
+from midas.cli import main
+
+raise SystemExit(main())

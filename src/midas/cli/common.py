@@ -1,0 +1,62 @@
+"""What the commands share: checks of their outputs before any work, and the map and the planner
+an argument names."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from midas.errors import MidasError
+from midas.names import LEARNED_PLANNER_PREFIXES
+
+
+def check_output(path: str | None, suffix: str | None = None) -> None:
+    """Fail before any work when an output file cannot be written: its directory is missing or
+    read-only, the path is a directory or an existing file that cannot be replaced, or (with
+    ``suffix``) its extension names another format than the one written."""
+    if path is None:
+        return
+    target = Path(path)
+    if not target.resolve().parent.is_dir():
+        raise MidasError(f"{path}: directory {target.parent} does not exist")
+    if target.is_dir():
+        raise MidasError(f"{path}: is a directory; give a file name")
+    if target.exists() and not target.is_file():
+        raise MidasError(f"{path}: exists and is not a regular file")
+    if not os.access(target.resolve().parent, os.W_OK | os.X_OK):
+        raise MidasError(f"{path}: directory {target.parent} is not writable")
+    if suffix is not None and target.suffix.lower() != suffix:
+        raise MidasError(f"{path}: this command writes {suffix} files; name the output *{suffix}")
+
+
+def check_output_dir(path: str) -> None:
+    """Fail before any work when ``path`` cannot be an output directory (an existing file, or a
+    place where it cannot be made or written)."""
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise MidasError(f"{path}: exists and is not a directory")
+    existing = target
+    while not existing.exists():
+        existing = existing.parent
+    if not os.access(existing.resolve(), os.W_OK | os.X_OK):
+        raise MidasError(f"{path}: {existing} is not writable")
+
+
+def network(map_name_or_path: str | None) -> Any:
+    """The map a ``--map`` names (:func:`midas.roads.resolve.resolve_map`)."""
+    from midas.roads.resolve import resolve_map
+
+    return resolve_map(map_name_or_path)
+
+
+def planner(name: str, sim: Any, device: str = "cpu") -> Any:
+    """A planner by name (:func:`midas.learn.pretrained.planner_by_name`); rule-based ones
+    without importing torch."""
+    if name.startswith(LEARNED_PLANNER_PREFIXES):
+        from midas.learn.pretrained import planner_by_name
+
+        return planner_by_name(name, sim, device=device)
+    from midas.planners.base import make_planner
+
+    return make_planner(name)

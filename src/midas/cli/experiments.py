@@ -1,0 +1,187 @@
+"""Experiments: ``reproduce`` the paper's section 4, ``bench`` the simulator and the learning
+update."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from midas.cli.options import (
+    datasets_dir_option,
+    json_print_option,
+    map_option,
+    model_names,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    quiet_option,
+    seed_option,
+    threads_option,
+    world_counts,
+)
+from midas.names import MODELS, PRESETS
+
+
+def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "reproduce", help="the paper's section 4: every experiment, table and figure"
+    )
+    p.add_argument(
+        "--budget",
+        choices=PRESETS,
+        default=None,
+        help="train the policies first with this preset (default: use --policies)",
+    )
+    p.add_argument(
+        "--policies",
+        default="pretrained",
+        metavar="pretrained|RUNS_DIR",
+        help="the shipped policies (default) or a directory of `midas train` runs",
+    )
+    p.add_argument("--out", default="results", help="report directory (default: %(default)s)")
+    datasets_dir_option(p)
+    map_option(p)
+    p.add_argument(
+        "--workers",
+        type=non_negative_int,
+        default=None,
+        help="local processes (default: one per core; 0: in this process)",
+    )
+    p.add_argument("--ray", action="store_true", help="run the jobs as Ray tasks (local Ray)")
+    p.add_argument(
+        "--ray-address", default=None, metavar="ADDR", help="run them on this Ray cluster"
+    )
+    quiet_option(p, "no progress display")
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("bench", help="throughput benchmarks")
+    bench = p.add_subparsers(dest="bench", required=True)
+    b = bench.add_parser("sim", help="simulator throughput against highway-env")
+    json_print_option(b)
+    b.add_argument(
+        "--worlds",
+        type=world_counts,
+        default=(1, 64, 256),
+        help="comma-separated batch sizes (default: 1,64,256)",
+    )
+    b.add_argument(
+        "--seconds",
+        type=positive_float,
+        default=3.0,
+        help="seconds measured per configuration (default: 3)",
+    )
+    b.add_argument(
+        "--peer-seconds",
+        type=positive_float,
+        default=10.0,
+        help="seconds of highway-env measurement (default: 10)",
+    )
+    seed_option(b, "seed of the episode pool")
+    b.add_argument(
+        "--multi-agent",
+        action="store_true",
+        help="also measure the PettingZoo env, every vehicle an agent (needs the multi extra)",
+    )
+    b.set_defaults(func=_cmd_bench_sim)
+    b = bench.add_parser("train", help="ms per DQN update: plain eager vs ours, against GEMM peak")
+    json_print_option(b)
+    b.add_argument(
+        "--models",
+        type=model_names,
+        default=MODELS,
+        help=f"comma-separated models (default: all: {','.join(MODELS)})",
+    )
+    b.add_argument(
+        "--batch", type=positive_int, default=128, help="batch size (default: %(default)s)"
+    )
+    b.add_argument(
+        "--repeats", type=positive_int, default=10, help="timed updates (default: %(default)s)"
+    )
+    threads_option(b, "torch threads")
+    b.add_argument("--no-compile", action="store_true", help="skip the torch.compile variant")
+    b.set_defaults(func=_cmd_bench_train)
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from midas.reproduce.command import reproduce
+
+    out, report = reproduce(
+        args.out,
+        policies=args.policies,
+        budget=args.budget,
+        datasets_dir=args.datasets_dir,
+        map_path=args.map,
+        workers=args.workers,
+        backend="ray" if args.ray or args.ray_address else "local",
+        ray_address=args.ray_address,
+        progress=not args.quiet,
+        argv=args.argv,
+    )
+    print(
+        f"wrote {out / 'index.html'}: {len(report.results)} jobs "
+        f"({len(report.cached)} from the cache), {len(report.failures)} failed"
+    )
+    for name, failure in report.failures.items():
+        print(f"  failed after {failure.tries} tries: {name}: {failure.error}", file=sys.stderr)
+    return 1 if report.failures else 0
+
+
+def _cmd_bench_sim(args: argparse.Namespace) -> int:
+    from midas.bench.sim import run_sim_benchmark
+
+    result = run_sim_benchmark(
+        worlds=args.worlds,
+        seconds=args.seconds,
+        seed=args.seed,
+        peer_seconds=args.peer_seconds,
+        multi_agent=args.multi_agent,
+    )
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    for r in result["results"]:
+        print(
+            f"B = {r['worlds']:4d} × {r['agents']} agents: {r['agent_steps_per_s']:>12,.0f} "
+            f"agent-steps/s  ({r['world_steps_per_s']:,.0f} world-steps/s)"
+        )
+    g = result["gym_env"]
+    print(f"Gymnasium env (1 world): {g['env_steps_per_s']:,.0f} steps/s")
+    if "multi_agent_env" in result:
+        m = result["multi_agent_env"]
+        print(
+            f"PettingZoo env (every vehicle external): {m['agent_steps_per_s']:,.0f} agent-steps/s "
+            f"({m['agents_per_step']:.1f} agents per step)"
+        )
+    peer = result["highway_env"]
+    if peer is None:
+        print("highway-env not installed (pip install 'midas[peers]') — no peer comparison")
+    else:
+        print(
+            f"highway-env intersection-v0: {peer['env_steps_per_s']:.1f} steps/s, "
+            f"{peer['vehicle_seconds_per_s']:.1f} vehicle-s/s; ours "
+            f"{result['speedup_vs_highway_env']['batched']:,.0f}× (batched), "
+            f"{result['speedup_vs_highway_env']['gym_env']:,.0f}× (one Gymnasium env)"
+        )
+    return 0
+
+
+def _cmd_bench_train(args: argparse.Namespace) -> int:
+    from midas.bench.train import run_train_benchmark
+
+    result = run_train_benchmark(
+        models=args.models,
+        batch=args.batch,
+        repeats=args.repeats,
+        compile_=not args.no_compile,
+        threads=args.threads,
+    )
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"fp32 GEMM peak: {result['gemm_peak_gflops']:.1f} GFLOP/s ({result['threads']} threads)")
+    for r in result["results"]:
+        ms = "failed" if r["ms_per_update"] is None else f"{r['ms_per_update']:8.2f} ms/update"
+        rate = "" if r["gflops_per_s"] is None else f"{r['gflops_per_s']:6.1f} GFLOP/s"
+        print(f"{r['model']:17s} {r['variant']:10s} {ms}  {rate}  {r.get('note', '')}")
+    return 0

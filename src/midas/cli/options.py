@@ -1,0 +1,226 @@
+"""The command line's vocabulary: value types that refuse a bad value with what is allowed, and
+the options several subcommands share, each defined once. Choices, defaults and the names a help
+text lists come from :mod:`midas.names`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from midas.names import (
+    BUILTIN_MAPS,
+    DEFAULT_DATASETS_DIR,
+    DEFAULT_MAP,
+    DEVICES,
+    LEARNED_PLANNER_PREFIXES,
+    MODELS,
+    RULE_PLANNERS,
+)
+
+# ----------------------------------------------------------------------------- value types
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {value}")
+    return value
+
+
+def probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a probability in [0, 1], got {text!r}"
+        ) from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {value}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
+    return value
+
+
+def driver_type(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a driver type in [-1, 1], got {text!r}"
+        ) from None
+    if not -1.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a driver type in [-1, 1], got {value}")
+    return value
+
+
+def setting(text: str) -> tuple[str, Any]:
+    """``FIELD=VALUE`` with VALUE in JSON (a bare word that is not JSON is taken as a string)."""
+    field, sep, value = text.partition("=")
+    if not sep or not field:
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+    try:
+        return field.strip(), json.loads(value)
+    except (json.JSONDecodeError, RecursionError):
+        return field.strip(), value
+
+
+#: How ``--planner`` names a planner, for its help and its error.
+PLANNER_FORMS = ", ".join(RULE_PLANNERS) + ", checkpoint:PATH or pretrained:MODEL[/SEED]"
+
+
+def planner_name(text: str) -> str:
+    if text in RULE_PLANNERS:
+        return text
+    for prefix in LEARNED_PLANNER_PREFIXES:
+        if text.startswith(prefix) and len(text) > len(prefix):
+            return text
+    raise argparse.ArgumentTypeError(f"expected {PLANNER_FORMS}, got {text!r}")
+
+
+def episode_names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(","))
+    if not all(names):
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated episode positions or ids, got {text!r}"
+        )
+    return names
+
+
+def model_names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(","))
+    bad = [n for n in names if n not in MODELS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown model(s) {', '.join(bad)}; choose from {', '.join(MODELS)}"
+        )
+    return names
+
+
+def world_counts(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated positive integers, got {text!r}"
+        ) from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated positive integers, got {text!r}"
+        )
+    return values
+
+
+# ----------------------------------------------------------------------------- shared options
+# Help texts write a default as %(default)s and a list of choices as %(choices)s, so that each
+# is typed once, where the option is defined.
+
+
+def seed_option(p: argparse.ArgumentParser, help: str = "root seed (default: %(default)s)") -> None:
+    p.add_argument("--seed", type=non_negative_int, default=0, help=help)
+
+
+def action_noise_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--action-noise",
+        type=probability,
+        default=0.0,
+        help="probability that an agent's action is flipped each step (default: %(default)s)",
+    )
+
+
+def worlds_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--worlds",
+        type=positive_int,
+        default=256,
+        help="worlds stepped at once (default: %(default)s); results do not depend on it",
+    )
+
+
+def map_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--map",
+        default=None,
+        metavar="NAME|FILE",
+        help=f"a built-in map ({', '.join(BUILTIN_MAPS)}) or a map file (default: {DEFAULT_MAP})",
+    )
+
+
+def map_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("map", metavar="NAME|FILE", help="a built-in map or a map file")
+
+
+def datasets_dir_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--datasets-dir",
+        default=DEFAULT_DATASETS_DIR,
+        help="where `midas datasets build` wrote the suite (default: %(default)s)",
+    )
+
+
+def device_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--device", choices=DEVICES, default="cpu", help=f"{what} (default: %(default)s)"
+    )
+
+
+def threads_option(p: argparse.ArgumentParser, help: str) -> None:
+    p.add_argument("--threads", type=positive_int, default=None, help=help)
+
+
+def json_file_option(p: argparse.ArgumentParser, help: str) -> None:
+    p.add_argument("--json", default=None, metavar="PATH", help=help)
+
+
+def json_print_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def quiet_option(p: argparse.ArgumentParser, help: str) -> None:
+    p.add_argument("--quiet", action="store_true", help=help)
+
+
+def runs_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories of `midas train`")
+
+
+def generic_episode_options(p: argparse.ArgumentParser) -> None:
+    """What ``simulate`` and ``render`` share: generic episodes driven by a rule-based ego."""
+    p.add_argument(
+        "--ego",
+        choices=RULE_PLANNERS,
+        default="oracle",
+        help="planner driving the ego (default: %(default)s)",
+    )
+    seed_option(p)
+    p.add_argument(
+        "--agents",
+        type=non_negative_int,
+        default=None,
+        help="agents per episode, 0–25 (default: uniform in 0–25)",
+    )
+    action_noise_option(p)
+    map_option(p)
