@@ -11,7 +11,9 @@ the mean episode length in steps, the metrics of ``midas eval``.
     python examples/sb3_dqn.py --algo ppo --json out/sb3-ppo.json
 
 24k environment steps is the budget of our own learners' ``cpu`` preset (``midas train --preset
-cpu``). SB3's defaults are kept except where they assume a far longer run (:data:`DQN_CHANGES`).
+cpu``). Every hyper-parameter is SB3's default (DQN: lr 1e-4, batch 32, γ 0.99, an update every
+4 steps, learning from step 100, ε from 1 to 0.05 over the first 10 % of the steps, a hard
+target-network sync every 10k steps); ``--sb3-kwargs`` passes others, as JSON.
 Needs the ``sb3`` extra (``pip install -e '.[sb3]'``) and the data-set suite (``midas datasets
 build --seed 0 --out datasets``).
 """
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import inspect
 import json
 import os
 import platform
@@ -44,14 +47,27 @@ from midas.io import write_atomic
 from midas.names import DEFAULT_DATASETS_DIR
 
 ALGOS = ("dqn", "ppo")
+# Arguments of the SB3 algorithms that the settings fix.
+_SET_HERE = {"self", "policy", "env", "seed", "device", "verbose", "_init_setup_model"}
 
-#: What differs from SB3's DQN defaults; every other setting is SB3's (lr 1e-4, batch 32,
-#: γ 0.99, train_freq 4, learning_starts 100, ε 1 → 0.05 over the first 10 % of the steps, …).
-DQN_CHANGES: dict[str, Any] = {
-    # SB3's 10k suits Atari's 10M steps; in 24k it would sync the target network twice, leaving
-    # the first 10k steps bootstrapped from the random initial network.
-    "target_update_interval": 1_000,
-}
+
+def sb3_arguments(algo: str, text: str) -> dict[str, Any]:
+    """The JSON object ``text``, checked against the arguments of SB3's ``algo``."""
+    try:
+        kwargs = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"sb3_kwargs is not JSON ({exc}): {text!r}") from None
+    if not isinstance(kwargs, dict):
+        raise ConfigError(f"sb3_kwargs must be a JSON object, got {text!r}")
+    algo_class = DQN if algo == "dqn" else PPO
+    allowed = set(inspect.signature(algo_class.__init__).parameters) - _SET_HERE
+    unknown = sorted(set(kwargs) - allowed)
+    if unknown:
+        raise ConfigError(
+            f"sb3_kwargs: {', '.join(unknown)} not an argument of SB3's {algo_class.__name__} "
+            f"here; allowed: {', '.join(sorted(allowed))}"
+        )
+    return kwargs
 
 
 def _setting(default: Any, doc: str) -> Any:
@@ -68,6 +84,9 @@ class Settings:
         False, "train MlpPolicy on FlattenObservation instead of MultiInputPolicy on the Dict"
     )
     steps: int = _setting(24_000, "environment steps of training")
+    sb3_kwargs: str = _setting(
+        "{}", "keyword arguments of the SB3 algorithm as a JSON object, e.g. '{\"tau\": 0.2}'"
+    )
     seed: int = _setting(0, "seed of SB3 (torch, NumPy, action space) and of the training episodes")
     dataset: str = _setting("test", "data set evaluated on: a suite name or a data-set file")
     datasets_dir: str = _setting(
@@ -98,6 +117,7 @@ class Settings:
             raise ConfigError(
                 f"device must be a torch device such as cpu or cuda, got {self.device!r}"
             ) from None
+        sb3_arguments(self.algo, self.sb3_kwargs)  # fails here, before any training
 
     @property
     def policy(self) -> str:
@@ -116,24 +136,25 @@ def make_env(flatten: bool, **kwargs: Any) -> gym.Env[Any, Any]:
 
 
 def algorithm(settings: Settings, env: gym.Env[Any, Any], **overrides: Any) -> BaseAlgorithm:
-    """The SB3 model of ``settings`` on ``env``: SB3's defaults, :data:`DQN_CHANGES` for DQN and
-    ``overrides`` (tests shrink PPO's rollout with them)."""
+    """The SB3 model of ``settings`` on ``env``: SB3's defaults but for ``sb3_kwargs`` and
+    ``overrides`` (more SB3 keyword arguments: tests shrink the budgets with them)."""
     common: dict[str, Any] = {"seed": settings.seed, "device": settings.device, "verbose": 0}
+    kwargs = {**sb3_arguments(settings.algo, settings.sb3_kwargs), **overrides}
     if settings.algo == "dqn":
         # Every transition of the run fits, as in SB3's 1M default, without reserving 1M slots of
         # two (26, 31) observations (6.7 GB).
-        kwargs = {"buffer_size": max(settings.steps, 2), **DQN_CHANGES, **overrides}
+        kwargs.setdefault("buffer_size", min(max(settings.steps, 2), 1_000_000))
         return DQN(settings.policy, env, **common, **kwargs)
-    return PPO(settings.policy, env, **common, **overrides)
+    return PPO(settings.policy, env, **common, **kwargs)
 
 
-def train(settings: Settings, **overrides: Any) -> tuple[BaseAlgorithm, float]:
-    """Train on generic episodes; the model and the training wall time in seconds."""
+def train(settings: Settings, **overrides: Any) -> tuple[BaseAlgorithm, dict[str, float]]:
+    """Train on generic episodes; the model and the training's wall and CPU seconds."""
     torch.set_num_threads(settings.threads)
     model = algorithm(settings, make_env(settings.flatten), **overrides)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=settings.steps)
-    return model, time.perf_counter() - start
+    return model, {"train_s": time.perf_counter() - start, "train_cpu_s": time.process_time() - cpu}
 
 
 def evaluation_env(
@@ -153,13 +174,13 @@ def evaluate(
 
     Returns ``midas eval``'s metrics (``success``, ``collision``, ``timeout`` in %,
     ``time_to_finish``: mean episode length in steps over all episodes), ``episodes`` and the
-    wall time ``eval_s``.
+    wall and CPU seconds ``eval_s``, ``eval_cpu_s``.
     """
     total = len(env.unwrapped.episodes.specs)  # type: ignore[attr-defined]
     count = total if limit is None else min(limit, total)
     outcome = np.zeros(count, np.int64)
     length = np.zeros(count, np.int64)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for k in range(count):
         obs, _ = env.reset(seed=k)  # the data set's episode k
         done = False
@@ -173,13 +194,14 @@ def evaluate(
         "episodes": count,
         **episode_metrics(outcome, length),
         "eval_s": time.perf_counter() - start,
+        "eval_cpu_s": time.process_time() - cpu,
     }
 
 
 def run(settings: Settings) -> dict[str, Any]:
     """Train, evaluate and describe the run as a JSON-ready dict."""
     env = evaluation_env(settings.flatten, settings.dataset, settings.datasets_dir)
-    model, train_s = train(settings)
+    model, timing = train(settings)
     result = evaluate(model, env, settings.eval_episodes)
     env.close()
     hyper = {
@@ -193,6 +215,8 @@ def run(settings: Settings) -> dict[str, Any]:
             "train_freq",
             "gradient_steps",
             "target_update_interval",
+            "tau",
+            "max_grad_norm",
             "exploration_fraction",
             "exploration_initial_eps",
             "exploration_final_eps",
@@ -210,7 +234,7 @@ def run(settings: Settings) -> dict[str, Any]:
         "policy": settings.policy,
         "dataset": settings.dataset,
         **result,
-        "train_s": train_s,
+        **timing,
         "hyperparameters": hyper,
         "stable_baselines3": stable_baselines3.__version__,
         "torch": torch.__version__,
@@ -252,8 +276,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         f"SB3 {settings.algo.upper()} ({settings.policy}), {settings.steps:,} steps, seed "
         f"{settings.seed}: on {result['dataset']} ({result['episodes']} episodes) success "
         f"{result['success']:.2f} %, collision {result['collision']:.2f} %, timeout "
-        f"{result['timeout']:.2f} %, mean {result['time_to_finish']:.1f} steps "
-        f"[training {result['train_s']:.0f} s, evaluation {result['eval_s']:.0f} s]"
+        f"{result['timeout']:.2f} %, mean {result['time_to_finish']:.1f} steps [training "
+        f"{result['train_s']:.0f} s ({result['train_cpu_s']:.0f} s CPU), evaluation "
+        f"{result['eval_s']:.0f} s ({result['eval_cpu_s']:.0f} s CPU)]"
     )
     if json_path:
         write_atomic(json_path, (json.dumps(result, indent=2) + "\n").encode())
