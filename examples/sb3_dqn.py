@@ -141,8 +141,8 @@ def algorithm(settings: Settings, env: gym.Env[Any, Any], **overrides: Any) -> B
     common: dict[str, Any] = {"seed": settings.seed, "device": settings.device, "verbose": 0}
     kwargs = {**sb3_arguments(settings.algo, settings.sb3_kwargs), **overrides}
     if settings.algo == "dqn":
-        # Every transition of the run fits, as in SB3's 1M default, without reserving 1M slots of
-        # two (26, 31) observations (6.7 GB).
+        # Every transition of the run fits, as with SB3's default of 1M, without its arrays for 2M
+        # observations (6.5 GB).
         kwargs.setdefault("buffer_size", min(max(settings.steps, 2), 1_000_000))
         return DQN(settings.policy, env, **common, **kwargs)
     return PPO(settings.policy, env, **common, **kwargs)
