@@ -111,21 +111,14 @@ def _symmetric_pair(priority: tuple[float, float]) -> tuple[np.ndarray, np.ndarr
     horizon[0, :, 0] = -10.0 + k * v * dt
     horizon[1, :, 1] = -10.0 + k * v * dt
     horizon[1, :, 2] = math.pi / 2
-    ttc = np.zeros((4, 2, 2))
-    stop = np.zeros(2, np.bool_)
-    K.predict_world(
-        np.ones(2, np.bool_),
-        np.ones(2, np.bool_),
-        horizon,
-        np.asarray(priority, np.float64),
-        np.full(2, 9.2 / v),
-        World._geometry(SimConfig()),
-        dt,
-        ttc,
-        stop,
-        np.zeros((2, 2)),
-        np.zeros((2, 4)),
-    )
+    world = World(NET, SimConfig(max_agents=2, horizon_steps=h))
+    st = world.state
+    st.horizon[0] = horizon
+    st.active[0] = st.moving[0] = True
+    st.priority[0] = priority
+    st.ttc_threshold[0] = 9.2 / v
+    K.predict_world(st, world._buffers, world._constants, 0)
+    ttc, stop = st.ttc[0], st.oracle_stop[0]
     return ttc, stop
 
 
@@ -167,7 +160,7 @@ def test_stalemate_breaker_forces_the_heaviest_edge_of_a_cycle() -> None:
     act = np.zeros(n, np.bool_)
     active = np.ones(n, np.bool_)
     forced = np.zeros(n, np.bool_)
-    K._break_stalemates(w, act, active, forced, np.zeros(n, np.int64), np.zeros(n, np.int64))
+    K.break_stalemates(w, act, active, forced, np.zeros(n, np.int64), np.zeros(n, np.int64))
     np.testing.assert_array_equal(forced, [False, False, True, False, False])
     np.testing.assert_array_equal(act, forced)
 
@@ -179,13 +172,13 @@ def test_stalemate_breaker_leaves_chains_alone_and_never_forces_the_ego() -> Non
     act = np.zeros(n, np.bool_)
     forced = np.zeros(n, np.bool_)
     scratch = (np.zeros(n, np.int64), np.zeros(n, np.int64))
-    K._break_stalemates(w, act, np.ones(n, np.bool_), forced, *scratch)
+    K.break_stalemates(w, act, np.ones(n, np.bool_), forced, *scratch)
     assert not forced.any() and not act.any()
     # Close the chain through the standing ego with its heaviest edge: an agent is forced.
     w[3, 0], w[0, 1] = 1.5, 9.0
-    K._break_stalemates(w, act, np.ones(n, np.bool_), forced, *scratch)
+    K.break_stalemates(w, act, np.ones(n, np.bool_), forced, *scratch)
     np.testing.assert_array_equal(forced, [False, False, False, True])
     # A moving ego is not waiting: no cycle.
     act[:] = [True, False, False, False]
-    K._break_stalemates(w, act, np.ones(n, np.bool_), forced, *scratch)
+    K.break_stalemates(w, act, np.ones(n, np.bool_), forced, *scratch)
     assert not forced.any()

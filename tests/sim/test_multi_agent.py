@@ -190,7 +190,7 @@ def test_stalemate_breaker_never_forces_controlled_vehicles() -> None:
     ):
         act = np.zeros(n, np.bool_)
         forced = np.zeros(n, np.bool_)
-        K._break_stalemates(w, act, active, forced, *scratch, np.array(controlled))
+        K.break_stalemates(w, act, active, forced, *scratch, np.array(controlled))
         np.testing.assert_array_equal(forced, expected)
 
 

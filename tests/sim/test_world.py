@@ -12,6 +12,7 @@ from midas.planners import Oracle
 from midas.scenarios import GenericEpisodes
 from midas.sim import SimConfig, World
 from midas.sim import kernels as K
+from midas.sim.state import Constants
 from tests.sim.scenes import EAST_STRAIGHT, FAR_AWAY, NET, go, make_spec, stop, world_with
 
 
@@ -99,7 +100,7 @@ def test_ego_collision_ends_the_episode() -> None:
 @pytest.mark.parametrize("shape", ["circle", "rectangle"])
 def test_collision_geometry(shape: str) -> None:
     cfg = SimConfig(collision_shape=shape)
-    geom = World._geometry(cfg)
+    geom = Constants.build(NET, cfg)
     d = cfg.collision_distance
     if shape == "circle":
         assert K.collides(geom, 0.0, 0.0, 0.0, d - 1e-6, 0.0, 1.0)

@@ -2,7 +2,8 @@
 
 from midas.sim.config import FEATURE_GROUPS, REWARD_TERMS, RewardConfig, SimConfig
 from midas.sim.spec import AgentSpec, EpisodeSpec
-from midas.sim.world import OUTCOMES, World, WorldState
+from midas.sim.state import WorldState
+from midas.sim.world import OUTCOMES, World
 
 __all__ = [
     "FEATURE_GROUPS",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from midas.errors import ConfigError
 from midas.validate import is_finite_number, require_int, require_number, require_positive
@@ -15,6 +15,8 @@ FEATURE_GROUPS: tuple[str, ...] = ("position", "velocity", "heading", "waypoints
 REWARD_TERMS: tuple[str, ...] = ("time", "speed", "timeout", "stalemate", "collision", "follow")
 
 CollisionShape = Literal["circle", "rectangle"]
+#: The footprint shapes of ``SimConfig.collision_shape``.
+COLLISION_SHAPES: tuple[str, ...] = get_args(CollisionShape)
 
 
 @dataclass(frozen=True)
@@ -161,9 +163,10 @@ class SimConfig:
         positive_int("max_route_lanes", 2)
         if self.max_agents > 64:
             raise ConfigError(f"max_agents must be at most 64, got {self.max_agents}")
-        if self.collision_shape not in ("circle", "rectangle"):
+        if self.collision_shape not in COLLISION_SHAPES:
             raise ConfigError(
-                f"collision_shape must be 'circle' or 'rectangle', got {self.collision_shape!r}"
+                f"collision_shape must be one of {', '.join(map(repr, COLLISION_SHAPES))}, "
+                f"got {self.collision_shape!r}"
             )
         for name in (
             "collision_margin",

@@ -20,9 +20,9 @@ with its own outcome and reward; :meth:`World.observe_vehicles` observes from an
 
 from __future__ import annotations
 
-import math
+from bisect import bisect_right
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from itertools import accumulate
 from typing import Any
 
 import numpy as np
@@ -31,103 +31,16 @@ from numpy.typing import NDArray
 from midas.errors import ConfigError
 from midas.roads.network import RoadNetwork
 from midas.sim import kernels as K
-from midas.sim.config import FEATURE_GROUPS, REWARD_TERMS, SimConfig
+from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
+from midas.sim.state import Buffers, Constants, WorldState, feature_slices
 
 #: Batches of at least this many worlds are stepped with the parallel kernels.
 PARALLEL_MIN_WORLDS = 8
 
-OUTCOMES: tuple[str, ...] = ("running", "success", "collision", "timeout")
+OUTCOMES = K.OUTCOMES
 
-
-@dataclass
-class WorldState:
-    """Struct-of-arrays state of B worlds with N vehicle slots (slot 0 is the ego).
-
-    Attributes:
-        route_lane: (B, N, R) int32, lane index of each route lane.
-        route_start: (B, N, R + 1) float64, metres: route arc length at which each route lane
-            starts; ``route_start[b, i, route_n[b, i]]`` is the route's length (the goal).
-        route_n: (B, N) int32, lanes in each route.
-        s: (B, N) float64, metres along the route.
-        lane_slot: (B, N) int32, index into the route of the current lane.
-        speed: (B, N) float64, m/s: desired speed v = w·β + b.
-        beta: (B, N) float64, driver type.
-        priority: (B, N) float64: tie-break rank (smaller has priority): the agent's id, or the
-            episode's ``ego_priority`` for the ego.
-        agent_id: (B, N) int32 (−1 for empty slots).
-        active: (B, N) bool: the vehicle is in the world.
-        moving: (B, N) bool: its last action was go (it starts moving).
-        ttc_threshold: (B, N) float64, seconds: ttc_travel / v.
-        horizon: (B, N, H + 1, 3) float64: x, y (metres), heading (radians) at s + k·v·dt for
-            k = 0..H (the go hypothesis; k = 0 is the current pose).
-        ttc: (B, 4, N, N) float64, seconds (inf = none within the horizon): TTC tables, hypotheses
-            (current, current), (stop, go), (go, stop), (go, go) for (i, j).
-        oracle_stop: (B, N) bool: the Oracle's decision for each vehicle (ego included).
-        stop_weight: (B, N, N) float64: τ₁₀ where i stops because of j, else −1.
-        front_gap: (B,) float64, metres: footprint gap from the ego to the car ahead (inf: none).
-        seed: (B,) uint64: seed of the world's action noise.
-        t: (B,) int64, steps taken.
-        outcome: (B,) int8: 0 running, 1 success, 2 collision, 3 timeout, 4 no episode loaded.
-        bg_collisions: (B,) int64: agents removed by collisions between agents.
-        stalemate_count: (B,) int64: consecutive steps the ego and its neighbours stood still.
-        num_agents: (B,) int32: agents (besides the ego) the episode started with.
-    """
-
-    route_lane: NDArray[np.int32]
-    route_start: NDArray[np.float64]
-    route_n: NDArray[np.int32]
-    s: NDArray[np.float64]
-    lane_slot: NDArray[np.int32]
-    speed: NDArray[np.float64]
-    beta: NDArray[np.float64]
-    priority: NDArray[np.float64]
-    agent_id: NDArray[np.int32]
-    active: NDArray[np.bool_]
-    moving: NDArray[np.bool_]
-    ttc_threshold: NDArray[np.float64]
-    horizon: NDArray[np.float64]
-    ttc: NDArray[np.float64]
-    oracle_stop: NDArray[np.bool_]
-    stop_weight: NDArray[np.float64]
-    front_gap: NDArray[np.float64]
-    seed: NDArray[np.uint64]
-    t: NDArray[np.int64]
-    outcome: NDArray[np.int8]
-    bg_collisions: NDArray[np.int64]
-    stalemate_count: NDArray[np.int64]
-    num_agents: NDArray[np.int32]
-
-    @classmethod
-    def empty(cls, num_worlds: int, config: SimConfig) -> WorldState:
-        """Zeroed state with every slot empty; worlds read as finished until an episode is loaded,
-        so stepping them does nothing."""
-        B, N, R, H = num_worlds, config.max_agents, config.max_route_lanes, config.horizon_steps
-        return cls(
-            route_lane=np.zeros((B, N, R), np.int32),
-            route_start=np.zeros((B, N, R + 1), np.float64),
-            route_n=np.ones((B, N), np.int32),
-            s=np.zeros((B, N), np.float64),
-            lane_slot=np.zeros((B, N), np.int32),
-            speed=np.ones((B, N), np.float64),
-            beta=np.zeros((B, N), np.float64),
-            priority=np.zeros((B, N), np.float64),
-            agent_id=np.full((B, N), -1, np.int32),
-            active=np.zeros((B, N), np.bool_),
-            moving=np.zeros((B, N), np.bool_),
-            ttc_threshold=np.zeros((B, N), np.float64),
-            horizon=np.zeros((B, N, H + 1, 3), np.float64),
-            ttc=np.full((B, 4, N, N), np.inf, np.float64),
-            oracle_stop=np.zeros((B, N), np.bool_),
-            stop_weight=np.full((B, N, N), -1.0, np.float64),
-            front_gap=np.full(B, np.inf, np.float64),
-            seed=np.zeros(B, np.uint64),
-            t=np.zeros(B, np.int64),
-            outcome=np.full(B, K.EMPTY, np.int8),
-            bg_collisions=np.zeros(B, np.int64),
-            stalemate_count=np.zeros(B, np.int64),
-            num_agents=np.zeros(B, np.int32),
-        )
+__all__ = ["OUTCOMES", "PARALLEL_MIN_WORLDS", "World", "WorldState"]
 
 
 class World:
@@ -158,7 +71,6 @@ class World:
         self.num_worlds = num_worlds
         cfg = self.config
         self.state = WorldState.empty(num_worlds, cfg)
-        B, N = num_worlds, cfg.max_agents
         use_parallel = num_worlds >= PARALLEL_MIN_WORLDS if parallel is None else parallel
         if use_parallel:
             self._predict, self._step, self._observe = (
@@ -180,89 +92,33 @@ class World:
                 K.step_vehicles_serial,
                 K.observe_vehicles_serial,
             )
-        self._lane_params = np.ascontiguousarray(network.lane_params)
-        self._geom = self._geometry(cfg)
-        self._params = self._scalar_params(cfg)
-        widths = cfg.feature_widths()
-        self.feature_slices: dict[str, slice] = {}
-        offsets = np.full(len(FEATURE_GROUPS), -1, np.int64)
-        at = 0
-        for name, width in widths.items():
-            offsets[FEATURE_GROUPS.index(name)] = at
-            self.feature_slices[name] = slice(at, at + width)
-            at += width
-        self._feat_off = offsets
+        #: The kernels take these three records whole (:mod:`midas.sim.state`); the public
+        #: arrays below are fields of ``_buffers``, never replaced.
+        self._buffers = Buffers.empty(num_worlds, cfg)
+        self._constants = Constants.build(network, cfg)
+        self._lane_length = [lane.length for lane in network.lanes]
+        self._kernel_args = (self.state, self._buffers, self._constants)
+        self.feature_slices: dict[str, slice] = feature_slices(cfg)
+        buf = self._buffers
         #: (B, N, F) float32: the ego's observation rows, ego first, then agents nearest first.
-        self.obs = np.zeros((B, N, cfg.num_features), np.float32)
+        self.obs = buf.obs
         #: (B, N) bool: which rows of :attr:`obs` hold a vehicle.
-        self.mask = np.zeros((B, N), np.bool_)
+        self.mask = buf.mask
         #: (B, len(REWARD_TERMS)) float64: the reward terms of the last step.
-        self.reward_terms = np.zeros((B, len(REWARD_TERMS)), np.float64)
+        self.reward_terms = buf.reward_terms
         #: (B, N) bool: the action each vehicle executed in the last step (True = go).
-        self.action_taken = np.zeros((B, N), np.bool_)
+        self.action_taken = buf.action_taken
         #: (B, N) int8: each vehicle's own outcome under :meth:`step_vehicles` (codes of
         #: ``OUTCOMES``; 4 for an empty slot): running while in the world, success once it reached
         #: its goal, collision, timeout. :meth:`step` leaves it as :meth:`load` set it.
-        self.vehicle_outcome = np.full((B, N), K.EMPTY, np.int8)
+        self.vehicle_outcome = buf.vehicle_outcome
         #: (B, N, len(REWARD_TERMS)) float64: each controlled vehicle's reward terms of the last
         #: :meth:`step_vehicles` (zero for the others).
-        self.vehicle_reward_terms = np.zeros((B, N, len(REWARD_TERMS)), np.float64)
-        self._vehicle_stalemate = np.zeros((B, N), np.int64)
-        self._live = np.zeros((B, N), np.bool_)
-        self._ego_only = np.zeros(N, np.bool_)
-        self._ego_only[0] = True
-        self._forced = np.zeros((B, N), np.bool_)
-        self._removed = np.zeros((B, N), np.bool_)
-        self._queue = np.zeros((B, N), np.int64)
-        self._parent = np.zeros((B, N), np.int64)
-        self._bbox = np.zeros((B, N, 4), np.float64)
-        self._order = np.zeros((B, N), np.int64)
-        self._dist = np.zeros((B, N), np.float64)
-        self._all = np.ones(B, np.bool_)
+        self.vehicle_reward_terms = buf.vehicle_reward_terms
+        self._vehicle_stalemate = buf.vehicle_stalemate
+        self._all = np.ones(num_worlds, np.bool_)
 
     # ------------------------------------------------------------------ set-up
-    @staticmethod
-    def _geometry(cfg: SimConfig) -> NDArray[np.float64]:
-        geom = np.zeros(5, np.float64)
-        half_l = cfg.vehicle_length / 2.0
-        half_w = cfg.vehicle_width / 2.0
-        if cfg.collision_shape == "circle":
-            geom[K.G_SHAPE] = K.CIRCLE
-            reach = cfg.collision_distance
-        else:
-            geom[K.G_SHAPE] = K.RECTANGLE
-            half_l += cfg.collision_margin / 2.0
-            half_w += cfg.collision_margin / 2.0
-            reach = 2.0 * math.hypot(half_l, half_w)
-        geom[K.G_REACH2] = reach * reach
-        geom[K.G_HALF_L] = half_l
-        geom[K.G_HALF_W] = half_w
-        geom[K.G_RADIUS] = cfg.footprint_radius
-        return geom
-
-    @staticmethod
-    def _scalar_params(cfg: SimConfig) -> NDArray[np.float64]:
-        p = np.zeros(K.NUM_PARAMS, np.float64)
-        rw = cfg.reward
-        p[K.P_DT] = cfg.dt
-        p[K.P_MAX_STEPS] = cfg.max_steps
-        p[K.P_GOAL_TOL] = cfg.goal_tolerance
-        p[K.P_NOISE] = cfg.action_noise
-        p[K.P_OBS_RANGE] = cfg.observation_range
-        p[K.P_STALEMATE_STEPS] = cfg.stalemate_steps
-        p[K.P_FOLLOW_RANGE] = cfg.follow_reward_range
-        p[K.P_FOLLOW_WEIGHT] = rw.follow_weight
-        p[K.P_LOOKAHEAD] = cfg.front_lookahead
-        p[K.P_W_TIME], p[K.P_B_TIME] = rw.time
-        p[K.P_W_SPEED], p[K.P_B_SPEED] = rw.speed
-        p[K.P_W_TIMEOUT], p[K.P_B_TIMEOUT] = rw.timeout
-        p[K.P_W_STALE], p[K.P_B_STALE] = rw.stalemate
-        p[K.P_W_COLL], p[K.P_B_COLL] = rw.collision
-        p[K.P_POS_SCALE] = cfg.position_scale
-        p[K.P_VEL_SCALE] = cfg.velocity_scale
-        p[K.P_WP_SPACING] = cfg.waypoint_spacing
-        return p
-
     def load(self, world: int, spec: EpisodeSpec, *, validate: bool = True) -> None:
         """Start episode ``spec`` in world ``world`` (the other worlds are untouched)."""
         if not 0 <= world < self.num_worlds:
@@ -272,7 +128,7 @@ class World:
         self._write_spec(world, spec)
         which = np.zeros(self.num_worlds, np.bool_)
         which[world] = True
-        self._predict_and_observe(which, observe=True)
+        self._predict(*self._kernel_args, which, True)
 
     def reset(self, specs: Sequence[EpisodeSpec], *, validate: bool = True) -> None:
         """Start one episode in every world (``len(specs)`` must equal B)."""
@@ -282,7 +138,7 @@ class World:
             if validate:
                 spec.validate(self.network, self.config)
             self._write_spec(b, spec)
-        self._predict_and_observe(self._all, observe=True)
+        self._predict(*self._kernel_args, self._all, True)
 
     def _write_spec(self, b: int, spec: EpisodeSpec) -> None:
         st, cfg, net = self.state, self.config, self.network
@@ -296,25 +152,31 @@ class World:
         st.lane_slot[b] = 0
         st.speed[b] = 1.0
         st.beta[b] = 0.0
-        for k, vehicle in enumerate(spec.vehicles):
+        # Plain Python per vehicle and one array write per field: a reload is on the timed path of
+        # every batch of episodes. ``accumulate`` adds in route order as ``np.cumsum`` would.
+        vehicles = spec.vehicles
+        m = len(vehicles)
+        route_lane, route_start, lane_slot = st.route_lane[b], st.route_start[b], st.lane_slot[b]
+        route_n: list[int] = []
+        for k, vehicle in enumerate(vehicles):
             lanes = [net.index[lane_id] for lane_id in vehicle.route]
             n = len(lanes)
-            st.route_lane[b, k, :n] = lanes
-            st.route_start[b, k, 1 : n + 1] = np.cumsum([net.lanes[i].length for i in lanes])
-            st.route_start[b, k, n + 1 :] = st.route_start[b, k, n]
-            st.route_n[b, k] = n
-            st.s[b, k] = vehicle.start_s
-            st.lane_slot[b, k] = max(
-                0, int(np.searchsorted(st.route_start[b, k, :n], vehicle.start_s, "right")) - 1
-            )
-            v = cfg.speed(vehicle.beta)
-            st.speed[b, k] = v
-            st.beta[b, k] = vehicle.beta
-            st.priority[b, k] = spec.ego_priority if k == 0 else float(vehicle.agent_id)
-            st.agent_id[b, k] = vehicle.agent_id
-            st.active[b, k] = True
-            st.moving[b, k] = True
-            st.ttc_threshold[b, k] = cfg.ttc_travel / v
+            starts = [0.0, *accumulate(self._lane_length[i] for i in lanes)]
+            route_lane[k, :n] = lanes
+            route_start[k, : n + 1] = starts
+            route_start[k, n + 1 :] = starts[n]
+            route_n.append(n)
+            lane_slot[k] = max(0, bisect_right(starts, vehicle.start_s, 0, n) - 1)
+        speed = [cfg.speed(vehicle.beta) for vehicle in vehicles]
+        st.route_n[b, :m] = route_n
+        st.s[b, :m] = [vehicle.start_s for vehicle in vehicles]
+        st.speed[b, :m] = speed
+        st.beta[b, :m] = [vehicle.beta for vehicle in vehicles]
+        st.priority[b, :m] = [spec.ego_priority, *(float(agent.agent_id) for agent in spec.agents)]
+        st.agent_id[b, :m] = [vehicle.agent_id for vehicle in vehicles]
+        st.active[b, :m] = True
+        st.moving[b, :m] = True
+        st.ttc_threshold[b, :m] = [cfg.ttc_travel / v for v in speed]
         st.seed[b] = np.uint64(spec.seed)
         st.t[b] = 0
         st.outcome[b] = K.RUNNING
@@ -327,18 +189,7 @@ class World:
         self.vehicle_outcome[b, : len(spec.vehicles)] = K.RUNNING
         self.vehicle_reward_terms[b] = 0.0
         self._vehicle_stalemate[b] = 0
-        K.fill_horizon_world(
-            self._lane_params,
-            st.route_lane[b],
-            st.route_start[b],
-            st.route_n[b],
-            st.s[b],
-            st.lane_slot[b],
-            st.speed[b],
-            st.active[b],
-            st.horizon[b],
-            cfg.dt,
-        )
+        K.fill_horizon_world(st, self._constants, b)
 
     # ------------------------------------------------------------------ stepping
     def step(
@@ -357,39 +208,7 @@ class World:
             )
         if not np.all((actions == 0) | (actions == 1)):
             raise ConfigError("ego actions must be 0 (stop) or 1 (go)")
-        st = self.state
-        running = st.outcome == K.RUNNING
-        self._step(
-            actions.astype(np.int64, copy=False),
-            self._lane_params,
-            st.route_lane,
-            st.route_start,
-            st.route_n,
-            st.s,
-            st.lane_slot,
-            st.speed,
-            st.beta,
-            st.active,
-            st.moving,
-            st.horizon,
-            st.oracle_stop,
-            st.stop_weight,
-            st.seed,
-            st.t,
-            st.outcome,
-            st.bg_collisions,
-            st.stalemate_count,
-            self.reward_terms,
-            self.action_taken,
-            self._ego_only,
-            self._forced,
-            self._removed,
-            self._queue,
-            self._parent,
-            self._geom,
-            self._params,
-        )
-        self._predict_and_observe(running, observe=observe)
+        self._step(*self._kernel_args, np.ascontiguousarray(actions, np.int64), observe)
 
     def step_vehicles(
         self, actions: NDArray[np.integer] | NDArray[np.bool_], controlled: NDArray[np.bool_]
@@ -427,91 +246,12 @@ class World:
             b = int(np.flatnonzero(running & ~driven)[0])
             raise ConfigError(f"world {b} is running but none of its controlled vehicles is")
         self._step_vehicles(
-            a.astype(np.int64, copy=False),
-            np.ascontiguousarray(c),
-            self._lane_params,
-            st.route_lane,
-            st.route_start,
-            st.route_n,
-            st.s,
-            st.lane_slot,
-            st.speed,
-            st.beta,
-            st.active,
-            st.moving,
-            st.horizon,
-            st.oracle_stop,
-            st.stop_weight,
-            st.seed,
-            st.t,
-            st.outcome,
-            st.bg_collisions,
-            self.vehicle_outcome,
-            self._vehicle_stalemate,
-            self.vehicle_reward_terms,
-            self.action_taken,
-            self._live,
-            self._forced,
-            self._removed,
-            self._queue,
-            self._parent,
-            self._geom,
-            self._params,
+            *self._kernel_args, np.ascontiguousarray(a, np.int64), np.ascontiguousarray(c)
         )
-        self._predict_and_observe(running, observe=False)
-
-    def _predict_and_observe(self, which: NDArray[np.bool_], *, observe: bool) -> None:
-        st = self.state
-        self._predict(
-            which,
-            self._lane_params,
-            st.route_lane,
-            st.route_start,
-            st.route_n,
-            st.s,
-            st.lane_slot,
-            st.active,
-            st.moving,
-            st.horizon,
-            st.priority,
-            st.ttc_threshold,
-            self._geom,
-            self.config.dt,
-            st.ttc,
-            st.oracle_stop,
-            st.stop_weight,
-            self._bbox,
-            st.front_gap,
-            self.config.front_lookahead,
-        )
-        if observe:
-            self.observe(which)
 
     def observe(self, which: NDArray[np.bool_] | None = None) -> None:
         """Compute the ego's observation into :attr:`obs` and :attr:`mask` (for ``which`` worlds)."""
-        st = self.state
-        self._observe(
-            self._all if which is None else which,
-            self._lane_params,
-            st.route_lane,
-            st.route_start,
-            st.route_n,
-            st.s,
-            st.lane_slot,
-            st.speed,
-            st.active,
-            st.moving,
-            st.horizon,
-            st.ttc,
-            self._geom,
-            self._params,
-            self._feat_off,
-            self.config.num_waypoints,
-            self.obs,
-            self.mask,
-            self._order,
-            self._dist,
-        )
+        self._observe(*self._kernel_args, self._all if which is None else which)
 
     def observe_vehicles(
         self,
@@ -549,34 +289,12 @@ class World:
                 or not array.flags.c_contiguous
             ):
                 raise ConfigError(f"{name} must be a C-contiguous {np.dtype(dtype)} array {shape}")
-        st = self.state
-        self._observe_vehicles(
-            v.astype(np.int64, copy=False),
-            self._lane_params,
-            st.route_lane,
-            st.route_start,
-            st.route_n,
-            st.s,
-            st.lane_slot,
-            st.speed,
-            st.active,
-            st.moving,
-            st.horizon,
-            st.ttc,
-            self._geom,
-            self._params,
-            self._feat_off,
-            self.config.num_waypoints,
-            obs,
-            mask,
-            self._order,
-            self._dist,
-        )
+        self._observe_vehicles(*self._kernel_args, np.ascontiguousarray(v, np.int64), obs, mask)
 
     # ------------------------------------------------------------------ snapshots
     def snapshot(self) -> dict[str, NDArray[Any]]:
         """Copies of every array that determines the future of the worlds (for checkpoints)."""
-        arrays = {f.name: getattr(self.state, f.name).copy() for f in fields(WorldState)}
+        arrays = {name: getattr(self.state, name).copy() for name in WorldState._fields}
         arrays.update(
             obs=self.obs.copy(),
             mask=self.mask.copy(),
@@ -595,15 +313,10 @@ class World:
         Raises:
             ConfigError: naming the first field that does not fit; the worlds are unchanged.
         """
-        names = [f.name for f in fields(WorldState)] + [
-            "obs",
-            "mask",
-            "reward_terms",
-            "action_taken",
-        ]
+        names = [*WorldState._fields, "obs", "mask", "reward_terms", "action_taken"]
         arrays: dict[str, NDArray[Any]] = {}
         for name in names:
-            target = getattr(self.state, name) if hasattr(self.state, name) else getattr(self, name)
+            target = getattr(self.state if name in WorldState._fields else self, name)
             if name not in snapshot:
                 raise ConfigError(f"snapshot lacks field {name!r}")
             source = np.asarray(snapshot[name])
@@ -615,7 +328,7 @@ class World:
             arrays[name] = source
         self._check_snapshot(arrays)
         for name, source in arrays.items():
-            target = getattr(self.state, name) if hasattr(self.state, name) else getattr(self, name)
+            target = getattr(self.state if name in WorldState._fields else self, name)
             target[...] = source
 
     def _check_snapshot(self, a: dict[str, NDArray[Any]]) -> None:
