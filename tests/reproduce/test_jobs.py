@@ -4,13 +4,15 @@ same results in-process, in the local pool and on Ray."""
 from __future__ import annotations
 
 import importlib.util
+import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from midas.errors import ConfigError
-from midas.reproduce.jobs import Job, load_cached, run_jobs
+from midas.reproduce.jobs import CacheEntryError, Job, load_cached, run_jobs
 
 FNS = "tests.reproduce.jobfns"
 
@@ -50,15 +52,50 @@ def test_the_cache_skips_finished_jobs_and_reruns_changed_ones(
     assert third.results["square/5"]["value"] == 25
 
 
-def test_a_damaged_cache_entry_is_run_again(tmp_path: Path) -> None:
+def _edit_value(path: Path, value: int) -> None:
+    meta = json.loads(path.read_text())
+    meta["result"]["value"] = value
+    path.write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        pytest.param(lambda c, k: (c / f"{k}.npz").write_bytes(b"not a zip"), id="arrays-replaced"),
+        pytest.param(
+            lambda c, k: (c / f"{k}.npz").write_bytes((c / f"{k}.npz").read_bytes()[:-7]),
+            id="arrays-truncated",
+        ),
+        # A plausible number edited by hand parses, but fails the checksum.
+        pytest.param(lambda c, k: _edit_value(c / f"{k}.json", 10), id="value-edited"),
+    ],
+)
+def test_a_damaged_cache_entry_is_set_aside_and_run_again(
+    tmp_path: Path, damage: Callable[[Path, str], object]
+) -> None:
     log, cache = tmp_path / "log", tmp_path / "cache"
     [job] = _squares(log, [3])
     run_jobs([job], cache, workers=0, progress=False)
-    (cache / f"{job.key()}.npz").write_bytes(b"not a zip")
+    damage(cache, job.key())
+    with pytest.raises(CacheEntryError, match="checksum"):
+        load_cached(cache, job)
+    report = run_jobs([job], cache, workers=0, progress=False)
+    assert report.cached == [] and report.rejected == ["square/3"] and len(_calls(log)) == 2
+    assert report.results["square/3"]["value"] == 9
+    assert (cache / f"{job.key()}.json.rejected").exists()
+    hit = load_cached(cache, job)
+    assert hit is not None and hit[0]["value"] == 9
+    np.testing.assert_array_equal(hit[0]["array"], [0, 1, 2])
+
+
+def test_an_unreadable_cache_entry_is_run_again(tmp_path: Path) -> None:
+    log, cache = tmp_path / "log", tmp_path / "cache"
+    [job] = _squares(log, [3])
+    run_jobs([job], cache, workers=0, progress=False)
+    (cache / f"{job.key()}.json").write_text("{not json")
     assert load_cached(cache, job) is None
     report = run_jobs([job], cache, workers=0, progress=False)
-    assert report.cached == [] and len(_calls(log)) == 2
-    assert load_cached(cache, job) is not None
+    assert report.cached == [] and report.rejected == [] and len(_calls(log)) == 2
 
 
 @pytest.mark.parametrize("workers", [0, 2])

@@ -122,6 +122,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         f"wrote {out / 'index.html'}: {len(report.results)} jobs "
         f"({len(report.cached)} from the cache), {len(report.failures)} failed"
     )
+    for name in report.rejected:
+        print(
+            f"  cache entry failed its checksum, set aside and run again: {name}", file=sys.stderr
+        )
     for name, failure in report.failures.items():
         print(f"  failed after {failure.tries} tries: {name}: {failure.error}", file=sys.stderr)
     return 1 if report.failures else 0

@@ -221,6 +221,7 @@ def _provenance(
         "policies": {p.label: {"planner": p.planner, "sha256": p.sha256} for p in policies},
         "jobs": len(report.results) + len(report.failures),
         "jobs_cached": len(report.cached),
+        "jobs_rejected_from_cache": sorted(report.rejected),
         "jobs_failed": {n: f.error for n, f in report.failures.items()},
         "wall_s": round(wall_s, 1),
         "job_wall_s": round(sum(report.wall_s.values()), 1),

@@ -4,8 +4,10 @@ A :class:`Job` names a module-level function (``"package.module:function"``) and
 config it is called with, and the content hashes of the inputs it reads (data sets, policies),
 so that its :meth:`Job.key` changes whenever anything it depends on does. :func:`run_jobs` runs
 a list of jobs and caches each result under ``cache_dir`` by that key: a rerun skips finished
-jobs, an interrupted run resumes where it stopped. A job that raises is run once more, then
-reported as failed while the others go on.
+jobs, an interrupted run resumes where it stopped. Each cache entry carries a SHA-256 of its
+result (the JSON values and the arrays' bytes); an entry whose content does not match it
+(damaged, truncated or edited by hand) is set aside as ``*.rejected`` and its job run again. A
+job that raises is run once more, then reported as failed while the others go on.
 
 A job function takes the config (a dict) and returns a dict of JSON values and NumPy arrays;
 the arrays are stored beside the JSON in an ``.npz`` file. Jobs run in ``workers`` processes of
@@ -39,7 +41,8 @@ from midas.errors import ConfigError, MidasError
 from midas.io import write_atomic
 
 #: Bump when the layout of cached results changes: older entries are then ignored.
-CACHE_VERSION = 1
+#: Version 2: entries carry the checksum of their result.
+CACHE_VERSION = 2
 #: Backends of :func:`run_jobs`.
 BACKENDS: tuple[str, ...] = ("local", "ray")
 
@@ -94,12 +97,14 @@ class JobReport:
         results: Job name → its result (finished jobs, cached or run now).
         failures: Job name → :class:`JobFailure`.
         cached: Names of the jobs whose results came from the cache.
+        rejected: Names of the jobs whose cache entry failed its checksum (run again).
         wall_s: Job name → seconds its successful run took (cached jobs: as recorded).
     """
 
     results: dict[str, dict[str, Any]] = field(default_factory=dict)
     failures: dict[str, JobFailure] = field(default_factory=dict)
     cached: list[str] = field(default_factory=list)
+    rejected: list[str] = field(default_factory=list)
     wall_s: dict[str, float] = field(default_factory=dict)
 
 
@@ -109,22 +114,53 @@ def _entry_paths(cache_dir: Path, job: Job) -> tuple[Path, Path]:
     return cache_dir / f"{key}.json", cache_dir / f"{key}.npz"
 
 
+def result_checksum(plain: Mapping[str, Any], arrays_bytes: bytes) -> str:
+    """SHA-256 (hex) of a cached result: its JSON values (canonical text) and its ``.npz``
+    bytes."""
+    text = json.dumps(plain, sort_keys=True, allow_nan=True).encode()
+    return hashlib.sha256(text + b"\0" + arrays_bytes).hexdigest()
+
+
+class CacheEntryError(MidasError):
+    """A cache entry of the right key and version whose content fails its checksum."""
+
+
 def load_cached(cache_dir: Path, job: Job) -> tuple[dict[str, Any], float] | None:
     """The cached result of ``job`` and its recorded wall time, or None (not there, written by
-    another cache version, or unreadable: the job is then simply run again)."""
+    another cache version, or unreadable: the job is then simply run again).
+
+    Raises:
+        CacheEntryError: the entry is there but its content does not match its checksum.
+    """
     meta_path, arrays_path = _entry_paths(cache_dir, job)
     try:
         meta = json.loads(meta_path.read_text())
         if meta.get("cache_version") != CACHE_VERSION or meta.get("key") != job.key():
             return None
-        result = dict(meta["result"])
-        if meta.get("arrays"):
-            with np.load(arrays_path, allow_pickle=False) as arrays:
-                for name in meta["arrays"]:
+        plain = meta["result"]
+        names = meta.get("arrays") or []
+        arrays_bytes = arrays_path.read_bytes() if names else b""
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
+        return None
+    if not isinstance(plain, dict) or meta.get("checksum") != result_checksum(plain, arrays_bytes):
+        raise CacheEntryError(f"{meta_path}: the cached result does not match its checksum")
+    try:
+        result = dict(plain)
+        if names:
+            with np.load(io.BytesIO(arrays_bytes), allow_pickle=False) as arrays:
+                for name in names:
                     result[name] = arrays[name]
         return result, float(meta.get("wall_s", 0.0))
     except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile):
         return None
+
+
+def reject(cache_dir: Path, job: Job) -> None:
+    """Set a rejected entry aside (``KEY.json.rejected``, ``KEY.npz.rejected``) so that the job's
+    new result takes its place and the old one stays there to look at."""
+    for path in _entry_paths(cache_dir, job):
+        if path.exists():
+            path.replace(path.with_name(path.name + ".rejected"))
 
 
 def store(cache_dir: Path, job: Job, result: Mapping[str, Any], wall_s: float) -> None:
@@ -135,10 +171,14 @@ def store(cache_dir: Path, job: Job, result: Mapping[str, Any], wall_s: float) -
     meta_path, arrays_path = _entry_paths(cache_dir, job)
     arrays = {k: v for k, v in result.items() if isinstance(v, np.ndarray)}
     plain = {k: v for k, v in result.items() if not isinstance(v, np.ndarray)}
+    arrays_bytes = b""
     if arrays:
         buffer = io.BytesIO()
         np.savez_compressed(buffer, allow_pickle=False, **arrays)
-        write_atomic(arrays_path, buffer.getvalue())
+        arrays_bytes = buffer.getvalue()
+        write_atomic(arrays_path, arrays_bytes)
+    # The checksum covers the values as they read back from the JSON text (tuples as lists).
+    plain = json.loads(json.dumps(plain, allow_nan=True))
     meta = {
         "cache_version": CACHE_VERSION,
         "key": job.key(),
@@ -149,6 +189,7 @@ def store(cache_dir: Path, job: Job, result: Mapping[str, Any], wall_s: float) -
         "wall_s": wall_s,
         "arrays": sorted(arrays),
         "result": plain,
+        "checksum": result_checksum(plain, arrays_bytes),
     }
     write_atomic(meta_path, (json.dumps(meta, indent=1, allow_nan=True) + "\n").encode())
 
@@ -262,7 +303,12 @@ def run_jobs(
     report = JobReport()
     todo: list[Job] = []
     for job in jobs:
-        hit = load_cached(cache, job)
+        try:
+            hit = load_cached(cache, job)
+        except CacheEntryError:
+            reject(cache, job)
+            report.rejected.append(job.name)
+            hit = None
         if hit is None:
             todo.append(job)
         else:
