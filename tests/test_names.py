@@ -20,6 +20,7 @@ OPTION_NAMES = {
     "--variant": names.TD_VARIANTS,
     "--device": names.DEVICES,
     "--tie-break": names.TIE_BREAKS,
+    "--backend": names.JOB_BACKENDS,
     "--planner": names.RULE_PLANNERS,
     "--ego": names.RULE_PLANNERS,
     "--intersection-kind": names.INTERSECTION_KINDS,

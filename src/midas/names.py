@@ -36,6 +36,9 @@ INTERACTION_VARIANTS: tuple[str, ...] = ("essential", "basic")
 #: ``uniform`` (the suite's: the ego's rank drawn among the agents') or ``original`` (the authors'
 #: rule: the ego outranks agents 1 … P − 1 for a pseudo-id P uniform in 0 … 25).
 TIE_BREAKS: tuple[str, ...] = ("uniform", "original")
+#: Where the jobs of ``midas reproduce`` run (:func:`midas.reproduce.jobs.run_jobs`): ``auto`` is
+#: Ray where it is installed, else the local process pool.
+JOB_BACKENDS: tuple[str, ...] = ("auto", "local", "ray")
 #: torch devices a run may ask for.
 DEVICES: tuple[str, ...] = ("cpu", "cuda")
 #: The data sets of the standard suite (:mod:`midas.scenarios.suite`).

@@ -167,3 +167,21 @@ def test_ray_runs_the_same_jobs(tmp_path: Path) -> None:
     # Ray's results are the cache's: a local rerun runs nothing.
     again = run_jobs(jobs[:3], cache, workers=0, progress=False)
     assert sorted(again.cached) == ["flaky", "square/2", "square/3"]
+
+
+def test_auto_runs_on_ray_where_installed_unless_local_workers_are_asked_for(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from midas.reproduce import jobs
+
+    monkeypatch.setattr(jobs, "ray_installed", lambda: True)
+    assert jobs.choose_backend("auto", None, None) == "ray"
+    assert jobs.choose_backend("auto", 2, None) == "local"
+    assert jobs.choose_backend("auto", 0, None) == "local"
+    assert jobs.choose_backend("local", None, None) == "local"
+    monkeypatch.setattr(jobs, "ray_installed", lambda: False)
+    assert jobs.choose_backend("auto", None, None) == "local"
+    assert jobs.choose_backend("auto", None, "ray://head:10001") == "ray"
+    assert jobs.choose_backend("ray", None, None) == "ray"
+    with pytest.raises(ConfigError, match="backend must be one of auto, local, ray"):
+        jobs.choose_backend("dask", None, None)

@@ -162,3 +162,6 @@ def test_reproduce_refuses_bad_input_before_any_work(
         main([*base, "--budget", "huge"])
     with pytest.raises(SystemExit):
         main([*base, "--workers", "-1"])
+    with pytest.raises(SystemExit):
+        main([*base, "--backend", "dask"])
+    assert "invalid choice: 'dask'" in capsys.readouterr().err

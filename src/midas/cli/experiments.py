@@ -20,7 +20,7 @@ from midas.cli.options import (
     threads_option,
     world_counts,
 )
-from midas.names import MODELS, PRESETS
+from midas.names import JOB_BACKENDS, MODELS, PRESETS
 
 
 def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -46,11 +46,17 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         "--workers",
         type=non_negative_int,
         default=None,
-        help="local processes (default: one per core; 0: in this process)",
+        help="local processes (implies --backend local; default: one per core; 0: this process)",
     )
-    p.add_argument("--ray", action="store_true", help="run the jobs as Ray tasks (local Ray)")
     p.add_argument(
-        "--ray-address", default=None, metavar="ADDR", help="run them on this Ray cluster"
+        "--backend",
+        choices=JOB_BACKENDS,
+        default="auto",
+        help="where the jobs run: Ray tasks (a local instance sized to the machine) or a local "
+        "process pool; auto (default): Ray when installed, else the pool",
+    )
+    p.add_argument(
+        "--ray-address", default=None, metavar="ADDR", help="run the jobs on this Ray cluster"
     )
     quiet_option(p, "no progress display")
     p.set_defaults(func=_cmd_reproduce)
@@ -113,7 +119,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         datasets_dir=args.datasets_dir,
         map_path=args.map,
         workers=args.workers,
-        backend="ray" if args.ray or args.ray_address else "local",
+        backend=args.backend,
         ray_address=args.ray_address,
         progress=not args.quiet,
         argv=args.argv,

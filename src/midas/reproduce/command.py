@@ -97,7 +97,7 @@ def reproduce(
     datasets_dir: str = DEFAULT_DATASETS_DIR,
     map_path: str | None = None,
     workers: int | None = None,
-    backend: str = "local",
+    backend: str = "auto",
     ray_address: str | None = None,
     progress: bool = True,
     sets: dict[str, str] | None = None,

@@ -21,6 +21,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import hashlib
 import importlib
+import importlib.util
 import io
 import json
 import math
@@ -39,12 +40,30 @@ import numpy as np
 
 from midas.errors import ConfigError, MidasError
 from midas.io import write_atomic
+from midas.names import JOB_BACKENDS
 
 #: Bump when the layout of cached results changes: older entries are then ignored.
 #: Version 2: entries carry the checksum of their result.
 CACHE_VERSION = 2
-#: Backends of :func:`run_jobs`.
-BACKENDS: tuple[str, ...] = ("local", "ray")
+#: Backends of :func:`run_jobs`: ``auto`` is Ray where it is installed, else the local pool.
+BACKENDS = JOB_BACKENDS
+
+
+def ray_installed() -> bool:
+    """Whether Ray can be imported (the ``ray`` extra)."""
+    return importlib.util.find_spec("ray") is not None
+
+
+def choose_backend(backend: str, workers: int | None, ray_address: str | None) -> str:
+    """The backend that runs the jobs: ``auto`` becomes ``ray`` when Ray is installed or a
+    cluster address is given, unless ``workers`` asks for local processes (0: this process)."""
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend != "auto":
+        return backend
+    if ray_address is not None:
+        return "ray"
+    return "ray" if workers is None and ray_installed() else "local"
 
 
 @dataclass(frozen=True)
@@ -220,6 +239,11 @@ def _init_worker() -> None:
 
 
 def _worker_execute(function: str, config: dict[str, Any]) -> tuple[dict[str, Any], float]:
+    """A job in a Ray worker (one CPU each): one thread for torch and for numba, as in the pool."""
+    if "numba" in sys.modules:
+        sys.modules["numba"].set_num_threads(1)
+    else:
+        _init_worker()
     if "torch" not in sys.modules:
         try:
             import torch
@@ -284,7 +308,7 @@ def run_jobs(
         cache_dir: Directory of the cache (made if missing).
         workers: Processes (``local``; default: the machine's cores, at most the jobs left);
             0 runs the jobs one after another in this process.
-        backend: ``local`` (a process pool) or ``ray``.
+        backend: ``local`` (a process pool), ``ray``, or ``auto`` (:func:`choose_backend`).
         ray_address: With ``ray``: the cluster to join (None: start a local instance sized to
             the machine).
         retries: Further tries of a job that raised before it counts as failed.
@@ -294,10 +318,9 @@ def run_jobs(
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise ConfigError(f"job names must be unique; repeated: {', '.join(dup)}")
-    if backend not in BACKENDS:
-        raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if workers is not None and (isinstance(workers, bool) or workers < 0):
         raise ConfigError(f"workers must be an integer ≥ 0, got {workers!r}")
+    backend = choose_backend(backend, workers, ray_address)
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
     report = JobReport()
@@ -424,7 +447,7 @@ def _run_ray(
         import ray
     except ImportError:
         raise ConfigError(
-            "the ray backend needs Ray: pip install 'midas[ray]' (or run without --ray)"
+            "the ray backend needs Ray: pip install 'midas[ray]' (or --backend local)"
         ) from None
     started = not ray.is_initialized()
     if started:
