@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from midas.envs import ENV_ID, NeighborhoodEnv
-from midas.envs.multi import NeighborhoodParallelEnv, parallel_env
+from midas.envs.multi import STATE_COLUMNS, NeighborhoodParallelEnv, parallel_env
 from midas.errors import ConfigError, DatasetError, MidasError
 from midas.scenarios import GenericEpisodes
 from midas.scenarios.datasets import Dataset, save_dataset
@@ -29,7 +29,8 @@ from tests.sim.scenes import EAST_STRAIGHT, FAR_AWAY, NET, conflict_point, make_
 with warnings.catch_warnings():
     # PettingZoo's test package imports one of its own deprecated example envs, which warns.
     warnings.simplefilter("ignore", DeprecationWarning)
-    from pettingzoo.test import parallel_api_test, parallel_seed_test
+    from pettingzoo.test import parallel_api_test, parallel_seed_test, state_test
+from pettingzoo.utils.conversions import parallel_to_aec
 
 
 class _CheckedEnv(NeighborhoodParallelEnv):
@@ -74,6 +75,53 @@ def test_parallel_api_test_with_every_possible_agent_present() -> None:
 
 def test_parallel_seed_test() -> None:
     parallel_seed_test(lambda: NeighborhoodParallelEnv(sim_config={"action_noise": 0.1}))
+
+
+def test_pettingzoo_state_test() -> None:
+    env = NeighborhoodParallelEnv(controlled=4)
+    state_test(parallel_to_aec(env), env, num_cycles=50)
+
+
+# ---------------------------------------------------------------------- the global state
+def test_state_is_every_slot_in_the_world_frame() -> None:
+    route = ("F0", "C3")
+    spec = make_spec(
+        (EAST_STRAIGHT, 10.0, 0.5),
+        [(route, NET.route_length(route) - 0.5, -0.4), (FAR_AWAY, 5.0, 1.0)],
+    )
+    env = NeighborhoodParallelEnv(controlled=[0, 2])  # vehicle 1 is the Oracle's
+    env.reset(options={"episode": spec})
+    N, C = env.sim_config.max_agents, len(STATE_COLUMNS)
+    assert env.state_space.shape == (N * C,) and env.state_space.dtype == np.float32
+    env.step({"vehicle_0": 1, "vehicle_2": 0})
+    state = env.state()
+    assert state.dtype == np.float32 and env.state_space.contains(state)
+    rows = state.reshape(N, C)
+    # Vehicle 0 drove 0.1 s at 2.7 · 0.5 + 8.3 m/s; vehicle 1 went past its goal (0.5 m ahead)
+    # and left; vehicle 2 stood; the other slots are empty.
+    poses, active = env.world.poses()[0], env.world.state.active[0]
+    assert active.tolist() == [True, False, True] + [False] * (N - 3)
+    speed0 = 2.7 * 0.5 + 8.3
+    x, y, _ = NET.route_poses(EAST_STRAIGHT, [10.0 + 0.1 * speed0])
+    np.testing.assert_allclose(poses[0, :2], [x[0], y[0]])
+    for k, speed in ((0, speed0), (2, 0.0)):
+        x, y, heading = poses[k]
+        beta = spec.vehicles[k].beta
+        expected = [x / 25, y / 25, np.cos(heading), np.sin(heading), speed / 22, beta, 1.0]
+        np.testing.assert_allclose(rows[k], expected, rtol=1e-6, atol=1e-7)
+    assert not rows[[1, *range(3, N)]].any()
+
+
+def test_state_bounds_hold_the_whole_map() -> None:
+    env = NeighborhoodParallelEnv(road_map="twin-roundabouts")
+    low = env.state_space.low.reshape(-1, len(STATE_COLUMNS))[0]
+    high = env.state_space.high.reshape(-1, len(STATE_COLUMNS))[0]
+    for lane in env.network.lanes:
+        x, y, _ = lane.pose_at(np.linspace(0.0, lane.length, 101))
+        assert (low[0] * 25 <= x).all() and (x <= high[0] * 25).all()
+        assert (low[1] * 25 <= y).all() and (y <= high[1] * 25).all()
+    assert (low[2:].tolist(), high[2:].tolist()) == ([-1, -1, 0, -1, 0], [1, 1, 0.5, 1, 1])
+    assert env.state_space.contains(env.state())  # before any episode: every row empty
 
 
 # ---------------------------------------------------------------------- hand-drawn scenes

@@ -6,7 +6,8 @@ so that neither the simulator (Numba) nor torch is imported before an env is mad
 - ``midas/Neighborhood-v0``: :class:`~midas.envs.gym.NeighborhoodEnv`, with a native vector env
   (``gymnasium.make_vec("midas/Neighborhood-v0", num_envs=B, vectorization_mode="vector_entry_point")``);
   ``gymnasium.make("midas/Neighborhood-v0", episodes="test-interaction")`` plays the episodes of
-  a data set, in order.
+  a data set, in order (``make_vec`` takes ``episodes=`` too and deals them round robin to its
+  sub-envs).
 
 The PettingZoo env (PettingZoo has no registry) is :class:`~midas.envs.multi.NeighborhoodParallelEnv`,
 also made by ``midas.envs.multi.parallel_env(...)``; it needs the ``multi`` extra

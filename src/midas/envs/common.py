@@ -113,6 +113,12 @@ class EpisodeSource:
     takes episode ``s mod len(episodes)`` and goes on from there, so the same seed starts the same
     episode and a seed sweep 0 … len − 1 visits each episode once.
 
+    With ``streams`` S > 1 (the S sub-envs of a vector env), the data set in that order is dealt
+    round robin: stream i takes episodes i, i + S, i + 2S, … (mod len), so the j-th episode of
+    stream i is number g = i + jS of the deal, episode ``g mod len``, and every L = len
+    consecutive numbers of the deal (a pass) play each episode once. A seed s given to stream i
+    restarts it at episode ``s mod len``, from where it goes on in steps of S.
+
     Args:
         network: The map the episodes must fit.
         sim: The simulator settings they must fit.
@@ -122,6 +128,7 @@ class EpisodeSource:
             data-set file, a loaded :class:`~midas.scenarios.datasets.Dataset`, or a sequence of
             episode specs.
         datasets_dir: Where ``midas datasets build`` wrote the suite.
+        streams: How many sub-envs share the data set (1 for a single env).
 
     Raises:
         DatasetError: the data set cannot be found or read, does not fit the map or the
@@ -136,14 +143,19 @@ class EpisodeSource:
         generic: GenericConfig,
         episodes: Episodes | None = None,
         datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
+        streams: int = 1,
     ) -> None:
+        if isinstance(streams, bool) or not isinstance(streams, int) or streams < 1:
+            raise ConfigError(f"streams must be a positive integer, got {streams!r}")
         self.generator = GenericEpisodes(network, sim, generic)
+        self.streams = streams
         #: The data set's name (None for generic episodes).
         self.name: str | None = None
         #: The data set's episodes and their ids, in order (empty for generic episodes).
         self.specs: tuple[EpisodeSpec, ...] = ()
         self.ids: tuple[str, ...] = ()
-        self._cursor = 0
+        #: The index of each stream's next episode.
+        self._cursors = list(range(streams))
         if episodes is None:
             return
         if not isinstance(datasets_dir, str | os.PathLike):
@@ -175,6 +187,7 @@ class EpisodeSource:
                     spec.validate(network, sim)
                 except SpecError as exc:
                     raise DatasetError(f"{self.name}, episode {episode_id}: {exc}") from None
+        self._cursors = [i % len(self.specs) for i in range(streams)]
 
     @property
     def from_dataset(self) -> bool:
@@ -182,7 +195,11 @@ class EpisodeSource:
         return bool(self.specs)
 
     def next(
-        self, rng: np.random.Generator, seed: int | None, num_agents: int | None
+        self,
+        rng: np.random.Generator,
+        seed: int | None,
+        num_agents: int | None,
+        stream: int = 0,
     ) -> tuple[EpisodeSpec, int | None]:
         """The next episode and its index in the data set (None for a generic episode).
 
@@ -190,6 +207,7 @@ class EpisodeSource:
             rng: The env's generator (generic episodes draw from it).
             seed: The seed reset was given, if any (picks the data set's episode).
             num_agents: Agent count of a generic episode (reset option ``num_agents``).
+            stream: Which stream takes the episode, in [0, streams).
         """
         if not self.specs:
             return self.generator.draw(rng, num_agents), None
@@ -198,10 +216,8 @@ class EpisodeSource:
                 f"reset option 'num_agents' applies to generic episodes; this env plays the "
                 f"episodes of data set {self.name!r}"
             )
-        if seed is not None:
-            self._cursor = int(seed) % len(self.specs)
-        index = self._cursor
-        self._cursor = (index + 1) % len(self.specs)
+        index = self._cursors[stream] if seed is None else int(seed) % len(self.specs)
+        self._cursors[stream] = (index + self.streams) % len(self.specs)
         return self.specs[index], index
 
     def info(self, index: int | None) -> dict[str, Any]:

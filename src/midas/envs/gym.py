@@ -26,7 +26,7 @@ from midas.envs.common import (
 from midas.errors import ConfigError
 from midas.names import DEFAULT_DATASETS_DIR, DEFAULT_MAP
 from midas.roads.network import RoadNetwork
-from midas.scenarios.generic import GenericConfig, GenericEpisodes
+from midas.scenarios.generic import GenericConfig
 from midas.sim.config import REWARD_TERMS, SimConfig
 from midas.sim.spec import EpisodeSpec
 from midas.sim.world import OUTCOMES, World
@@ -181,14 +181,64 @@ def _info_at(world: World, b: int) -> dict[str, Any]:
     return info
 
 
+#: What to do instead of the single env's reset options, which the vector env refuses: a reset
+#: starts B episodes and autoreset starts more, which one option for all would not describe.
+_VECTOR_OPTION_HINTS = {
+    "episode": (
+        "to play given episodes, pass them to the constructor (episodes=[spec, ...] or a data-set "
+        "name): the sub-envs share them round robin"
+    ),
+    "num_agents": (
+        "to fix the agent count of every generic episode, autoresets included, pass "
+        "generic_config={'min_agents': n, 'max_agents': n}"
+    ),
+}
+
+
 class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[Any]]):
     """``num_envs`` copies of :class:`NeighborhoodEnv` stepped as one batched world.
 
     Spaces, reward and termination are those of the single env, batched on a leading axis.
-    Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after a sub-env's episode
-    ends returns the first observation of a new generic episode (reward 0, not terminated), and the
-    action given for that sub-env is ignored. ``info`` holds the single env's keys as (num_envs,)
-    arrays. Sub-env i draws its episodes from its own generator, seeded from ``seed`` and i.
+    ``info`` holds the single env's keys as (num_envs,) arrays, each with its ``_key`` mask (all
+    True).
+
+    **Episodes**: without ``episodes``, every sub-env draws generic episodes from its own
+    generator. With ``episodes`` (as the single env's: ``gymnasium.make_vec(
+    "midas/Neighborhood-v0", num_envs=B, vectorization_mode="vector_entry_point",
+    episodes="test-interaction")``), the data set's L episodes are dealt round robin: sub-env i
+    plays episodes i, i + B, i + 2B, … (mod L), in order, wrapping round. Taken together, the
+    sub-envs' j-th episodes are numbers jB … jB + B − 1 of the single env's order, so each pass of
+    L numbers plays every episode once (when B divides L, a pass is L / B episodes of every
+    sub-env). Every ``info`` then also holds ``dataset``, ``episode_index`` and ``episode_id`` (the
+    single env's reset keys, as object, int64 and object arrays) of the episode each sub-env's
+    returned observation belongs to: on the step that ends an episode, that episode; on the step
+    after, the new one.
+
+    **Reset** ``reset(seed=s)``: generic episodes draw from generators spawned from ``s``
+    (``numpy.random.SeedSequence(s).spawn(B)``); data-set episodes restart the deal at episode
+    ``s mod L`` (sub-env i at ``(s + i) mod L``, as Gymnasium seeds sub-env i of a synchronous
+    vector env with s + i). A list of B seeds seeds sub-env i with ``seed[i]`` (its generator, or
+    episode ``seed[i] mod L``). Without a seed, the generators go on and every sub-env starts its
+    next episode, unfinished ones too. Reset options are refused with a ConfigError (one option
+    for B episodes and their autoresets would be ambiguous); for the single env's ``episode`` and
+    ``num_agents`` it names the constructor argument to use instead.
+
+    **Autoreset** follows Gymnasium's default ``NEXT_STEP`` mode: the step after a sub-env's
+    episode ends returns the first observation of that sub-env's next episode (reward 0, not
+    terminated, not truncated), taken as ``reset()`` without a seed takes it: the next episode of
+    its deal, or a generic episode drawn from its generator. The action given for that sub-env in
+    that step is ignored.
+
+    Args:
+        num_envs: B, the number of sub-envs.
+        render_mode: None or ``"rgb_array"``.
+        road_map: Built-in map name, path of a ``.json`` map file, or a RoadNetwork.
+        sim_config: Simulator settings (SimConfig or a dict of its fields).
+        generic_config: Settings of the generic episodes.
+        episodes: None (generic episodes), a suite data-set name (looked up in ``datasets_dir``),
+            a data-set file, a Dataset or a sequence of EpisodeSpec (see
+            :class:`~midas.envs.common.EpisodeSource`).
+        datasets_dir: Where ``midas datasets build`` wrote the suite (default ``datasets``).
     """
 
     metadata = {  # noqa: RUF012 (Gymnasium API)
@@ -203,8 +253,10 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         road_map: str | RoadNetwork = DEFAULT_MAP,
         sim_config: SimConfig | dict[str, Any] | None = None,
         generic_config: GenericConfig | dict[str, Any] | None = None,
+        episodes: Episodes | None = None,
+        datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
     ) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
         if render_mode is not None and render_mode != "rgb_array":
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -214,12 +266,29 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
             road_map, sim_config, generic_config
         )
         self.world = World(self.network, self.sim_config, num_worlds=num_envs)
-        self.generator = GenericEpisodes(self.network, self.sim_config, self.generic_config)
+        self.episodes = EpisodeSource(
+            self.network,
+            self.sim_config,
+            self.generic_config,
+            episodes,
+            datasets_dir,
+            streams=num_envs,
+        )
+        self.generator = self.episodes.generator
         self.single_observation_space = observation_space(self.sim_config)
         self.single_action_space = spaces.Discrete(2)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(num_envs)]
+        #: The ``EpisodeSource.info`` entries of each sub-env's episode (data-set episodes only):
+        #: int64 arrays for integers, object arrays for names (as Gymnasium batches infos).
+        first = self.episodes.info(0) if self.episodes.from_dataset else {}
+        self._episode_info: dict[str, NDArray[Any]] = {
+            key: np.zeros(num_envs, np.int64)
+            if isinstance(value, int)
+            else np.full(num_envs, None, object)
+            for key, value in first.items()
+        }
         self._needs_reset = np.zeros(num_envs, np.bool_)
         self._started = False
         self._renderer: Any = None
@@ -227,23 +296,52 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Observation, dict[str, Any]]:
-        if options:
-            raise ConfigError("the vector env takes no reset options (episodes are generic)")
+        self._refuse_options(options)
         if isinstance(seed, list):
             if len(seed) != self.num_envs:
-                raise ConfigError(f"seed list must have {self.num_envs} entries")
+                raise ConfigError(
+                    f"a list of seeds must have one seed per sub-env ({self.num_envs}), got "
+                    f"{len(seed)}"
+                )
             for s in seed:
                 check_seed(s)
-            self._rngs = [np.random.default_rng(s) for s in seed]
+            seeds = list(seed)
+            for b, s in enumerate(seeds):
+                if s is not None:
+                    self._rngs[b] = np.random.default_rng(s)
         else:
             check_seed(seed)
-            children = np.random.SeedSequence(seed).spawn(self.num_envs)
-            self._rngs = [np.random.default_rng(c) for c in children]
-        specs = [self.generator.draw(rng) for rng in self._rngs]
-        self.world.reset(specs)
+            if seed is None:
+                seeds = [None] * self.num_envs
+            else:
+                seeds = [int(seed) + b for b in range(self.num_envs)]
+                children = np.random.SeedSequence(int(seed)).spawn(self.num_envs)
+                self._rngs = [np.random.default_rng(c) for c in children]
+        specs = [self._next_episode(b, s) for b, s in enumerate(seeds)]
+        self.world.reset(specs, validate=False)
         self._needs_reset[:] = False
         self._started = True
         return self._observation(), self._infos()
+
+    @staticmethod
+    def _refuse_options(options: dict[str, Any] | None) -> None:
+        if options is None or (isinstance(options, dict) and not options):
+            return
+        if not isinstance(options, dict):
+            raise ConfigError(f"reset options must be a dict, got {type(options).__name__}")
+        names = sorted(map(str, options))
+        hints = [_VECTOR_OPTION_HINTS[name] for name in names if name in _VECTOR_OPTION_HINTS]
+        raise ConfigError(
+            f"the vector env takes no reset options, got {', '.join(map(repr, names))}"
+            + "".join(f"; {hint}" for hint in hints)
+        )
+
+    def _next_episode(self, b: int, seed: int | None) -> EpisodeSpec:
+        """Sub-env b's next episode (``seed``: restart its deal there), its info recorded."""
+        spec, index = self.episodes.next(self._rngs[b], seed, None, stream=b)
+        for key, value in self.episodes.info(index).items():
+            self._episode_info[key][b] = value
+        return spec
 
     def step(
         self, actions: NDArray[np.int64]
@@ -267,7 +365,7 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         restart = np.flatnonzero(self._needs_reset)
         self.world.step(a)
         for b in restart:
-            self.world.load(int(b), self.generator.draw(self._rngs[b]), validate=False)
+            self.world.load(int(b), self._next_episode(int(b), None), validate=False)
         w = self.world
         reward = w.reward_terms.sum(axis=1)
         terminated = w.terminated.copy()
@@ -296,6 +394,8 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         }
         for k, name in enumerate(REWARD_TERMS):
             info[f"reward_{name}"] = w.reward_terms[:, k].copy()
+        for key, values in self._episode_info.items():
+            info[key] = values.copy()
         everyone = np.ones(self.num_envs, np.bool_)
         info.update({f"_{key}": everyone for key in list(info)})
         return info

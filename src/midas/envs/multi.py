@@ -7,6 +7,7 @@ One :class:`~midas.sim.world.World` with B = 1 does the work through its multi-a
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -42,6 +43,11 @@ except ImportError as exc:
 Observation = dict[str, NDArray[Any]]
 
 _REWARD_KEYS = tuple(f"reward_{name}" for name in REWARD_TERMS)
+#: The columns of each vehicle slot's row of :meth:`NeighborhoodParallelEnv.state`, in order.
+STATE_COLUMNS = ("x", "y", "cos_heading", "sin_heading", "speed", "beta", "active")
+#: The state's position bounds are the map's bounding box grown by this much, metres (the box is
+#: sampled every 0.5 m along each lane, so it is at most 0.25 m short of the exact one).
+_STATE_MAP_MARGIN_M = 1.0
 #: Agent names are this prefix and the vehicle's index in ``EpisodeSpec.vehicles`` (0: the spec's ego).
 AGENT_PREFIX = "vehicle_"
 
@@ -136,6 +142,17 @@ class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: igno
     removed by collisions) and the reward terms; reset ``info`` names a data set's episode as
     the single env's does.
 
+    **State** (:meth:`state`, for centralized critics): the whole world in the world frame, one
+    row per vehicle slot, ``state_space`` a ``Box`` of shape (N · 7,) float32, the (N, 7) rows
+    flattened row-major (``env.state().reshape(N, 7)``); row k is vehicle k (the slot of
+    ``vehicle_k``, controlled or not), with the columns ``STATE_COLUMNS``: x, y (metres in the
+    map's frame / 25 m, ``SimConfig.position_scale``, as the observation scales positions), cos
+    and sin of the heading, speed (the speed it drives at when its last action was go, else 0,
+    / 22 m/s, ``SimConfig.velocity_scale``), β, active (1 while the vehicle is in the world).
+    Rows of slots without a vehicle (empty, or left the world) are zero. The bounds: x, y within
+    the map's bounding box grown by 1 m (and 0), cos, sin, β in [−1, 1], speed in
+    [0, max speed / 22 m/s], active in [0, 1].
+
     **Reset** ``options``: as the single env's (``episode``, ``num_agents``). Generic episodes
     are drawn from the env's generator, seeded by ``reset(seed=...)``: the same seed gives the
     same episode and, with the same actions, the same observations, rewards and outcomes. With
@@ -188,6 +205,7 @@ class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: igno
         self._vehicle_of = dict(zip(self.possible_agents, self.vehicles, strict=True))
         self.observation_spaces = {a: observation_space(cfg) for a in self.possible_agents}
         self.action_spaces = {a: spaces.Discrete(2) for a in self.possible_agents}
+        self.state_space = _state_space(self.network, cfg)
         self.episode: EpisodeSpec | None = None
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
@@ -295,6 +313,21 @@ class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: igno
         self.agents = [a for a in ran if not (terminated[a] or truncated[a])]
         return self._observe(ran), rewards, terminated, truncated, self._infos(ran)
 
+    def state(self) -> NDArray[np.float32]:
+        """The global state of the world: (N · 7,) float32, the rows described under **State**."""
+        st, cfg = self.world.state, self.sim_config
+        pose = st.horizon[0, :, 0, :]
+        active = st.active[0]
+        rows = np.empty((cfg.max_agents, len(STATE_COLUMNS)), np.float64)
+        rows[:, 0:2] = pose[:, 0:2] / cfg.position_scale
+        rows[:, 2] = np.cos(pose[:, 2])
+        rows[:, 3] = np.sin(pose[:, 2])
+        rows[:, 4] = np.where(st.moving[0], st.speed[0], 0.0) / cfg.velocity_scale
+        rows[:, 5] = st.beta[0]
+        rows[:, 6] = 1.0
+        rows[~active] = 0.0
+        return rows.astype(np.float32).ravel()
+
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
@@ -349,6 +382,24 @@ class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: igno
         return infos
 
 
+def _state_space(network: RoadNetwork, cfg: SimConfig) -> spaces.Box:
+    """The bounds of :meth:`NeighborhoodParallelEnv.state` on ``network`` (see **State**)."""
+    points = []
+    for lane in network.lanes:
+        s = np.linspace(0.0, lane.length, max(2, math.ceil(lane.length / 0.5) + 1))
+        x, y, _ = lane.pose_at(s)
+        points.append(np.stack([x, y], axis=1))
+    xy = np.concatenate(points)
+    low_xy = np.minimum(xy.min(axis=0) - _STATE_MAP_MARGIN_M, 0.0) / cfg.position_scale
+    high_xy = np.maximum(xy.max(axis=0) + _STATE_MAP_MARGIN_M, 0.0) / cfg.position_scale
+    low = np.array([*low_xy, -1.0, -1.0, 0.0, -1.0, 0.0])
+    high = np.array([*high_xy, 1.0, 1.0, cfg.max_speed / cfg.velocity_scale, 1.0, 1.0])
+    n = cfg.max_agents
+    return spaces.Box(
+        np.tile(low, n).astype(np.float32), np.tile(high, n).astype(np.float32), dtype=np.float32
+    )
+
+
 def parallel_env(**kwargs: Any) -> NeighborhoodParallelEnv:
     """PettingZoo's constructor convention: ``NeighborhoodParallelEnv(**kwargs)``."""
     return NeighborhoodParallelEnv(**kwargs)
@@ -356,6 +407,7 @@ def parallel_env(**kwargs: Any) -> NeighborhoodParallelEnv:
 
 __all__ = [
     "AGENT_PREFIX",
+    "STATE_COLUMNS",
     "NeighborhoodParallelEnv",
     "agent_name",
     "controlled_vehicles",
