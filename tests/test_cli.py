@@ -237,3 +237,22 @@ def test_datasets_build_never_replaces_another_suite_without_force(
     a_file.write_text("x")
     assert main(["datasets", "build", "--out", str(a_file)]) == 2
     assert "not a directory" in capsys.readouterr().err
+
+
+def test_an_output_even_root_cannot_write_or_of_the_wrong_kind_is_refused_first(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 13: the output's directory is tried by creating a file there (root passes
+    ``os.access`` on /proc and on read-only file systems), and --json / --records name the
+    format they write; each is refused before the work, with exit code 2."""
+    cases = [
+        (["simulate", "--episodes", "1", "--json", str(tmp_path / "s.txt")], "writes .json"),
+        (["policies", "export", str(tmp_path), "--out", str(tmp_path / "f")], "not a directory"),
+    ]
+    (tmp_path / "f").write_text("x")
+    if Path("/proc/self").is_dir():  # a place no one may create a file in
+        cases.append((["simulate", "--episodes", "1", "--json", "/proc/x.json"], "not writable"))
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        assert message in capsys.readouterr().err, argv
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]

@@ -8,6 +8,7 @@ field, its value and what is allowed.
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 
 from midas.errors import ConfigError
 
@@ -58,6 +59,12 @@ def require_bool(name: str, value: object) -> bool:
     if not isinstance(value, bool):
         raise ConfigError(f"{name} must be true or false, got {value!r}")
     return value
+
+
+def is_version(value: object, readable: Collection[int]) -> bool:
+    """Whether ``value`` is one of the format versions ``readable``, as an int (``true`` and
+    ``1.0`` equal 1 in Python, but are not a version)."""
+    return type(value) is int and value in readable
 
 
 def short_repr(value: object) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -666,3 +667,56 @@ def test_a_planner_on_a_missing_gpu_is_a_clear_error() -> None:
     assert (
         main(["eval", "--planner", "pretrained:mlp", "--dataset", "test", "--device", "cuda"]) == 2
     )
+
+
+def test_every_restored_part_of_a_checkpoint_is_checked(tmp_path: Path, suite: Path) -> None:
+    """Issue 13: the counters, the episodes under way, the logs, the random states, the n-step
+    windows, the replay buffer's sizes and discounts, and the networks' dtypes and shapes are
+    checked before a resume or an evaluation uses them: a CheckpointError naming the field,
+    never a traceback or a value quietly converted."""
+    _train(tmp_path / "run", suite, total_steps=40)
+    last = tmp_path / "run" / "last.pt"
+    state = load_checkpoint(last)
+    episodes, nstep, replay = dict(state["episodes"]), dict(state["nstep"]), dict(state["replay"])
+    network = dict(state["network"])
+    first = next(iter(network))
+    cases: list[tuple[dict[str, object], str]] = [
+        ({"counters": {**state["counters"], "env_steps": -100}}, "'counters'"),
+        ({"counters": {**state["counters"], "env_steps": 30.5}}, "'counters'"),
+        ({"episodes": {**episodes, "kind": ["generic"]}}, "'episodes.kind'"),
+        ({"episodes": {**episodes, "kind": ["corner"] * len(episodes["kind"])}}, "'episodes.kind'"),
+        (
+            {"episodes": {**episodes, "length": torch.zeros(9, dtype=torch.int64)}},
+            "'episodes.length'",
+        ),
+        ({"history": 5}, "'history'"),
+        ({"timing": 3}, "'timing'"),
+        ({"torch_rng": torch.zeros(10, dtype=torch.uint8)}, "'torch_rng'"),
+        ({"rng": {**state["rng"], "episodes": {"bit_generator": "MT19937"}}}, "'rng.episodes'"),
+        (
+            {"nstep": {**nstep, "action": nstep["action"].clone().fill_(7)}},
+            "n-step windows' action",
+        ),
+        ({"nstep": {**nstep, "length": nstep["length"].clone().fill_(99)}}, "start or length"),
+        ({"nstep": {**nstep, "obs": nstep["obs"].clone().fill_(math.nan)}}, "obs holds NaN"),
+        ({"replay": {**replay, "size": float(replay["size"])}}, "replay size must be an integer"),
+        ({"replay": {**replay, "discount": replay["discount"].clone().fill_(7.0)}}, "'discount'"),
+        ({"world": {**state["world"], "speed": [1.0]}}, "'world'"),
+        ({"world": {**state["world"], "seed": state["world"]["seed"].double()}}, "'world.seed'"),
+        ({"network": {**network, first: torch.zeros(3, 3)}}, "do not fit a mlp network"),
+        ({"network": {**network, first: network[first].long()}}, "dtype torch.int64"),
+    ]
+    for changes, message in cases:
+        _rewritten(state, last, **changes)
+        with pytest.raises(CheckpointError, match=re.escape(message)):
+            _resumed(tmp_path / "run", suite, total_steps=80)
+    # As a policy: an integer network (load_state_dict would convert it) or a file of text.
+    with pytest.raises(CheckpointError, match=r"dtype torch\.int64"):
+        QNetworkPlanner.from_checkpoint(last, SimConfig())
+    text = tmp_path / "text.pt"
+    text.write_bytes(b"hello")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        load_checkpoint(text)
+    torch.save({"format": "midas-checkpoint", "version": True}, text)
+    with pytest.raises(CheckpointError, match="checkpoint version True"):
+        load_checkpoint(text)

@@ -113,7 +113,7 @@ def test_failed_save_keeps_the_old_file_and_cleans_up(
         raise OSError("disk full")
 
     monkeypatch.setattr(os, "replace", broken_replace)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(MapError, match="disk full"):
         save_map(neighborhood, path)
     monkeypatch.undo()
     assert path.read_text() == before

@@ -163,7 +163,7 @@ def test_a_failed_save_keeps_the_old_file(tmp_path: Path, monkeypatch: pytest.Mo
 
     with monkeypatch.context() as m:
         m.setattr(midas.io.os, "replace", broken)
-        with pytest.raises(OSError, match="disk full"):
+        with pytest.raises(DatasetError, match="disk full"):
             save_dataset(_dataset(seed=2), path)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["d.json"]
@@ -207,3 +207,42 @@ def test_the_original_tie_break_ranks_the_ego_as_the_authors_did() -> None:
     assert np.mean(outranked_all[:10]) >= 0.8
     with pytest.raises(ConfigError, match="tie-break"):
         with_tie_break(spec, "ego-last")
+
+
+def test_labels_and_values_the_map_or_the_world_cannot_hold_are_refused() -> None:
+    """Issue 13: an intersection label that contradicts the map or the ego's route (results are
+    reported by it), a version that only equals 1 (``true``, ``1.0``), an integer of more digits
+    than Python reads, and an agent id beyond the worlds' int32 are refused, naming the field."""
+    doc = json.loads(dataset_to_bytes(_dataset(2), compress=False))
+    first = doc["episodes"][0]
+    inter = NET.intersection(first["intersection"])
+    other_kind = next(i for i in NET.intersections if i.kind != inter.kind)
+    off_route = next(
+        i for i in NET.intersections if not set(i.lanes) & set(first["spec"]["ego"]["route"])
+    )
+
+    def refused(edit: Any, message: str, rehash: bool = True) -> None:
+        bad = copy.deepcopy(doc)
+        edit(bad)
+        if rehash:
+            from midas.scenarios.datasets import _episodes_hash
+
+            bad["content_hash"] = _episodes_hash(bad["episodes"])
+        with pytest.raises(DatasetError, match=message):
+            dataset_from_bytes(json.dumps(bad).encode(), NET, source="d.json")
+
+    ep = lambda d: d["episodes"][0]  # noqa: E731
+    refused(lambda d: ep(d).update(intersection_kind=other_kind.kind), "'intersection_kind' is")
+    refused(lambda d: ep(d).update(intersection="nowhere"), "has no intersection 'nowhere'")
+    refused(
+        lambda d: ep(d).update(intersection=off_route.id, intersection_kind=off_route.kind),
+        "does not cross intersection",
+    )
+    refused(lambda d: d.update(version=True), "version True")
+    refused(lambda d: d.update(version=1.0), "version 1.0")
+    refused(lambda d: ep(d)["spec"]["ego"].update(agent_id=2**31), "agent_id")
+    if ep(doc)["spec"]["agents"]:
+        refused(lambda d: ep(d)["spec"]["agents"][0].update(agent_id=2**63), "agent_id")
+    text = json.dumps(doc).replace('"seed": 0', '"seed": ' + "9" * 5000, 1).encode()
+    with pytest.raises(DatasetError, match="not valid JSON"):
+        dataset_from_bytes(text, NET, source="d.json")

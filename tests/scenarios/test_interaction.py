@@ -313,3 +313,21 @@ def test_oracle_ego_negotiates_where_an_always_go_ego_collides(
     always_go = outcomes(neighborhood, plain, oracle=False)
     assert np.all(with_oracle == K.SUCCESS)
     assert np.count_nonzero(always_go == K.COLLISION) >= 5
+
+
+def test_a_map_without_a_site_for_the_interactions_is_refused_by_name() -> None:
+    """Issue 13: a valid map whose intersections are all corners (no T-intersection, no
+    roundabout) gets a MapError naming the map, not a traceback from deep in the builder."""
+    from midas.errors import MapError
+    from midas.roads import builtin_map
+    from midas.roads.mapfile import map_from_dict, map_to_dict
+    from midas.scenarios.interaction import InteractionEpisodes
+
+    doc = {k: v for k, v in map_to_dict(builtin_map()).items() if k != "content_hash"}
+    for inter in doc["intersections"]:
+        inter["kind"] = "corner"
+    corners = map_from_dict(doc)
+    sim = SimConfig()
+    episodes = InteractionEpisodes(corners, sim, GenericEpisodes(corners, sim))
+    with pytest.raises(MapError, match="no site for the interaction episodes"):
+        episodes.build(np.random.default_rng(0))

@@ -3,11 +3,11 @@ an argument names."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 from midas.errors import MidasError
+from midas.io import check_writable_directory
 from midas.names import LEARNED_PLANNER_PREFIXES
 
 
@@ -24,8 +24,10 @@ def check_output(path: str | None, suffix: str | None = None) -> None:
         raise MidasError(f"{path}: is a directory; give a file name")
     if target.exists() and not target.is_file():
         raise MidasError(f"{path}: exists and is not a regular file")
-    if not os.access(target.resolve().parent, os.W_OK | os.X_OK):
-        raise MidasError(f"{path}: directory {target.parent} is not writable")
+    try:
+        check_writable_directory(target.resolve().parent)
+    except MidasError as exc:
+        raise MidasError(f"{path}: {exc}") from None
     if suffix is not None and target.suffix.lower() != suffix:
         raise MidasError(f"{path}: this command writes {suffix} files; name the output *{suffix}")
 
@@ -39,8 +41,10 @@ def check_output_dir(path: str) -> None:
     existing = target
     while not existing.exists():
         existing = existing.parent
-    if not os.access(existing.resolve(), os.W_OK | os.X_OK):
-        raise MidasError(f"{path}: {existing} is not writable")
+    try:
+        check_writable_directory(existing.resolve())
+    except MidasError as exc:
+        raise MidasError(f"{path}: {exc}") from None
 
 
 def network(map_name_or_path: str | None) -> Any:

@@ -185,7 +185,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from midas.scenarios.generic import GenericConfig, GenericEpisodes
     from midas.sim.config import SimConfig
 
-    common.check_output(args.json)
+    common.check_output(args.json, ".json")
     network = common.network(args.map)
     sim = SimConfig(action_noise=args.action_noise)
     generic = GenericConfig(intersection_kind=args.intersection_kind)
@@ -306,8 +306,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from midas.scenarios.suite import load_suite_dataset
     from midas.sim.config import SimConfig
 
-    common.check_output(args.json)
-    common.check_output(args.records)
+    common.check_output(args.json, ".json")
+    common.check_output(args.records, ".csv")
     replay_flags = [
         flag
         for flag, value in (

@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 
+from midas.cli import common
 from midas.cli.options import (
     datasets_dir_option,
     json_print_option,
@@ -112,6 +113,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from midas.reproduce.command import reproduce
 
+    common.check_output_dir(args.out)
     out, report = reproduce(
         args.out,
         policies=args.policies,

@@ -202,6 +202,7 @@ def _cmd_policies_export(args: argparse.Namespace) -> int:
     from midas.learn.pretrained import POLICY_DIR, export_policy
 
     out = Path(args.out) if args.out else POLICY_DIR
+    common.check_output_dir(str(out))
     for run in args.runs:
         card = export_policy(run, datasets_dir=args.datasets_dir, directory=out)
         test = card["scores"]["test@0.0"]
@@ -222,6 +223,8 @@ def _cmd_policies_table(args: argparse.Namespace) -> int:
 def _cmd_plot_curves(args: argparse.Namespace) -> int:
     from midas.viz.curves import plot_curves
 
+    for suffix in (".png", ".svg"):
+        common.check_output(args.out + suffix, suffix)
     for path in plot_curves(args.runs, args.out):
         print(f"wrote {path}")
     return 0

@@ -11,16 +11,17 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import pickle
-import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from midas.errors import CheckpointError, MidasError
 from midas.io import atomic_writer
+from midas.scenarios.datasets import EPISODE_KINDS
+from midas.validate import is_finite_number, is_version, short_repr
 
 CHECKPOINT_FORMAT = "midas-checkpoint"
 #: The version written. 3: the checkpoint's bytes with their SHA-256 (module docstring);
@@ -97,22 +98,108 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         data = _read(io.BytesIO(raw), p)
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{p}: not a MIDAS checkpoint (field 'format')")
-    if data.get("version") not in READABLE_VERSIONS:
+    if not is_version(data.get("version"), READABLE_VERSIONS):
         raise CheckpointError(
-            f"{p}: checkpoint version {data.get('version')!r}; this release reads versions "
+            f"{p}: checkpoint version {short_repr(data.get('version'))}; this release reads versions "
             f"{', '.join(map(str, READABLE_VERSIONS))}"
         )
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
         raise CheckpointError(f"{p}: checkpoint lacks field(s) {', '.join(missing)}")
+    try:
+        check_training_state(data)
+    except ValueError as exc:
+        raise CheckpointError(f"{p}: {exc}; not a sound checkpoint") from None
     return data
+
+
+def check_training_state(data: Mapping[str, Any]) -> None:
+    """Check the plain parts of a training checkpoint that resuming restores (those present):
+    counters, episodes under way, logs and random states. The worlds, the replay buffer and
+    the n-step windows are checked where they are restored, the networks by
+    :func:`check_finite`.
+
+    Raises:
+        ValueError: naming the field that is malformed.
+    """
+    counters = data["counters"]
+    if not isinstance(counters, Mapping) or not all(
+        type(v) is int and v >= 0 for v in counters.values()
+    ):
+        raise ValueError("field 'counters' must map names to integers ≥ 0")
+    if "pending_updates" in data and not (
+        is_finite_number(data["pending_updates"]) and data["pending_updates"] >= 0
+    ):
+        raise ValueError("field 'pending_updates' must be a finite number ≥ 0")
+    config = data["train_config"]
+    worlds = config.get("num_worlds") if isinstance(config, Mapping) else None
+    episodes = data.get("episodes")
+    if episodes is not None:
+        if not isinstance(episodes, Mapping) or not isinstance(worlds, int):
+            raise ValueError("field 'episodes' must be an object, with train_config.num_worlds")
+        for name, value in episodes.items():
+            if name == "kind":
+                if not isinstance(value, list) or len(value) != worlds:
+                    raise ValueError(f"field 'episodes.kind' must list {worlds} episode kinds")
+                if not all(k in EPISODE_KINDS for k in value):
+                    raise ValueError(f"field 'episodes.kind' holds a kind not in {EPISODE_KINDS}")
+            elif (
+                not isinstance(value, torch.Tensor)
+                or value.shape != (worlds,)
+                or (value.is_floating_point() and not bool(torch.isfinite(value).all()))
+            ):
+                raise ValueError(f"field 'episodes.{name}' must be {worlds} finite values")
+    recent = data.get("recent", [])
+    if not isinstance(recent, list) or not all(
+        isinstance(r, list | tuple)
+        and len(r) == 4
+        and type(r[0]) is int
+        and type(r[1]) is int
+        and isinstance(r[2], str)
+        and is_finite_number(r[3])
+        for r in recent
+    ):
+        raise ValueError("field 'recent' must list [outcome, length, kind, return] entries")
+    if not isinstance(data.get("history", []), list) or not all(
+        isinstance(h, Mapping) for h in data.get("history", [])
+    ):
+        raise ValueError("field 'history' must be a list of objects")
+    if not isinstance(data.get("best"), Mapping | None):
+        raise ValueError("field 'best' must be an object or null")
+    timing = data.get("timing", {})
+    if not isinstance(timing, Mapping) or not all(is_finite_number(v) for v in timing.values()):
+        raise ValueError("field 'timing' must map names to finite numbers")
+    if "torch_rng" in data:
+        expected = torch.get_rng_state()
+        state = data["torch_rng"]
+        if (
+            not isinstance(state, torch.Tensor)
+            or state.dtype != expected.dtype
+            or state.shape != expected.shape
+        ):
+            raise ValueError("field 'torch_rng' is not a state of torch's random generator")
+    world = data.get("world", {})
+    if not isinstance(world, Mapping) or not all(
+        isinstance(v, torch.Tensor) for v in world.values()
+    ):
+        raise ValueError("field 'world' must map the worlds' field names to tensors")
+    if "seed" in world and world["seed"].dtype != torch.int64:  # a uint64 saved as int64
+        raise ValueError(f"field 'world.seed' is {world['seed'].dtype}, not torch.int64")
+    rngs = data.get("rng", {})
+    if not isinstance(rngs, Mapping):
+        raise ValueError("field 'rng' must map names to random-generator states")
+    for name, state in rngs.items():
+        try:
+            np.random.PCG64().state = state
+        except (TypeError, ValueError, KeyError, OverflowError):
+            raise ValueError(f"field 'rng.{name}' is not a state of a PCG64 generator") from None
 
 
 def _read(source: Path | io.BytesIO, path: Path) -> Any:
     """:func:`torch.load` of tensors and plain data only (no code is unpickled)."""
     try:
         return torch.load(source, map_location="cpu", weights_only=True)
-    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as exc:
+    except Exception as exc:  # torch raises many kinds on a damaged file (KeyError on text)
         # torch's own advice (load with weights_only=False, i.e. run the file's code) is not
         # passed on: a checkpoint that needs it is not one of ours.
         if "Weights only load failed" in str(exc):
@@ -120,19 +207,27 @@ def _read(source: Path | io.BytesIO, path: Path) -> Any:
                 f"{path}: not a MIDAS checkpoint: it holds objects other than tensors and plain "
                 "data, which are not loaded (loading them would run code from the file)"
             ) from None
-        reason = str(exc).split("\n")[0][:200]
+        reason = (str(exc).split("\n")[0] or type(exc).__name__)[:200]
         raise CheckpointError(
             f"{path}: not a readable checkpoint (corrupt or truncated: {reason})"
         ) from None
 
 
 def check_finite(state: Mapping[str, Any], what: str, path: str | os.PathLike[str]) -> None:
-    """Raise :class:`CheckpointError` if a floating-point tensor of the state dict ``state`` is
-    not a tensor or holds NaN or ±inf (``what`` names the state dict in the message)."""
+    """Raise :class:`CheckpointError` if an entry of the network state dict ``state`` is not a
+    floating-point tensor (``load_state_dict`` would convert it quietly) or holds NaN or ±inf
+    (``what`` names the state dict in the message)."""
+    if not isinstance(state, Mapping):
+        raise CheckpointError(f"{path}: field {what!r} is not a state dict")
     for name, value in state.items():
         if not isinstance(value, torch.Tensor):
             raise CheckpointError(f"{path}: {what} entry {name!r} is not a tensor")
-        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+        if not value.is_floating_point():
+            raise CheckpointError(
+                f"{path}: {what} entry {name!r} has dtype {value.dtype}; a network's entries are "
+                "floating-point"
+            )
+        if not bool(torch.isfinite(value).all()):
             bad = int((~torch.isfinite(value)).sum())
             raise CheckpointError(
                 f"{path}: {what} entry {name!r} holds {bad} non-finite value(s) (NaN or inf): "

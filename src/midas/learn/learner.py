@@ -158,14 +158,21 @@ class Learner:
         """Restore what :meth:`state_dict` saved (``source`` names it in errors).
 
         Raises:
-            CheckpointError: if the optimizer's state does not fit the parameters (a checkpoint
+            CheckpointError: if the networks' entries do not fit (names, shapes), or the
+                optimizer's state does not fit the parameters (a checkpoint
                 of MIDAS from before its heads were stacked: its networks load, its run cannot
                 be resumed).
         """
-        self.net.load_state_dict(state["network"])
-        self.lagged.load_state_dict(state["lagged"])
-        if self.policy is not self.net:
-            self.policy.load_state_dict(state["policy"])
+        try:
+            self.net.load_state_dict(state["network"])
+            self.lagged.load_state_dict(state["lagged"])
+            if self.policy is not self.net:
+                self.policy.load_state_dict(state["policy"])
+        except (RuntimeError, TypeError, AttributeError) as error:  # names or shapes differ
+            reason = str(error).strip().split("\n")[-1].strip()[:200]
+            raise CheckpointError(
+                f"{source}: its networks do not fit a {self.config.model} network ({reason})"
+            ) from None
         try:
             self.optimizer.load_state_dict(state["optimizer"])
         except ValueError as error:

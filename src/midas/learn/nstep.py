@@ -133,14 +133,31 @@ class NStepWindows:
         return {f: torch.from_numpy(getattr(self, f).copy()) for f in _WINDOW_FIELDS}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore from :meth:`state_dict` (the shapes must match)."""
+        """Restore from :meth:`state_dict` (shapes and dtypes must match, values be in range;
+        nothing is restored otherwise).
+
+        Raises:
+            ConfigError: naming the field that does not fit.
+        """
+        values: dict[str, NDArray[Any]] = {}
         for f in _WINDOW_FIELDS:
-            if f not in state:
+            if f not in state or not isinstance(state[f], torch.Tensor):
                 raise ConfigError(f"the saved n-step windows lack {f}")
             value = state[f].numpy()
-            if value.shape != getattr(self, f).shape:
+            if value.shape != getattr(self, f).shape or value.dtype != getattr(self, f).dtype:
                 raise ConfigError(
-                    f"the saved n-step windows' {f} has shape {value.shape}, "
-                    f"expected {getattr(self, f).shape}"
+                    f"the saved n-step windows' {f} is {value.dtype} of shape {value.shape}, "
+                    f"expected {getattr(self, f).dtype} of shape {getattr(self, f).shape}"
                 )
+            if value.dtype.kind == "f" and not np.isfinite(value).all():
+                raise ConfigError(f"the saved n-step windows' {f} holds NaN or inf")
+            values[f] = value
+        if not np.isin(values["action"], (0, 1)).all():
+            raise ConfigError("the saved n-step windows' action holds actions other than 0 and 1")
+        if (
+            not ((values["start"] >= 0) & (values["start"] < self.n)).all()
+            or not ((values["length"] >= 0) & (values["length"] <= self.n)).all()
+        ):
+            raise ConfigError(f"the saved n-step windows' start or length is outside 0 … {self.n}")
+        for f, value in values.items():
             getattr(self, f)[...] = value

@@ -104,13 +104,16 @@ class QNetworkPlanner:
         state = data.get("policy", data["network"])
         if not isinstance(state, dict):
             raise CheckpointError(f"{path}: field 'policy' is not a state dict")
-        check_finite(state, "policy", path)
+        for key in ("network", "lagged", "policy"):  # a NaN anywhere: the file is not sound
+            if key in data:
+                check_finite(data[key], key, path)
         network = make_network(model, sim.max_agents, sim.num_features)
         try:
             network.load_state_dict(state)
         except RuntimeError as exc:
+            reason = str(exc).strip().split("\n")[-1].strip()[:200]
             raise CheckpointError(
-                f"{path}: parameters do not fit a {model} network ({exc})"
+                f"{path}: parameters do not fit a {model} network ({reason})"
             ) from None
         return cls(network.to(device), name=f"checkpoint:{path}", device=device)
 

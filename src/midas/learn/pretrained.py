@@ -34,6 +34,7 @@ from midas.learn.planner import QNetworkPlanner, require_device
 from midas.names import DEFAULT_DATASETS_DIR, MODEL_DISPLAY_NAMES, MODELS
 from midas.planners.base import Planner, make_planner
 from midas.sim.config import SimConfig
+from midas.validate import is_version
 
 POLICY_DIR = Path(__file__).resolve().parent / "pretrained"
 CARD_FORMAT = "midas-policy-card"
@@ -66,11 +67,11 @@ def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
     p = Path(path)
     try:
         card = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+    except (OSError, ValueError, RecursionError) as exc:
         raise CheckpointError(f"{p}: not a readable model card ({exc})") from None
     if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
         raise CheckpointError(f"{p}: not a MIDAS model card (field 'format')")
-    if card.get("version") != CARD_VERSION:
+    if not is_version(card.get("version"), (CARD_VERSION,)):
         raise CheckpointError(
             f"{p}: model card version {card.get('version')!r}; this release reads {CARD_VERSION}"
         )
@@ -186,7 +187,7 @@ def export_policy(
     data = load_checkpoint(run / "best.pt")
     try:
         record = json.loads((run / "run.json").read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError, RecursionError) as exc:
         raise CheckpointError(f"{run / 'run.json'}: not a finished run's record ({exc})") from None
     config = data["train_config"]
     model, seed = str(config["model"]), int(config["seed"])

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from midas.errors import ConfigError
+from midas.validate import require_int
 
 #: The fields of a stored transition (the arrays of the buffer, the tensors of a :class:`Batch`).
 TRANSITION_FIELDS = (
@@ -179,7 +180,7 @@ class ReplayBuffer:
         Raises:
             ConfigError: naming the field that does not fit.
         """
-        if int(state["capacity"]) != self.capacity:
+        if require_int("replay capacity", state["capacity"]) != self.capacity:
             raise ConfigError(
                 f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"
             )
@@ -188,7 +189,8 @@ class ReplayBuffer:
             raise ConfigError(
                 f"the saved replay buffer lacks {', '.join(missing)} (written by an older release)"
             )
-        size, cursor = int(state["size"]), int(state["cursor"])
+        size = require_int("replay size", state["size"])
+        cursor = require_int("replay cursor", state["cursor"])
         if not (0 <= size <= self.capacity and 0 <= cursor < self.capacity):
             raise ConfigError(f"replay size {size} or cursor {cursor} outside the capacity")
         arrays = {}
@@ -207,6 +209,10 @@ class ReplayBuffer:
             arrays[f] = source
         if ((arrays["action"] != 0) & (arrays["action"] != 1)).any():
             raise ConfigError("the saved replay field 'action' holds actions other than 0 and 1")
+        if not np.isin(arrays["terminated"], (0.0, 1.0)).all():
+            raise ConfigError("the saved replay field 'terminated' holds values other than 0 and 1")
+        if ((arrays["discount"] < 0) | (arrays["discount"] > 1)).any():
+            raise ConfigError("the saved replay field 'discount' holds values outside [0, 1]")
         for f, source in arrays.items():
             getattr(self, f)[:size] = source
         self.size = size

@@ -54,7 +54,7 @@ def suite_hashes(datasets_dir: str | os.PathLike[str], names: Sequence[str]) -> 
             f"no suite in {datasets_dir} (missing manifest.json): run `midas datasets build "
             f"--out {datasets_dir}` first"
         ) from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
         raise DatasetError(f"{path}: malformed manifest or a data set missing ({exc!r})") from None
 
 

@@ -89,7 +89,7 @@ def run_policies(runs_dir: str | os.PathLike[str]) -> list[Policy]:
         try:
             config = json.loads(record_path.read_text())["config"]
             model, seed = str(config["model"]), int(config["seed"])
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
             raise ConfigError(f"{record_path}: not the record of a training run ({exc})") from None
         if model not in MODELS:
             raise ConfigError(f"{record_path}: unknown model {model!r}")

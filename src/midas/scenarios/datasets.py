@@ -43,12 +43,13 @@ from typing import Any
 
 import numpy as np
 
-from midas.errors import ConfigError, DatasetError, MidasError, SpecError
+from midas.errors import ConfigError, DatasetError, MapError, MidasError, SpecError
 from midas.io import write_atomic
 from midas.names import INTERACTION_VARIANTS, INTERSECTION_KINDS, TIE_BREAKS
 from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
+from midas.validate import is_version, short_repr
 
 DATASET_FORMAT = "midas-episodes"
 DATASET_VERSION = 1
@@ -234,7 +235,36 @@ def _record(
         spec.validate(network, sim)
     except SpecError as exc:
         raise DatasetError(f"{where}: field 'spec': {exc}") from None
+    _check_labels(intersection, ikind, spec, network, where)
     return EpisodeRecord(ep_id, kind, spec, intersection, ikind, setting, variant, addon)
+
+
+def _check_labels(
+    intersection: str,
+    intersection_kind: str,
+    spec: EpisodeSpec,
+    network: RoadNetwork,
+    where: str,
+) -> None:
+    """Refuse an intersection label that contradicts the map or the ego's route (results are
+    reported by it)."""
+    try:
+        inter = network.intersection(intersection)
+    except MapError:
+        raise DatasetError(
+            f"{where}: field 'intersection': map {network.name!r} has no intersection "
+            f"{intersection!r}"
+        ) from None
+    if intersection_kind != inter.kind:
+        raise DatasetError(
+            f"{where}: field 'intersection_kind' is {intersection_kind!r}, but intersection "
+            f"{intersection!r} of map {network.name!r} is a {inter.kind}"
+        )
+    if not set(spec.ego.route) & set(inter.lanes):
+        raise DatasetError(
+            f"{where}: field 'intersection': the ego's route does not cross intersection "
+            f"{intersection!r}"
+        )
 
 
 def dataset_from_bytes(
@@ -249,7 +279,7 @@ def dataset_from_bytes(
             raise DatasetError(f"{source}: corrupt or truncated gzip data ({exc})") from None
     try:
         doc = json.loads(data)
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+    except (ValueError, RecursionError) as exc:  # also an integer of too many digits
         raise DatasetError(
             f"{source}: not valid JSON, the file is corrupt or truncated ({exc})"
         ) from None
@@ -259,9 +289,9 @@ def dataset_from_bytes(
         raise DatasetError(
             f"{source}: field 'format' must be {DATASET_FORMAT!r}, got {doc.get('format')!r}"
         )
-    if doc.get("version") != DATASET_VERSION:
+    if not is_version(doc.get("version"), (DATASET_VERSION,)):
         raise DatasetError(
-            f"{source}: unsupported data-set version {doc.get('version')!r} "
+            f"{source}: unsupported data-set version {short_repr(doc.get('version'))} "
             f"(this release reads version {DATASET_VERSION})"
         )
     where = source

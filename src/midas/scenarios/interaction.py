@@ -51,7 +51,7 @@ from typing import Literal, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from midas.errors import ConfigError, SpecError
+from midas.errors import ConfigError, MapError, SpecError
 from midas.names import INTERACTION_VARIANTS
 from midas.roads.network import IntersectionKind, RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
@@ -368,6 +368,13 @@ class InteractionEpisodes:
         per_site = [
             [group[int(i)] for i in rng.permutation(len(group))] for group in self._cases(setting)
         ]
+        if not per_site:
+            kinds = sorted({inter.kind for inter in self.network.intersections})
+            raise MapError(
+                f"map {self.network.name!r} has no site for the interaction episodes of setting "
+                f"{setting} (they are placed at T-intersections and roundabouts; its "
+                f"intersections are: {', '.join(kinds) or 'none'})"
+            )
         site_order = rng.permutation(len(per_site))
         sequence: list[_Case] = []
         for rank in range(max(len(group) for group in per_site)):

@@ -296,8 +296,7 @@ def load_suite_dataset(
                 f"{manifest_path}: field 'datasets.{name_or_path}.file' is not a file name"
             )
     except (
-        json.JSONDecodeError,
-        UnicodeDecodeError,
+        ValueError,  # bad JSON or UTF-8, an integer of too many digits
         KeyError,
         TypeError,
         AttributeError,

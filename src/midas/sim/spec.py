@@ -9,7 +9,7 @@ from typing import Any
 from midas.errors import MapError, SpecError
 from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
-from midas.validate import require_int, require_number
+from midas.validate import require_int, require_number, short_repr
 
 
 @dataclass(frozen=True)
@@ -50,12 +50,14 @@ class AgentSpec:
             tuple(route),
             require_number("start_s", data["start_s"]),
             require_number("beta", data["beta"]),
-            require_int("agent_id", data["agent_id"], 0),
+            require_int("agent_id", data["agent_id"], 0, MAX_AGENT_ID),
         )
 
 
 #: The largest episode seed: the worlds hold it as a uint64.
 MAX_SEED = 2**64 - 1
+#: The largest agent id: the worlds hold it as an int32.
+MAX_AGENT_ID = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -95,8 +97,12 @@ class EpisodeSpec:
         if self.ego.agent_id != 0:
             raise SpecError(f"the ego must have agent_id 0, got {self.ego.agent_id}")
         ids = [a.agent_id for a in self.agents]
-        if any(i < 1 for i in ids) or len(set(ids)) != len(ids):
-            raise SpecError(f"agent ids must be distinct integers ≥ 1, got {ids}")
+        if any(
+            isinstance(i, bool) or not isinstance(i, int) or not 1 <= i <= MAX_AGENT_ID for i in ids
+        ) or len(set(ids)) != len(ids):
+            raise SpecError(
+                f"agent ids must be distinct integers ≥ 1 and < 2³¹, got {short_repr(ids)}"
+            )
         if not math.isfinite(self.ego_priority) or self.ego_priority in ids:
             raise SpecError(
                 f"ego_priority must be a finite number different from every agent id, got "

@@ -55,7 +55,7 @@ def read_history(run_dir: str | os.PathLike[str]) -> tuple[str, list[dict[str, A
         record = json.loads(path.read_text())
         model = str(record["config"]["model"])
         history = list(record["history"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
         raise MidasError(f"{path}: not the record of a finished training run ({exc})") from None
     if not history:
         raise MidasError(f"{path}: the run recorded no validation")
