@@ -9,6 +9,7 @@ import pytest
 
 from midas.errors import ConfigError
 from midas.evaluate.evaluation import EvalOptions
+from midas.scenarios.generic import GenericConfig
 from midas.sim.config import SimConfig
 from midas.validate import require_bool, require_int, require_number, require_positive
 
@@ -47,6 +48,12 @@ def test_the_validators_refuse_what_is_not_exactly_asked_for() -> None:
         (lambda: EvalOptions(action_noise=math.nan), "action_noise"),
         (lambda: EvalOptions(ego_beta="0.5"), "ego_beta"),
         (lambda: EvalOptions(num_worlds=False), "num_worlds"),
+        # Counts too large for the arrays they size (or for the kernels' float copies).
+        (lambda: SimConfig(max_steps=10**400), "max_steps"),
+        (lambda: SimConfig(horizon_steps=10**6), "horizon_steps"),
+        (lambda: EvalOptions(num_worlds=10**400), "num_worlds"),
+        (lambda: GenericConfig(max_agents=10**400), "max_agents"),
+        (lambda: GenericConfig(max_agents=64), "max_agents"),
     ],
 )
 def test_configs_refuse_lax_values(make: object, field: str) -> None:

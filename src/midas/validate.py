@@ -27,9 +27,11 @@ def is_finite_number(value: object) -> bool:
 def require_int(name: str, value: object, low: int | None = None, high: int | None = None) -> int:
     """``value`` as an int, if it is one (not a bool) within [low, high]."""
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f"{name} must be an integer, got {value!r}")
+        raise ConfigError(f"{name} must be an integer, got {short_repr(value)}")
     if (low is not None and value < low) or (high is not None and value > high):
-        raise ConfigError(f"{name} must be an integer in {_bounds(low, high)}, got {value!r}")
+        raise ConfigError(
+            f"{name} must be an integer in {_bounds(low, high)}, got {short_repr(value)}"
+        )
     return value
 
 

@@ -92,6 +92,9 @@ def test_reset_options_are_validated() -> None:
         env.reset(options={"agents": 3})
     with pytest.raises(ConfigError, match="action must be 0"):
         env.step(2)
+    for seed in (True, -1, 1.5):  # a bool is not a seed; as the vector env's reset
+        with pytest.raises(ConfigError, match="non-negative integer"):
+            env.reset(seed=seed)  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="render_mode"):
         NeighborhoodEnv(render_mode="human")
     with pytest.raises(ConfigError, match="unknown simulator setting"):

@@ -703,6 +703,9 @@ def test_every_restored_part_of_a_checkpoint_is_checked(tmp_path: Path, suite: P
         ({"replay": {**replay, "discount": replay["discount"].clone().fill_(7.0)}}, "'discount'"),
         ({"world": {**state["world"], "speed": [1.0]}}, "'world'"),
         ({"world": {**state["world"], "seed": state["world"]["seed"].double()}}, "'world.seed'"),
+        ({"sim_config": {**state["sim_config"], "dt": 0.2}}, "other simulator settings (dt)"),
+        ({"sim_config": "x"}, "other simulator settings"),
+        ({"train_config": {**state["train_config"], "gamma": "x"}}, "field 'train_config'"),
         ({"network": {**network, first: torch.zeros(3, 3)}}, "do not fit a mlp network"),
         ({"network": {**network, first: network[first].long()}}, "dtype torch.int64"),
     ]
@@ -710,7 +713,7 @@ def test_every_restored_part_of_a_checkpoint_is_checked(tmp_path: Path, suite: P
         _rewritten(state, last, **changes)
         with pytest.raises(CheckpointError, match=re.escape(message)):
             _resumed(tmp_path / "run", suite, total_steps=80)
-    # As a policy: an integer network (load_state_dict would convert it) or a file of text.
+    # As a policy (the last case above is on file): an integer network (load_state_dict would convert it) or a file of text.
     with pytest.raises(CheckpointError, match=r"dtype torch\.int64"):
         QNetworkPlanner.from_checkpoint(last, SimConfig())
     text = tmp_path / "text.pt"

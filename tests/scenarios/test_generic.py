@@ -242,3 +242,11 @@ def test_map_without_the_requested_kind() -> None:
     no_inter = RoadNetwork("bare", lanes, succ)
     with pytest.raises(ConfigError, match="no intersection"):
         GenericEpisodes(no_inter)
+
+
+@pytest.mark.parametrize("num_agents", [2.5, True, -1, 26, "3"])
+def test_a_requested_agent_count_must_be_an_integer_in_range(
+    episodes: GenericEpisodes, num_agents: object
+) -> None:
+    with pytest.raises(ConfigError, match="num_agents must be an integer in"):
+        draw(episodes, 0, num_agents)  # type: ignore[arg-type]

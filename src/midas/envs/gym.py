@@ -116,6 +116,7 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Observation, dict[str, Any]]:
+        check_seed(seed)
         super().reset(seed=seed)
         episode, num_agents = reset_options(options)
         index = None

@@ -61,12 +61,12 @@ class EvalOptions:
     num_worlds: int = 256
 
     def __post_init__(self) -> None:
-        require_int("trials", self.trials, 1)
+        require_int("trials", self.trials, 1, 1_000_000)
         require_number("action_noise", self.action_noise, 0.0, 1.0)
         if self.ego_beta is not None:
             require_number("ego_beta", self.ego_beta, -1.0, 1.0)
         require_number("epsilon", self.epsilon, 0.0, 1.0)
-        require_int("num_worlds", self.num_worlds, 1)
+        require_int("num_worlds", self.num_worlds, 1, 1 << 20)
 
 
 def trial_seed(seed: int, trial: int) -> int:

@@ -366,7 +366,18 @@ class Trainer:
     def _resume(self) -> None:
         path = self.run_dir / "last.pt"
         data = load_checkpoint(path)
-        saved = TrainConfig.from_dict(data["train_config"])
+        try:
+            saved = TrainConfig.from_dict(data["train_config"])
+        except (ConfigError, TypeError, AttributeError) as error:
+            raise CheckpointError(f"{path}: field 'train_config': {error}") from None
+        if data["sim_config"] != dataclasses.asdict(self.sim):
+            theirs = data["sim_config"] if isinstance(data["sim_config"], dict) else {}
+            mine = dataclasses.asdict(self.sim)
+            diff = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
+            raise CheckpointError(
+                f"{path}: the run was trained with other simulator settings "
+                f"({', '.join(diff) or 'sim_config'}); cannot resume"
+            )
         ignore = {"total_steps", "validate_every", "checkpoint_every", "threads", "compile"}
         diff = [
             f.name

@@ -33,7 +33,7 @@ from midas.roads.network import RoadNetwork
 from midas.scenarios.placement import conflict_free, go_horizon, start_is_clear
 from midas.sim.config import SimConfig
 from midas.sim.spec import AgentSpec, EpisodeSpec
-from midas.validate import require_int, require_number, require_positive
+from midas.validate import require_int, require_number, require_positive, short_repr
 
 
 @dataclass(frozen=True)
@@ -61,8 +61,10 @@ class GenericConfig:
     spawn_horizon_s: float = 1.0
 
     def __post_init__(self) -> None:
-        require_int("min_agents", self.min_agents, 0)
-        require_int("max_agents", self.max_agents, 0)
+        # At most 63 agents: a world holds at most 64 vehicles (SimConfig.max_agents), the ego
+        # included.
+        require_int("min_agents", self.min_agents, 0, 63)
+        require_int("max_agents", self.max_agents, 0, 63)
         if self.min_agents > self.max_agents:
             raise ConfigError(
                 f"need 0 ≤ min_agents ≤ max_agents, got {self.min_agents} and {self.max_agents}"
@@ -73,9 +75,9 @@ class GenericConfig:
                 f"got {self.intersection_kind!r}"
             )
         require_number("ego_start_before_end", self.ego_start_before_end, 0.0)
-        require_int("extra_lanes", self.extra_lanes, 0)
-        require_int("max_tries", self.max_tries, 1)
-        require_int("max_lane_set_depth", self.max_lane_set_depth, 1)
+        require_int("extra_lanes", self.extra_lanes, 0, 1000)
+        require_int("max_tries", self.max_tries, 1, 1_000_000)
+        require_int("max_lane_set_depth", self.max_lane_set_depth, 1, 1000)
         require_positive("spawn_horizon_s", self.spawn_horizon_s)
 
 
@@ -123,8 +125,15 @@ class GenericEpisodes:
         net, cfg, sim = self.network, self.config, self.sim
         if num_agents is None:
             num_agents = int(rng.integers(cfg.min_agents, cfg.max_agents + 1))
-        elif not 0 <= num_agents <= sim.max_agents - 1:
-            raise ConfigError(f"num_agents must lie in [0, {sim.max_agents - 1}], got {num_agents}")
+        elif (
+            isinstance(num_agents, bool)
+            or not isinstance(num_agents, int | np.integer)
+            or not 0 <= num_agents <= sim.max_agents - 1
+        ):
+            raise ConfigError(
+                f"num_agents must be an integer in [0, {sim.max_agents - 1}], "
+                f"got {short_repr(num_agents)}"
+            )
         inter = self._intersections[int(rng.integers(len(self._intersections)))]
         lane = inter.lanes[int(rng.integers(len(inter.lanes)))]
         pred = _choice(rng, net.predecessors(lane))

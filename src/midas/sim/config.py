@@ -139,8 +139,10 @@ class SimConfig:
         def positive(name: str) -> None:
             require_positive(name, getattr(self, name))
 
-        def positive_int(name: str, low: int = 1) -> None:
-            require_int(name, getattr(self, name), low)
+        def positive_int(name: str, low: int = 1, high: int = 1_000_000) -> None:
+            # The upper bound keeps the arrays the counts size, and the float copies the kernels
+            # read (midas.sim.state.Constants), within reach.
+            require_int(name, getattr(self, name), low, high)
 
         for name in (
             "dt",
@@ -156,11 +158,12 @@ class SimConfig:
             "front_lookahead",
         ):
             positive(name)
-        for name in ("max_steps", "horizon_steps", "stalemate_steps"):
+        for name in ("max_steps", "stalemate_steps"):
             positive_int(name)
-        positive_int("num_waypoints", 0)
+        positive_int("horizon_steps", 1, 1000)
+        positive_int("num_waypoints", 0, 1000)
         positive_int("max_agents", 2)
-        positive_int("max_route_lanes", 2)
+        positive_int("max_route_lanes", 2, 1000)
         if self.max_agents > 64:
             raise ConfigError(f"max_agents must be at most 64, got {self.max_agents}")
         if self.collision_shape not in COLLISION_SHAPES:
