@@ -19,7 +19,8 @@ def alone_record(k: int) -> EpisodeRecord:
     route = ROUTES[k % len(ROUTES)]
     spec = EpisodeSpec(AgentSpec(route, 30.0 + k % 5, -0.5 + 0.1 * (k % 10), 0), (), 0.5, k)
     inter = NET.intersection_of_lane[route[2]]
-    return EpisodeRecord(f"alone-{k:03d}", "interaction", spec, inter, NET.intersection(inter).kind)
+    kind = NET.intersection(inter).kind
+    return EpisodeRecord(f"alone-{k:03d}", "interaction", spec, inter, kind, 1, "essential")
 
 
 def write_alone_suite(out: Path) -> Path:

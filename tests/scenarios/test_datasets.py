@@ -238,6 +238,10 @@ def test_labels_and_values_the_map_or_the_world_cannot_hold_are_refused() -> Non
         lambda d: ep(d).update(intersection=off_route.id, intersection_kind=off_route.kind),
         "does not cross intersection",
     )
+    # The interaction labels go with the kind (generic episodes here).
+    refused(lambda d: ep(d).update(setting=2), "describe interaction episodes")
+    refused(lambda d: ep(d).update(addon=True), "describe interaction episodes")
+    refused(lambda d: ep(d).update(kind="interaction"), "needs its 'setting' and 'variant'")
     refused(lambda d: d.update(version=True), "version True")
     refused(lambda d: d.update(version=1.0), "version 1.0")
     refused(lambda d: ep(d)["spec"]["ego"].update(agent_id=2**31), "agent_id")

@@ -229,6 +229,13 @@ def _record(
             f"{where}: field 'variant' must be one of {', '.join(INTERACTION_VARIANTS)} or null"
         )
     addon = _field(rec, "addon", bool, where)
+    if kind == "interaction" and (setting is None or variant is None):
+        raise DatasetError(f"{where}: an interaction episode needs its 'setting' and 'variant'")
+    if kind != "interaction" and (setting is not None or variant is not None or addon):
+        raise DatasetError(
+            f"{where}: 'setting', 'variant' and 'addon' describe interaction episodes; this one "
+            f"is of kind {kind!r} (they must be null, null and false)"
+        )
     spec_data = _field(rec, "spec", dict, where)
     try:
         spec = EpisodeSpec.from_dict(spec_data)
