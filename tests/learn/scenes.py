@@ -23,6 +23,13 @@ def alone_record(k: int) -> EpisodeRecord:
     return EpisodeRecord(f"alone-{k:03d}", "interaction", spec, inter, kind, 1, "essential")
 
 
+def collision_record(k: int) -> EpisodeRecord:
+    """``alone_record(k)`` labelled as a collision-set episode."""
+    return dataclasses.replace(
+        alone_record(k), id=f"collision-05-{k:03d}", kind="collision", setting=None, variant=None
+    )
+
+
 def write_alone_suite(out: Path) -> Path:
     """A training suite of ``alone_record`` episodes (3 collision-kind, 30 interaction-kind)
     and 12 validation episodes, written to ``out``."""
@@ -30,10 +37,7 @@ def write_alone_suite(out: Path) -> Path:
     def ds(name: str, records: list[EpisodeRecord]) -> Dataset:
         return Dataset(name, NET.name, NET.content_hash(), 0, tuple(records))
 
-    collision = [
-        dataclasses.replace(alone_record(k), id=f"collision-05-{k:03d}", kind="collision")
-        for k in range(3)
-    ]
+    collision = [collision_record(k) for k in range(3)]
     write_suite(
         out,
         {

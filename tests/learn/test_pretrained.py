@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import pytest
@@ -24,7 +23,7 @@ from midas.roads import builtin_map
 from midas.scenarios.datasets import Dataset
 from midas.scenarios.suite import write_suite
 from midas.sim import SimConfig
-from tests.learn.scenes import alone_record
+from tests.learn.scenes import alone_record, collision_record
 
 SHIPPED = [(c["model"], c["seed"]) for c in list_policies()]
 
@@ -72,10 +71,7 @@ def _full_suite(out: Path) -> Path:
     """A tiny suite of lone-ego episodes with every set that export evaluates."""
     net = builtin_map()
     sets = {
-        "train-collision": [
-            dataclasses.replace(alone_record(k), id=f"collision-05-{k:03d}", kind="collision")
-            for k in range(3)
-        ],
+        "train-collision": [collision_record(k) for k in range(3)],
         "train-interaction": [alone_record(k) for k in range(30)],
         "validation": [alone_record(100 + k) for k in range(12)],
         "test": [alone_record(200 + k) for k in range(8)],
