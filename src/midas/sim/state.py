@@ -132,7 +132,9 @@ class Buffers(NamedTuple):
         removed: (B, N) bool, scratch: vehicles leaving the world this step.
         queue: (B, N) int64, scratch: the stalemate breaker's search queue.
         parent: (B, N) int64, scratch: the stalemate breaker's search tree.
-        bbox: (B, N, 4) float64, metres, scratch: each horizon's bounding box, grown by the reach.
+        bbox: (B, 4, N) float64, metres, scratch: each horizon's bounding box (x0, x1, y0, y1),
+            grown by the reach.
+        near: (B, N) bool, scratch: the vehicles whose boxes meet the one of the pair scan.
         order: (B, N) int64, scratch: the observed vehicles, nearest first.
         dist: (B, N) float64, metres, scratch: their distances.
     """
@@ -150,6 +152,7 @@ class Buffers(NamedTuple):
     queue: NDArray[np.int64]
     parent: NDArray[np.int64]
     bbox: NDArray[np.float64]
+    near: NDArray[np.bool_]
     order: NDArray[np.int64]
     dist: NDArray[np.float64]
 
@@ -170,7 +173,8 @@ class Buffers(NamedTuple):
             removed=np.zeros((B, N), np.bool_),
             queue=np.zeros((B, N), np.int64),
             parent=np.zeros((B, N), np.int64),
-            bbox=np.zeros((B, N, 4), np.float64),
+            bbox=np.zeros((B, 4, N), np.float64),
+            near=np.zeros((B, N), np.bool_),
             order=np.zeros((B, N), np.int64),
             dist=np.zeros((B, N), np.float64),
         )

@@ -96,7 +96,7 @@ class World:
         #: arrays below are fields of ``_buffers``, never replaced.
         self._buffers = Buffers.empty(num_worlds, cfg)
         self._constants = Constants.build(network, cfg)
-        self._lane_length = [lane.length for lane in network.lanes]
+        self._routes = _RouteTable(network, cfg.max_route_lanes)
         self._kernel_args = (self.state, self._buffers, self._constants)
         self.feature_slices: dict[str, slice] = feature_slices(cfg)
         buf = self._buffers
@@ -128,7 +128,8 @@ class World:
         self._write_spec(world, spec)
         which = np.zeros(self.num_worlds, np.bool_)
         which[world] = True
-        self._predict(*self._kernel_args, which, True)
+        # One world: the serial kernel, which does not wake the thread pool.
+        K.predict_serial(*self._kernel_args, which, True)
 
     def reset(self, specs: Sequence[EpisodeSpec], *, validate: bool = True) -> None:
         """Start one episode in every world (``len(specs)`` must equal B)."""
@@ -141,7 +142,7 @@ class World:
         self._predict(*self._kernel_args, self._all, True)
 
     def _write_spec(self, b: int, spec: EpisodeSpec) -> None:
-        st, cfg, net = self.state, self.config, self.network
+        st, cfg = self.state, self.config
         st.active[b] = False
         st.moving[b] = False
         st.agent_id[b] = -1
@@ -153,22 +154,19 @@ class World:
         st.speed[b] = 1.0
         st.beta[b] = 0.0
         # Plain Python per vehicle and one array write per field: a reload is on the timed path of
-        # every batch of episodes. ``accumulate`` adds in route order as ``np.cumsum`` would.
+        # every batch of episodes.
         vehicles = spec.vehicles
         m = len(vehicles)
-        route_lane, route_start, lane_slot = st.route_lane[b], st.route_start[b], st.lane_slot[b]
-        route_n: list[int] = []
-        for k, vehicle in enumerate(vehicles):
-            lanes = [net.index[lane_id] for lane_id in vehicle.route]
-            n = len(lanes)
-            starts = [0.0, *accumulate(self._lane_length[i] for i in lanes)]
-            route_lane[k, :n] = lanes
-            route_start[k, : n + 1] = starts
-            route_start[k, n + 1 :] = starts[n]
-            route_n.append(n)
-            lane_slot[k] = max(0, bisect_right(starts, vehicle.start_s, 0, n) - 1)
+        routes = self._routes
+        rows = np.array([routes.row(vehicle.route) for vehicle in vehicles], np.intp)
+        st.route_lane[b, :m] = routes.lanes[rows]
+        st.route_start[b, :m] = routes.starts[rows]
+        st.route_n[b, :m] = routes.n_lanes[rows]
+        st.lane_slot[b, :m] = [
+            max(0, bisect_right(routes.start_lists[r], vehicle.start_s, 0, routes.n_list[r]) - 1)
+            for r, vehicle in zip(rows.tolist(), vehicles, strict=True)
+        ]
         speed = [cfg.speed(vehicle.beta) for vehicle in vehicles]
-        st.route_n[b, :m] = route_n
         st.s[b, :m] = [vehicle.start_s for vehicle in vehicles]
         st.speed[b, :m] = speed
         st.beta[b, :m] = [vehicle.beta for vehicle in vehicles]
@@ -189,7 +187,6 @@ class World:
         self.vehicle_outcome[b, : len(spec.vehicles)] = K.RUNNING
         self.vehicle_reward_terms[b] = 0.0
         self._vehicle_stalemate[b] = 0
-        K.fill_horizon_world(st, self._constants, b)
 
     # ------------------------------------------------------------------ stepping
     def step(
@@ -382,3 +379,47 @@ class World:
         """(B, N, 3) copy of the current x, y (metres) and heading (radians, unwrapped) of every
         slot; only slots with ``state.active`` hold a vehicle."""
         return self.state.horizon[:, :, 0, :].copy()
+
+
+class _RouteTable:
+    """The distinct routes loaded so far, each a row of ``lanes`` ((K, R) int32: lane indices,
+    then 0), ``starts`` ((K, R + 1) float64, metres: the arc lengths at which its lanes start,
+    then its length, repeated) and ``n_lanes`` ((K,) int32).
+
+    A memo for :meth:`World.load`: a map has few distinct routes, and a reload is on the timed path
+    of every batch of episodes, where one indexed copy per field beats one write per vehicle.
+    """
+
+    def __init__(self, network: RoadNetwork, max_route_lanes: int) -> None:
+        self._index: dict[tuple[str, ...], int] = {}
+        self._network = network
+        self._lane_length = [lane.length for lane in network.lanes]
+        self.lanes = np.zeros((16, max_route_lanes), np.int32)
+        self.starts = np.zeros((16, max_route_lanes + 1), np.float64)
+        self.n_lanes = np.zeros(16, np.int32)
+        #: Each route's ``starts`` row up to its length and its lane count, as Python values.
+        self.start_lists: list[list[float]] = []
+        self.n_list: list[int] = []
+
+    def row(self, route: tuple[str, ...]) -> int:
+        """The row of ``route``, added on first sight."""
+        r = self._index.get(route)
+        if r is not None:
+            return r
+        r = len(self.n_list)
+        if r == self.n_lanes.shape[0]:
+            self.lanes = np.concatenate([self.lanes, np.zeros_like(self.lanes)])
+            self.starts = np.concatenate([self.starts, np.zeros_like(self.starts)])
+            self.n_lanes = np.concatenate([self.n_lanes, np.zeros_like(self.n_lanes)])
+        lanes = [self._network.index[lane_id] for lane_id in route]
+        n = len(lanes)
+        # ``accumulate`` adds in route order as ``np.cumsum`` would.
+        starts = [0.0, *accumulate(self._lane_length[i] for i in lanes)]
+        self.lanes[r, :n] = lanes
+        self.starts[r, : n + 1] = starts
+        self.starts[r, n + 1 :] = starts[n]
+        self.n_lanes[r] = n
+        self.start_lists.append(starts)
+        self.n_list.append(n)
+        self._index[route] = r
+        return r

@@ -16,7 +16,7 @@ from numba import njit, prange
 
 from midas.sim.kernels.layout import RUNNING
 from midas.sim.kernels.observe import observe_world
-from midas.sim.kernels.predict import predict_world
+from midas.sim.kernels.predict import fill_horizon_world, predict_world
 from midas.sim.kernels.step import step_vehicles_world, step_world
 
 
@@ -24,10 +24,12 @@ def _make_drivers(parallel: bool):
     loop = prange if parallel else range
 
     def predict_batch(st, buf, c, which, observe):
-        """Prediction for the worlds of ``which`` ((B,) bool), then, with ``observe``, the ego's
-        observation into ``buf.obs`` and ``buf.mask``."""
+        """For the worlds of ``which`` ((B,) bool), just loaded: the go-horizons from scratch, the
+        prediction, then, with ``observe``, the ego's observation into ``buf.obs`` and
+        ``buf.mask``."""
         for b in loop(which.shape[0]):
             if which[b]:
+                fill_horizon_world(st, c, b)
                 predict_world(st, buf, c, b)
                 if observe:
                     observe_world(st, buf, c, b, 0, buf.obs[b], buf.mask[b])

@@ -41,49 +41,123 @@ def fill_horizon_world(st: WorldState, c: Constants, b: int) -> None:
             horizon[i, k, 2] = h
 
 
+#: Slack (metres) of the culling tests against the reach-grown boxes: rounding in the boxes' sums
+#: never culls a pose the contact test would find within the reach.
+_CULL_SLACK = 1e-6
+
+
+@njit(cache=True, inline="always")
+def _first_contact(
+    c: Constants, rect: bool, horizon: np.ndarray, i: int, i_goes: bool, j: int, j_goes: bool
+) -> float:
+    """First time k·dt (k = 1..H, seconds) at which vehicles i and j touch, each at its horizon
+    pose k if it goes and at pose 0 if it stops; inf if they never do within the horizon."""
+    h1 = horizon.shape[1]
+    first = h1
+    if rect:
+        for k in range(1, h1):
+            ki = k if i_goes else 0
+            kj = k if j_goes else 0
+            if contact(
+                c,
+                True,
+                horizon[i, ki, 0],
+                horizon[i, ki, 1],
+                horizon[i, ki, 2],
+                horizon[j, kj, 0],
+                horizon[j, kj, 1],
+                horizon[j, kj, 2],
+            ):
+                first = k
+                break
+    else:
+        # Circles: the first k as a minimum over every k, with no early exit, so that the loop
+        # compiles without branches (most pairs never touch, and the test is a few flops).
+        for k in range(1, h1):
+            ki = k if i_goes else 0
+            kj = k if j_goes else 0
+            touch = contact(
+                c,
+                False,
+                horizon[i, ki, 0],
+                horizon[i, ki, 1],
+                horizon[i, ki, 2],
+                horizon[j, kj, 0],
+                horizon[j, kj, 1],
+                horizon[j, kj, 2],
+            )
+            first = min(first, k if touch else h1)
+    return first * c.dt if first < h1 else np.inf
+
+
+@njit(cache=True, inline="always")
+def _in_box(x0: float, x1: float, y0: float, y1: float, x: float, y: float) -> bool:
+    """Whether (x, y) lies in the box [x0, x1] × [y0, y1] grown by ``_CULL_SLACK``."""
+    return x0 - _CULL_SLACK <= x <= x1 + _CULL_SLACK and y0 - _CULL_SLACK <= y <= y1 + _CULL_SLACK
+
+
+@njit(cache=True, inline="always")
+def _stop_weight(
+    t01: float, t10: float, nearest: float, threshold: float, priority_i: float, priority_j: float
+) -> float:
+    """The Oracle's rule for vehicle i against j: τ₁₀ (1e9 for inf) when j is a candidate (its
+    nearest TTC within i's threshold) and i must stop for it (τ₀₁ > τ₁₀, or a tie and j has
+    priority); −1 otherwise."""
+    if nearest > threshold:
+        return -1.0
+    if t01 > t10 or (t01 == t10 and priority_j < priority_i):
+        return t10 if t10 < np.inf else 1e9
+    return -1.0
+
+
 @njit(cache=True, inline="always")
 def _pair_tables(st: WorldState, buf: Buffers, c: Constants, b: int, rect: bool) -> None:
     """The TTC tables of every pair of world b whose horizon boxes (``buf.bbox``) meet, with the
-    contact test of ``rect`` (:func:`contact`); the other entries stay inf."""
+    contact test of ``rect`` (:func:`contact`), and the Oracle's rule both ways for each such pair
+    (``oracle_stop``, ``stop_weight``); the other entries stay as they were (inf, False, −1).
+
+    A hypothesis in which one vehicle stops is skipped when its pose lies outside the other's
+    box (it cannot be in contact).
+    """
     active, moving, horizon, ttc = st.active[b], st.moving[b], st.horizon[b], st.ttc[b]
-    bbox = buf.bbox[b]
+    priority, ttc_threshold = st.priority[b], st.ttc_threshold[b]
+    oracle_stop, stop_weight = st.oracle_stop[b], st.stop_weight[b]
+    bbox, near = buf.bbox[b], buf.near[b]
     dt = c.dt
-    n_slots, h1, _ = horizon.shape
+    n_slots = horizon.shape[0]
     reach = math.sqrt(c.reach2)
     inf = np.inf
+    x0, x1, y0, y1 = bbox[0], bbox[1], bbox[2], bbox[3]
     for i in range(n_slots):
         if not active[i]:
             continue
+        xi0, yi0, hi0 = horizon[i, 0, 0], horizon[i, 0, 1], horizon[i, 0, 2]
+        # Boxes grown by the full reach on both sides: overlap is necessary for contact. The
+        # test runs over the whole row first, without branches (``|``, ``&``), so that it
+        # compiles to vector instructions; few pairs pass it.
+        x0i, x1i, y0i, y1i = x0[i], x1[i], y0[i], y1[i]
         for j in range(i + 1, n_slots):
-            if not active[j]:
+            apart = (
+                (x1i < x0[j] + reach)
+                | (x1[j] < x0i + reach)
+                | (y1i < y0[j] + reach)
+                | (y1[j] < y0i + reach)
+            )
+            near[j] = active[j] & (not apart)
+        for j in range(i + 1, n_slots):
+            if not near[j]:
                 continue
-            # Boxes grown by the full reach on both sides: overlap is necessary for contact.
-            if (
-                bbox[i, 1] < bbox[j, 0] + reach
-                or bbox[j, 1] < bbox[i, 0] + reach
-                or bbox[i, 3] < bbox[j, 2] + reach
-                or bbox[j, 3] < bbox[i, 2] + reach
-            ):
-                continue
-            xi0, yi0, hi0 = horizon[i, 0, 0], horizon[i, 0, 1], horizon[i, 0, 2]
-            xj0, yj0, hj0 = horizon[j, 0, 0], horizon[j, 0, 1], horizon[j, 0, 2]
             t_ss = inf
+            xj0, yj0, hj0 = horizon[j, 0, 0], horizon[j, 0, 1], horizon[j, 0, 2]
             if contact(c, rect, xi0, yi0, hi0, xj0, yj0, hj0):
                 t_ss = dt
             t_sg = inf  # i stops, j goes
+            if _in_box(x0[j], x1[j], y0[j], y1[j], xi0, yi0):
+                t_sg = _first_contact(c, rect, horizon, i, False, j, True)
             t_gs = inf  # i goes, j stops
-            t_gg = inf
-            for k in range(1, h1):
-                xi, yi, hi = horizon[i, k, 0], horizon[i, k, 1], horizon[i, k, 2]
-                xj, yj, hj = horizon[j, k, 0], horizon[j, k, 1], horizon[j, k, 2]
-                if t_sg == inf and contact(c, rect, xi0, yi0, hi0, xj, yj, hj):
-                    t_sg = k * dt
-                if t_gs == inf and contact(c, rect, xi, yi, hi, xj0, yj0, hj0):
-                    t_gs = k * dt
-                if t_gg == inf and contact(c, rect, xi, yi, hi, xj, yj, hj):
-                    t_gg = k * dt
-                if t_sg < inf and t_gs < inf and t_gg < inf:
-                    break
+            if _in_box(x0i, x1i, y0i, y1i, xj0, yj0):
+                t_gs = _first_contact(c, rect, horizon, i, True, j, False)
+            t_gg = _first_contact(c, rect, horizon, i, True, j, True)
             if moving[i]:  # noqa: SIM108 (kept explicit: the four hypotheses)
                 t_cur = t_gg if moving[j] else t_gs
             else:
@@ -96,6 +170,16 @@ def _pair_tables(st: WorldState, buf: Buffers, c: Constants, b: int, rect: bool)
             ttc[HYP_STOP_GO, j, i] = t_gs
             ttc[HYP_GO_GO, i, j] = t_gg
             ttc[HYP_GO_GO, j, i] = t_gg
+            # The same four values seen from i and from j (min is symmetric).
+            nearest = min(min(t_cur, t_sg), min(t_gs, t_gg))
+            w_ij = _stop_weight(t_sg, t_gs, nearest, ttc_threshold[i], priority[i], priority[j])
+            if w_ij >= 0.0:
+                oracle_stop[i] = True
+                stop_weight[i, j] = w_ij
+            w_ji = _stop_weight(t_gs, t_sg, nearest, ttc_threshold[j], priority[j], priority[i])
+            if w_ji >= 0.0:
+                oracle_stop[j] = True
+                stop_weight[j, i] = w_ji
 
 
 @njit(cache=True)
@@ -125,39 +209,45 @@ def predict_world(st: WorldState, buf: Buffers, c: Constants, b: int) -> None:
                 bx1 = max(bx1, horizon[i, k, 0])
                 by0 = min(by0, horizon[i, k, 1])
                 by1 = max(by1, horizon[i, k, 1])
-            bbox[i, 0] = bx0 - reach
-            bbox[i, 1] = bx1 + reach
-            bbox[i, 2] = by0 - reach
-            bbox[i, 3] = by1 + reach
-    inf = np.inf
+            bbox[0, i] = bx0 - reach
+            bbox[1, i] = bx1 + reach
+            bbox[2, i] = by0 - reach
+            bbox[3, i] = by1 + reach
+    _fill(ttc.reshape(-1), np.inf)
+    _fill(stop_weight.reshape(-1), -1.0)
     for i in range(n_slots):
-        for j in range(n_slots):
-            for q in range(4):
-                ttc[q, i, j] = inf
+        oracle_stop[i] = False
     # One copy of the pair scan per footprint shape (see ``contact``).
     if c.shape == CIRCLE:
         _pair_tables(st, buf, c, b, False)
     else:
         _pair_tables(st, buf, c, b, True)
+    # The pair scan skips pairs whose TTCs are all inf; such a pair makes j a candidate of i only
+    # under a threshold that is not finite, so those vehicles' rows are scanned whole.
     for i in range(n_slots):
-        stop = False
+        if not active[i] or ttc_threshold[i] < np.inf:
+            continue
         for j in range(n_slots):
-            stop_weight[i, j] = -1.0
-        if active[i]:
-            thr = ttc_threshold[i]
-            for j in range(n_slots):
-                if j == i or not active[j]:
-                    continue
-                t01 = ttc[HYP_STOP_GO, i, j]
-                t10 = ttc[HYP_GO_STOP, i, j]
-                nearest = min(min(ttc[HYP_CURRENT, i, j], t01), min(t10, ttc[HYP_GO_GO, i, j]))
-                if nearest > thr:
-                    continue
-                if t01 > t10 or (t01 == t10 and priority[j] < priority[i]):
-                    stop = True
-                    stop_weight[i, j] = t10 if t10 < inf else 1e9
-        oracle_stop[i] = stop
+            if j == i or not active[j]:
+                continue
+            t01 = ttc[HYP_STOP_GO, i, j]
+            t10 = ttc[HYP_GO_STOP, i, j]
+            nearest = min(min(ttc[HYP_CURRENT, i, j], t01), min(t10, ttc[HYP_GO_GO, i, j]))
+            w = _stop_weight(t01, t10, nearest, ttc_threshold[i], priority[i], priority[j])
+            if w >= 0.0:
+                oracle_stop[i] = True
+                stop_weight[i, j] = w
     st.front_gap[b] = front_gap_world(st, b, 0, c)
+
+
+@njit(cache=True, inline="always")
+def _fill(a: np.ndarray, value: float) -> None:
+    """Set every element of the flat array ``a`` to ``value``, writing only those that differ: most
+    of the TTC and stop-weight tables already hold it, and cache lines left clean are not written
+    back to memory."""
+    for k in range(a.shape[0]):
+        if a[k] != value:
+            a[k] = value
 
 
 @njit(cache=True)
