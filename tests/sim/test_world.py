@@ -208,3 +208,30 @@ def test_a_world_without_an_episode_is_over_but_neither_terminated_nor_truncated
     world.load(1, make_spec((EAST_STRAIGHT, 0.0, 0.5)))
     np.testing.assert_array_equal(world.done, [True, False, True])
     np.testing.assert_array_equal(world.truncated, [False, False, False])
+
+
+def test_restore_refuses_a_snapshot_the_worlds_cannot_hold_and_changes_nothing() -> None:
+    world = world_with(make_spec((EAST_STRAIGHT, 0.0, 0.0)), SimConfig())
+    good = world.snapshot()
+    before = world.snapshot()
+    max_agents = world.config.max_agents
+    cases = {
+        "route_lane": lambda s: s["route_lane"].fill(10_000),
+        "route_n": lambda s: s["route_n"].fill(0),
+        "lane_slot": lambda s: s["lane_slot"].fill(99),
+        "outcome": lambda s: s["outcome"].fill(99),
+        "num_agents": lambda s: s["num_agents"].fill(max_agents),
+        "beta": lambda s: s["beta"].fill(50.0),
+        "speed": lambda s: s["speed"].fill(np.nan),
+    }
+    for field, damage in cases.items():
+        bad = {k: v.copy() for k, v in good.items()}
+        damage(bad)
+        with pytest.raises(ConfigError, match=f"'{field}'"):
+            world.restore(bad)
+        for k, v in world.snapshot().items():
+            np.testing.assert_array_equal(v, before[k])
+    missing = {k: v for k, v in good.items() if k != "t"}
+    with pytest.raises(ConfigError, match="lacks field 't'"):
+        world.restore(missing)
+    world.restore(good)

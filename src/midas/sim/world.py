@@ -342,8 +342,13 @@ class World:
             raise ConfigError(f"snapshot field 'route_lane' outside the map's {lanes} lanes")
         if not np.isin(a["outcome"], (K.RUNNING, K.SUCCESS, K.COLLISION, K.TIMEOUT, K.EMPTY)).all():
             raise ConfigError("snapshot field 'outcome' holds an unknown outcome")
-        if (a["agent_id"] < -1).any() or (a["t"] < 0).any() or (a["num_agents"] < 0).any():
-            raise ConfigError("snapshot fields 'agent_id', 't' or 'num_agents' out of range")
+        if (a["agent_id"] < -1).any() or (a["t"] < 0).any():
+            raise ConfigError("snapshot fields 'agent_id' or 't' out of range")
+        agents = self.config.max_agents - 1
+        if (a["num_agents"] < 0).any() or (a["num_agents"] > agents).any():
+            raise ConfigError(f"snapshot field 'num_agents' outside 0…{agents}")
+        if (np.abs(a["beta"]) > 1.0).any():
+            raise ConfigError("snapshot field 'beta' outside [−1, 1]")
         for name in ("route_start", "s", "speed", "beta", "priority", "horizon", "obs"):
             if not np.isfinite(a[name]).all():
                 raise ConfigError(f"snapshot field {name!r} holds NaN or inf")
