@@ -235,3 +235,44 @@ def test_restore_refuses_a_snapshot_the_worlds_cannot_hold_and_changes_nothing()
     with pytest.raises(ConfigError, match="lacks field 't'"):
         world.restore(missing)
     world.restore(good)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_load_packed_equals_load_world_by_world(parallel: bool) -> None:
+    """A batch reload from a pack leaves every array as loading the same specs one at a time,
+    whatever the worlds held before (empty slots keep what ``load`` keeps)."""
+    specs = [GenericEpisodes(NET).draw(np.random.default_rng(k)) for k in range(12)]
+    one, many = (World(NET, SimConfig(), num_worlds=10, parallel=parallel) for _ in range(2))
+    for w in (one, many):
+        w.reset(specs[2:12])
+        for _ in range(15):
+            w.step(Oracle().act(w))
+    worlds, episodes = np.array([7, 0, 3, 9, 1, 4, 8, 2, 5]), np.array([0, 1, 5, 2, 3, 4, 0, 1, 9])
+    for b, e in zip(worlds, episodes, strict=True):
+        one.load(int(b), specs[e])
+    many.load_packed(worlds, episodes, many.pack(specs))
+    expect, got = one.snapshot(), many.snapshot()
+    for name in expect:
+        np.testing.assert_array_equal(got[name], expect[name], err_msg=name)
+    np.testing.assert_array_equal(many.vehicle_outcome, one.vehicle_outcome)
+    for _ in range(20):
+        one.step(Oracle().act(one))
+        many.step(Oracle().act(many))
+    for name, value in one.snapshot().items():
+        np.testing.assert_array_equal(many.snapshot()[name], value, err_msg=name)
+
+
+def test_load_packed_refuses_bad_indices() -> None:
+    world = World(NET, SimConfig(), num_worlds=3)
+    pack = world.pack([make_spec((EAST_STRAIGHT, 0.0, 0.0))])
+    for worlds, episodes, message in (
+        ([0, 0], [0, 0], "distinct"),
+        ([3], [0], "distinct indices in"),
+        ([0], [1], "episodes must be indices"),
+        ([0.5], [0], "integer arrays"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            world.load_packed(np.array(worlds), np.array(episodes), pack)
+    other = World(NET, SimConfig(max_agents=8), num_worlds=1).pack([])
+    with pytest.raises(ConfigError, match="under this config"):
+        world.load_packed(np.array([0]), np.array([0]), other)

@@ -2,7 +2,8 @@
 
 Every world is filled with 25 agents plus the ego, and every vehicle (the ego included) plans with
 the Oracle each step, so the figure includes prediction, the TTC tables, planning, stepping and
-the ego's observation. A world whose episode ends takes the next episode of a pre-drawn pool
+the ego's observation. A world whose episode ends takes the next episode of a pre-drawn pool,
+packed once (``World.pack``) and reloaded in one compiled call per step as ``midas eval`` does
 (the reload is timed too). Agent-steps count the vehicles present at each step.
 
 With ``multi_agent``, the PettingZoo env is measured too, every vehicle an agent of the caller's
@@ -49,6 +50,7 @@ def measure_world(
         return spec
 
     world.reset([next_spec() for _ in range(num_worlds)])
+    pack = world.pack(pool, validate=False)
     oracle = Oracle()
     st = world.state
     for _ in range(3):  # warm-up: first calls compile or load the kernels
@@ -64,8 +66,9 @@ def measure_world(
         world_steps += int(running.sum())
         world.step(oracle.act(world), observe=observe)
         steps += 1
-        for b in np.flatnonzero(st.outcome != 0):
-            world.load(int(b), next_spec(), validate=False)
+        finished = np.flatnonzero(st.outcome != 0)
+        world.load_packed(finished, (cursor + np.arange(finished.size)) % len(pool), pack)
+        cursor += finished.size
         elapsed = time.perf_counter() - start
     return {
         "worlds": num_worlds,

@@ -114,6 +114,9 @@ def rollout(
     world = World(network, config, num_worlds=B)
     slot_episode = np.arange(B)
     world.reset(list(episodes[:B]), validate=False)
+    # The episodes after the first B, as the state arrays they start with: finished worlds
+    # reload in one compiled call per step.
+    pack = world.pack(episodes[B:], validate=False)
     next_episode = B
     T = config.max_steps
     outcome = np.zeros(E, np.int8)
@@ -141,18 +144,17 @@ def rollout(
         ego_actions[e_run, st.t[running]] = actions[running]
         world.step(actions, observe=observe)
         finished = np.flatnonzero(live & (st.outcome != K.RUNNING))
-        for b in finished:
-            e = slot_episode[b]
-            outcome[e] = st.outcome[b]
-            steps[e] = st.t[b]
-            num_agents[e] = st.num_agents[b]
-            bg[e] = st.bg_collisions[b]
-            if next_episode < E:
-                world.load(int(b), episodes[next_episode], validate=False)
-                slot_episode[b] = next_episode
-                next_episode += 1
-            else:
-                live[b] = False
+        e_done = slot_episode[finished]
+        outcome[e_done] = st.outcome[finished]
+        steps[e_done] = st.t[finished]
+        num_agents[e_done] = st.num_agents[finished]
+        bg[e_done] = st.bg_collisions[finished]
+        reload = finished[: max(0, E - next_episode)]
+        new_episodes = np.arange(next_episode, next_episode + reload.size)
+        world.load_packed(reload, new_episodes - B, pack)
+        slot_episode[reload] = new_episodes
+        next_episode += reload.size
+        live[finished[reload.size :]] = False
     return EpisodeRecords(
         outcome,
         steps,

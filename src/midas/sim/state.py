@@ -113,6 +113,53 @@ class WorldState(NamedTuple):
         )
 
 
+class EpisodePack(NamedTuple):
+    """E episodes written once as the state arrays a world starts them with, so that a batch of
+    worlds reloads in one compiled call (:meth:`midas.sim.world.World.load_packed`). Each field is
+    the :class:`WorldState` field of the same name, with the episode axis E in place of the world
+    axis B; slots past an episode's vehicles hold what an empty slot holds.
+    """
+
+    route_lane: NDArray[np.int32]
+    route_start: NDArray[np.float64]
+    route_n: NDArray[np.int32]
+    s: NDArray[np.float64]
+    lane_slot: NDArray[np.int32]
+    speed: NDArray[np.float64]
+    beta: NDArray[np.float64]
+    priority: NDArray[np.float64]
+    agent_id: NDArray[np.int32]
+    active: NDArray[np.bool_]
+    ttc_threshold: NDArray[np.float64]
+    seed: NDArray[np.uint64]
+    num_agents: NDArray[np.int32]
+
+    @classmethod
+    def empty(cls, num_episodes: int, config: SimConfig) -> EpisodePack:
+        """E empty episodes (every slot empty, as :meth:`WorldState.empty`)."""
+        E, N, R = num_episodes, config.max_agents, config.max_route_lanes
+        return cls(
+            route_lane=np.zeros((E, N, R), np.int32),
+            route_start=np.zeros((E, N, R + 1), np.float64),
+            route_n=np.ones((E, N), np.int32),
+            s=np.zeros((E, N), np.float64),
+            lane_slot=np.zeros((E, N), np.int32),
+            speed=np.ones((E, N), np.float64),
+            beta=np.zeros((E, N), np.float64),
+            priority=np.zeros((E, N), np.float64),
+            agent_id=np.full((E, N), -1, np.int32),
+            active=np.zeros((E, N), np.bool_),
+            ttc_threshold=np.zeros((E, N), np.float64),
+            seed=np.zeros(E, np.uint64),
+            num_agents=np.zeros(E, np.int32),
+        )
+
+    @property
+    def num_episodes(self) -> int:
+        """E."""
+        return int(self.seed.shape[0])
+
+
 class Buffers(NamedTuple):
     """What the kernels write besides the state: the steps' read-outs, the multi-agent step's own
     per-vehicle records, and working memory (each world its own row, so worlds run in parallel).

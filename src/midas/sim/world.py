@@ -33,7 +33,7 @@ from midas.roads.network import RoadNetwork
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
-from midas.sim.state import Buffers, Constants, WorldState, feature_slices
+from midas.sim.state import Buffers, Constants, EpisodePack, WorldState, feature_slices
 
 #: Batches of at least this many worlds are stepped with the parallel kernels.
 PARALLEL_MIN_WORLDS = 8
@@ -142,51 +142,102 @@ class World:
         self._predict(*self._kernel_args, self._all, True)
 
     def _write_spec(self, b: int, spec: EpisodeSpec) -> None:
-        st, cfg = self.state, self.config
-        st.active[b] = False
-        st.moving[b] = False
-        st.agent_id[b] = -1
-        st.route_n[b] = 1
-        st.route_start[b] = 0.0
-        st.route_lane[b] = 0
-        st.s[b] = 0.0
-        st.lane_slot[b] = 0
-        st.speed[b] = 1.0
-        st.beta[b] = 0.0
-        # Plain Python per vehicle and one array write per field: a reload is on the timed path of
-        # every batch of episodes.
-        vehicles = spec.vehicles
-        m = len(vehicles)
-        routes = self._routes
-        rows = np.array([routes.row(vehicle.route) for vehicle in vehicles], np.intp)
-        st.route_lane[b, :m] = routes.lanes[rows]
-        st.route_start[b, :m] = routes.starts[rows]
-        st.route_n[b, :m] = routes.n_lanes[rows]
-        st.lane_slot[b, :m] = [
-            max(0, bisect_right(routes.start_lists[r], vehicle.start_s, 0, routes.n_list[r]) - 1)
-            for r, vehicle in zip(rows.tolist(), vehicles, strict=True)
-        ]
-        speed = [cfg.speed(vehicle.beta) for vehicle in vehicles]
-        st.s[b, :m] = [vehicle.start_s for vehicle in vehicles]
-        st.speed[b, :m] = speed
-        st.beta[b, :m] = [vehicle.beta for vehicle in vehicles]
-        st.priority[b, :m] = [spec.ego_priority, *(float(agent.agent_id) for agent in spec.agents)]
-        st.agent_id[b, :m] = [vehicle.agent_id for vehicle in vehicles]
-        st.active[b, :m] = True
-        st.moving[b, :m] = True
-        st.ttc_threshold[b, :m] = [cfg.ttc_travel / v for v in speed]
-        st.seed[b] = np.uint64(spec.seed)
+        """Start ``spec`` in world b: its vehicles (:meth:`_write_vehicles`), the world's counters
+        and read-outs; the caller then predicts."""
+        st = self.state
+        self._write_vehicles(st, b, spec)
+        st.moving[b] = st.active[b]
         st.t[b] = 0
         st.outcome[b] = K.RUNNING
         st.bg_collisions[b] = 0
         st.stalemate_count[b] = 0
-        st.num_agents[b] = len(spec.agents)
         self.reward_terms[b] = 0.0
         self.action_taken[b] = False
         self.vehicle_outcome[b] = K.EMPTY
         self.vehicle_outcome[b, : len(spec.vehicles)] = K.RUNNING
         self.vehicle_reward_terms[b] = 0.0
         self._vehicle_stalemate[b] = 0
+
+    def _write_vehicles(self, rec: WorldState | EpisodePack, b: int, spec: EpisodeSpec) -> None:
+        """Write the vehicles of ``spec`` into row b of ``rec`` (the world's state, or a pack of
+        episodes: the fields of :class:`~midas.sim.state.EpisodePack`)."""
+        cfg = self.config
+        rec.active[b] = False
+        rec.agent_id[b] = -1
+        rec.route_n[b] = 1
+        rec.route_start[b] = 0.0
+        rec.route_lane[b] = 0
+        rec.s[b] = 0.0
+        rec.lane_slot[b] = 0
+        rec.speed[b] = 1.0
+        rec.beta[b] = 0.0
+        # Plain Python per vehicle and one array write per field: a reload is on the timed path of
+        # every batch of episodes.
+        vehicles = spec.vehicles
+        m = len(vehicles)
+        routes = self._routes
+        rows = np.array([routes.row(vehicle.route) for vehicle in vehicles], np.intp)
+        rec.route_lane[b, :m] = routes.lanes[rows]
+        rec.route_start[b, :m] = routes.starts[rows]
+        rec.route_n[b, :m] = routes.n_lanes[rows]
+        rec.lane_slot[b, :m] = [
+            max(0, bisect_right(routes.start_lists[r], vehicle.start_s, 0, routes.n_list[r]) - 1)
+            for r, vehicle in zip(rows.tolist(), vehicles, strict=True)
+        ]
+        speed = [cfg.speed(vehicle.beta) for vehicle in vehicles]
+        rec.s[b, :m] = [vehicle.start_s for vehicle in vehicles]
+        rec.speed[b, :m] = speed
+        rec.beta[b, :m] = [vehicle.beta for vehicle in vehicles]
+        rec.priority[b, :m] = [spec.ego_priority, *(float(agent.agent_id) for agent in spec.agents)]
+        rec.agent_id[b, :m] = [vehicle.agent_id for vehicle in vehicles]
+        rec.active[b, :m] = True
+        rec.ttc_threshold[b, :m] = [cfg.ttc_travel / v for v in speed]
+        rec.seed[b] = np.uint64(spec.seed)
+        rec.num_agents[b] = len(spec.agents)
+
+    def pack(self, specs: Sequence[EpisodeSpec], *, validate: bool = True) -> EpisodePack:
+        """The episodes ``specs`` written once as state arrays, for :meth:`load_packed`."""
+        pack = EpisodePack.empty(len(specs), self.config)
+        for e, spec in enumerate(specs):
+            if validate:
+                spec.validate(self.network, self.config)
+            self._write_vehicles(pack, e, spec)
+        return pack
+
+    def load_packed(
+        self, worlds: NDArray[np.integer], episodes: NDArray[np.integer], pack: EpisodePack
+    ) -> None:
+        """Start episode ``episodes[m]`` of ``pack`` in world ``worlds[m]``, for every m, in one
+        compiled call (the other worlds are untouched): the same state as :meth:`load` of the
+        same specs, world by world.
+
+        Args:
+            worlds: (M,) distinct world indices.
+            episodes: (M,) indices into ``pack``.
+            pack: From :meth:`pack` of a World with this one's config.
+        """
+        w = np.asarray(worlds)
+        e = np.asarray(episodes)
+        if (
+            w.ndim != 1
+            or e.shape != w.shape
+            or w.dtype.kind not in "iu"
+            or e.dtype.kind not in "iu"
+        ):
+            raise ConfigError("worlds and episodes must be 1-D integer arrays of one length")
+        if not isinstance(pack, EpisodePack) or pack.route_start.shape[1:] != (
+            self.config.max_agents,
+            self.config.max_route_lanes + 1,
+        ):
+            raise ConfigError("pack must be an EpisodePack of World.pack under this config")
+        if w.size == 0:
+            return
+        if w.min() < 0 or w.max() >= self.num_worlds or np.unique(w).size != w.size:
+            raise ConfigError(f"worlds must be distinct indices in [0, {self.num_worlds})")
+        if e.min() < 0 or e.max() >= pack.num_episodes:
+            raise ConfigError(f"episodes must be indices in [0, {pack.num_episodes})")
+        load = K.load_parallel if w.size >= PARALLEL_MIN_WORLDS else K.load_serial
+        load(*self._kernel_args, w.astype(np.int64), e.astype(np.int64), pack)
 
     # ------------------------------------------------------------------ stepping
     def step(

@@ -8,6 +8,7 @@
 - :mod:`~midas.sim.kernels.step`: the single- and multi-agent steps, with the stalemate breaker,
   action noise, motion and reward terms;
 - :mod:`~midas.sim.kernels.observe`: the observation from any vehicle;
+- :mod:`~midas.sim.kernels.load`: a packed episode into a world;
 - :mod:`~midas.sim.kernels.drivers`: the batch drivers, serial and parallel.
 
 Every kernel works on one world at a time (``*_world`` functions) and a driver loops over the
@@ -22,6 +23,8 @@ compiled with the old version. Delete ``src/midas/sim/kernels/__pycache__`` afte
 """
 
 from midas.sim.kernels.drivers import (
+    load_parallel,
+    load_serial,
     observe_parallel,
     observe_serial,
     observe_vehicles_parallel,
@@ -62,6 +65,7 @@ from midas.sim.kernels.layout import (
     SUCCESS,
     TIMEOUT,
 )
+from midas.sim.kernels.load import load_world
 from midas.sim.kernels.observe import observe_world
 from midas.sim.kernels.predict import fill_horizon_world, front_gap_world, predict_world
 from midas.sim.kernels.step import break_stalemates, step_vehicles_world, step_world
@@ -96,6 +100,9 @@ __all__ = [
     "collides",
     "fill_horizon_world",
     "front_gap_world",
+    "load_parallel",
+    "load_serial",
+    "load_world",
     "observe_parallel",
     "observe_serial",
     "observe_vehicles_parallel",

@@ -15,6 +15,7 @@ from typing import Any
 from numba import njit, prange
 
 from midas.sim.kernels.layout import RUNNING
+from midas.sim.kernels.load import load_world
 from midas.sim.kernels.observe import observe_world
 from midas.sim.kernels.predict import fill_horizon_world, predict_world
 from midas.sim.kernels.step import step_vehicles_world, step_world
@@ -33,6 +34,16 @@ def _make_drivers(parallel: bool):
                 predict_world(st, buf, c, b)
                 if observe:
                     observe_world(st, buf, c, b, 0, buf.obs[b], buf.mask[b])
+
+    def load_batch(st, buf, c, worlds, episodes, pack):
+        """Episode ``episodes[m]`` of ``pack`` into world ``worlds[m]`` ((M,) int64 each, the
+        worlds distinct), then as :func:`predict_batch` with the observation."""
+        for m in loop(worlds.shape[0]):
+            b = worlds[m]
+            load_world(st, buf, b, pack, episodes[m])
+            fill_horizon_world(st, c, b)
+            predict_world(st, buf, c, b)
+            observe_world(st, buf, c, b, 0, buf.obs[b], buf.mask[b])
 
     def step_batch(st, buf, c, ego_action, observe):
         """The single-agent step of every world, the ego taking ``ego_action`` ((B,) int64); then,
@@ -77,6 +88,7 @@ def _make_drivers(parallel: bool):
         return njit(cache=True, parallel=parallel)(fn)
 
     return (
+        jit(load_batch),
         jit(predict_batch),
         jit(step_batch),
         jit(observe_batch),
@@ -86,6 +98,7 @@ def _make_drivers(parallel: bool):
 
 
 (
+    load_serial,
     predict_serial,
     step_serial,
     observe_serial,
@@ -93,6 +106,7 @@ def _make_drivers(parallel: bool):
     observe_vehicles_serial,
 ) = _make_drivers(False)
 (
+    load_parallel,
     predict_parallel,
     step_parallel,
     observe_parallel,

@@ -1,0 +1,51 @@
+# mypy: disable-error-code="no-untyped-def"
+"""Loading: a packed episode (:class:`midas.sim.state.EpisodePack`) into a world.
+
+:func:`load_world` writes what :meth:`midas.sim.world.World.load` writes for the same episode,
+field by field, so that a batch of worlds reloads in one compiled call.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from numba import njit
+
+from midas.sim.kernels.layout import EMPTY, RUNNING
+
+if TYPE_CHECKING:
+    from midas.sim.state import Buffers, EpisodePack, WorldState
+
+
+@njit(cache=True)
+def load_world(st: WorldState, buf: Buffers, b: int, pack: EpisodePack, e: int) -> None:
+    """Start episode e of ``pack`` in world b: its vehicles, the world's counters and read-outs
+    (the caller then fills the horizons and predicts). As ``World.load``, a slot past the
+    episode's vehicles keeps its priority and TTC threshold (no kernel reads them there)."""
+    n_slots = st.active.shape[1]
+    for i in range(n_slots):
+        active = pack.active[e, i]
+        st.active[b, i] = active
+        st.moving[b, i] = active
+        st.agent_id[b, i] = pack.agent_id[e, i]
+        st.route_n[b, i] = pack.route_n[e, i]
+        st.route_lane[b, i] = pack.route_lane[e, i]
+        st.route_start[b, i] = pack.route_start[e, i]
+        st.s[b, i] = pack.s[e, i]
+        st.lane_slot[b, i] = pack.lane_slot[e, i]
+        st.speed[b, i] = pack.speed[e, i]
+        st.beta[b, i] = pack.beta[e, i]
+        if active:
+            st.priority[b, i] = pack.priority[e, i]
+            st.ttc_threshold[b, i] = pack.ttc_threshold[e, i]
+        buf.vehicle_outcome[b, i] = RUNNING if active else EMPTY
+    st.seed[b] = pack.seed[e]
+    st.t[b] = 0
+    st.outcome[b] = RUNNING
+    st.bg_collisions[b] = 0
+    st.stalemate_count[b] = 0
+    st.num_agents[b] = pack.num_agents[e]
+    buf.reward_terms[b] = 0.0
+    buf.action_taken[b] = False
+    buf.vehicle_reward_terms[b] = 0.0
+    buf.vehicle_stalemate[b] = 0
