@@ -14,7 +14,7 @@ T reward terms (``REWARD_TERMS``).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -85,32 +85,41 @@ class WorldState(NamedTuple):
     def empty(cls, num_worlds: int, config: SimConfig) -> WorldState:
         """Zeroed state with every slot empty; worlds read as finished until an episode is loaded,
         so stepping them does nothing."""
-        B, N, R, H = num_worlds, config.max_agents, config.max_route_lanes, config.horizon_steps
+        B, N, H = num_worlds, config.max_agents, config.horizon_steps
         return cls(
-            route_lane=np.zeros((B, N, R), np.int32),
-            route_start=np.zeros((B, N, R + 1), np.float64),
-            route_n=np.ones((B, N), np.int32),
-            s=np.zeros((B, N), np.float64),
-            lane_slot=np.zeros((B, N), np.int32),
-            speed=np.ones((B, N), np.float64),
-            beta=np.zeros((B, N), np.float64),
-            priority=np.zeros((B, N), np.float64),
-            agent_id=np.full((B, N), -1, np.int32),
-            active=np.zeros((B, N), np.bool_),
+            **_empty_episodes(B, config),
             moving=np.zeros((B, N), np.bool_),
-            ttc_threshold=np.zeros((B, N), np.float64),
             horizon=np.zeros((B, N, H + 1, 3), np.float64),
             ttc=np.full((B, 4, N, N), np.inf, np.float64),
             oracle_stop=np.zeros((B, N), np.bool_),
             stop_weight=np.full((B, N, N), -1.0, np.float64),
             front_gap=np.full(B, np.inf, np.float64),
-            seed=np.zeros(B, np.uint64),
             t=np.zeros(B, np.int64),
             outcome=np.full(B, EMPTY, np.int8),
             bg_collisions=np.zeros(B, np.int64),
             stalemate_count=np.zeros(B, np.int64),
-            num_agents=np.zeros(B, np.int32),
         )
+
+
+def _empty_episodes(count: int, config: SimConfig) -> dict[str, NDArray[Any]]:
+    """The fields of :class:`EpisodePack` for ``count`` rows with every slot empty: what an empty
+    world's state holds in them."""
+    E, N, R = count, config.max_agents, config.max_route_lanes
+    return {
+        "route_lane": np.zeros((E, N, R), np.int32),
+        "route_start": np.zeros((E, N, R + 1), np.float64),
+        "route_n": np.ones((E, N), np.int32),
+        "s": np.zeros((E, N), np.float64),
+        "lane_slot": np.zeros((E, N), np.int32),
+        "speed": np.ones((E, N), np.float64),
+        "beta": np.zeros((E, N), np.float64),
+        "priority": np.zeros((E, N), np.float64),
+        "agent_id": np.full((E, N), -1, np.int32),
+        "active": np.zeros((E, N), np.bool_),
+        "ttc_threshold": np.zeros((E, N), np.float64),
+        "seed": np.zeros(E, np.uint64),
+        "num_agents": np.zeros(E, np.int32),
+    }
 
 
 class EpisodePack(NamedTuple):
@@ -137,22 +146,7 @@ class EpisodePack(NamedTuple):
     @classmethod
     def empty(cls, num_episodes: int, config: SimConfig) -> EpisodePack:
         """E empty episodes (every slot empty, as :meth:`WorldState.empty`)."""
-        E, N, R = num_episodes, config.max_agents, config.max_route_lanes
-        return cls(
-            route_lane=np.zeros((E, N, R), np.int32),
-            route_start=np.zeros((E, N, R + 1), np.float64),
-            route_n=np.ones((E, N), np.int32),
-            s=np.zeros((E, N), np.float64),
-            lane_slot=np.zeros((E, N), np.int32),
-            speed=np.ones((E, N), np.float64),
-            beta=np.zeros((E, N), np.float64),
-            priority=np.zeros((E, N), np.float64),
-            agent_id=np.full((E, N), -1, np.int32),
-            active=np.zeros((E, N), np.bool_),
-            ttc_threshold=np.zeros((E, N), np.float64),
-            seed=np.zeros(E, np.uint64),
-            num_agents=np.zeros(E, np.int32),
-        )
+        return cls(**_empty_episodes(num_episodes, config))
 
     @property
     def num_episodes(self) -> int:
