@@ -704,7 +704,7 @@ def test_every_restored_part_of_a_checkpoint_is_checked(tmp_path: Path, suite: P
         ({"world": {**state["world"], "speed": [1.0]}}, "'world'"),
         ({"world": {**state["world"], "seed": state["world"]["seed"].double()}}, "'world.seed'"),
         ({"sim_config": {**state["sim_config"], "dt": 0.2}}, "other simulator settings (dt)"),
-        ({"sim_config": "x"}, "other simulator settings"),
+        ({"sim_config": "x"}, "field 'sim_config' must be an object"),
         ({"train_config": {**state["train_config"], "gamma": "x"}}, "field 'train_config'"),
         ({"network": {**network, first: torch.zeros(3, 3)}}, "do not fit a mlp network"),
         ({"network": {**network, first: network[first].long()}}, "dtype torch.int64"),

@@ -31,6 +31,10 @@ CHECKPOINT_VERSION = 3
 #: load-state-dict hook stacks; its networks load, its optimizer state (laid out per head) does not
 #: fit, so a version-1 run cannot be resumed (the trainer says so).
 READABLE_VERSIONS: tuple[int, ...] = (1, 2, 3)
+#: The trainer's counters, every one an integer ≥ 0.
+COUNTERS: tuple[str, ...] = ("env_steps", "updates", "episodes")
+#: What the best validation so far records (the trainer compares the next one with it).
+BEST_KEYS: tuple[str, ...] = ("success", "collision", "time_to_finish", "env_steps")
 #: Keys every checkpoint has.
 REQUIRED_KEYS: tuple[str, ...] = (
     "format",
@@ -122,21 +126,45 @@ def check_training_state(data: Mapping[str, Any]) -> None:
     Raises:
         ValueError: naming the field that is malformed.
     """
+    for name in ("train_config", "sim_config"):
+        if not isinstance(data[name], Mapping) or not _is_plain(data[name]):
+            raise ValueError(f"field {name!r} must be an object of plain values")
+    for name in ("num_rows", "num_features"):
+        if type(data[name]) is not int or data[name] < 1:
+            raise ValueError(f"field {name!r} must be a positive integer")
+    for name in ("network", "lagged", "policy"):
+        if name in data and not (
+            isinstance(data[name], Mapping)
+            and all(isinstance(v, torch.Tensor) for v in data[name].values())
+        ):
+            raise ValueError(f"field {name!r} must map parameter names to tensors")
+    for name in ("optimizer", "replay", "nstep"):
+        if name in data and not isinstance(data[name], Mapping):
+            raise ValueError(f"field {name!r} must be an object")
     counters = data["counters"]
-    if not isinstance(counters, Mapping) or not all(
-        type(v) is int and v >= 0 for v in counters.values()
+    if (
+        not isinstance(counters, Mapping)
+        or set(counters) != set(COUNTERS)
+        or not all(type(v) is int and v >= 0 for v in counters.values())
     ):
-        raise ValueError("field 'counters' must map names to integers ≥ 0")
+        raise ValueError(f"field 'counters' must map {', '.join(COUNTERS)} to integers ≥ 0")
     if "pending_updates" in data and not (
         is_finite_number(data["pending_updates"]) and data["pending_updates"] >= 0
     ):
         raise ValueError("field 'pending_updates' must be a finite number ≥ 0")
     config = data["train_config"]
     worlds = config.get("num_worlds") if isinstance(config, Mapping) else None
-    episodes = data.get("episodes")
-    if episodes is not None:
-        if not isinstance(episodes, Mapping) or not isinstance(worlds, int):
-            raise ValueError("field 'episodes' must be an object, with train_config.num_worlds")
+    if "episodes" in data:
+        episodes = data["episodes"]
+        if (
+            not isinstance(episodes, Mapping)
+            or not {"length", "return", "kind"} <= set(episodes)
+            or not isinstance(worlds, int)
+        ):
+            raise ValueError(
+                "field 'episodes' must be an object of length, return and kind, with "
+                "train_config.num_worlds"
+            )
         for name, value in episodes.items():
             if name == "kind":
                 if not isinstance(value, list) or len(value) != worlds:
@@ -164,8 +192,11 @@ def check_training_state(data: Mapping[str, Any]) -> None:
         isinstance(h, Mapping) for h in data.get("history", [])
     ):
         raise ValueError("field 'history' must be a list of objects")
-    if not isinstance(data.get("best"), Mapping | None):
-        raise ValueError("field 'best' must be an object or null")
+    best = data.get("best")
+    if best is not None and not (
+        isinstance(best, Mapping) and all(is_finite_number(best.get(k)) for k in BEST_KEYS)
+    ):
+        raise ValueError(f"field 'best' must be null or hold the numbers {', '.join(BEST_KEYS)}")
     timing = data.get("timing", {})
     if not isinstance(timing, Mapping) or not all(is_finite_number(v) for v in timing.values()):
         raise ValueError("field 'timing' must map names to finite numbers")
@@ -193,6 +224,20 @@ def check_training_state(data: Mapping[str, Any]) -> None:
             np.random.PCG64().state = state
         except (TypeError, ValueError, KeyError, OverflowError):
             raise ValueError(f"field 'rng.{name}' is not a state of a PCG64 generator") from None
+
+
+def _is_plain(value: Any, depth: int = 0) -> bool:
+    """Whether ``value`` holds only what a config holds: numbers, text, booleans, None, and lists
+    and objects of them (no tensors: comparing those raises)."""
+    if value is None or isinstance(value, bool | int | float | str):
+        return True
+    if depth > 8:
+        return False
+    if isinstance(value, list | tuple):
+        return all(_is_plain(v, depth + 1) for v in value)
+    if isinstance(value, Mapping):
+        return all(isinstance(k, str) and _is_plain(v, depth + 1) for k, v in value.items())
+    return False
 
 
 def _read(source: Path | io.BytesIO, path: Path) -> Any:

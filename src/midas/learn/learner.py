@@ -175,6 +175,10 @@ class Learner:
             ) from None
         try:
             self.optimizer.load_state_dict(state["optimizer"])
+        except (TypeError, KeyError, AttributeError, IndexError, RuntimeError) as error:
+            raise CheckpointError(f"{source}: field 'optimizer' is not an optimizer state") from (
+                error
+            )
         except ValueError as error:
             raise CheckpointError(
                 f"{source}: its optimizer state does not fit this network's parameters "

@@ -140,6 +140,8 @@ class NStepWindows:
             ConfigError: naming the field that does not fit.
         """
         values: dict[str, NDArray[Any]] = {}
+        if not isinstance(state, dict):
+            raise ConfigError("the saved n-step windows are not a record")
         for f in _WINDOW_FIELDS:
             if f not in state or not isinstance(state[f], torch.Tensor):
                 raise ConfigError(f"the saved n-step windows lack {f}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -180,6 +181,8 @@ class ReplayBuffer:
         Raises:
             ConfigError: naming the field that does not fit.
         """
+        if not isinstance(state, Mapping) or "capacity" not in state:
+            raise ConfigError("the saved replay buffer is not a record with a capacity")
         if require_int("replay capacity", state["capacity"]) != self.capacity:
             raise ConfigError(
                 f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"

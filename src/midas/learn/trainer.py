@@ -35,7 +35,7 @@ from midas.errors import CheckpointError, ConfigError, TrainingError
 from midas.evaluate.metrics import episode_metrics
 from midas.evaluate.runner import rollout
 from midas.io import write_atomic
-from midas.learn.checkpoint import check_finite, load_checkpoint, save_checkpoint
+from midas.learn.checkpoint import COUNTERS, check_finite, load_checkpoint, save_checkpoint
 from midas.learn.config import TrainConfig
 from midas.learn.learner import Learner
 from midas.learn.memory import keep_freed_memory
@@ -129,7 +129,7 @@ class Trainer:
         # εz-greedy (TrainConfig.explore_repeat): steps left of each world's exploratory run.
         self.explore_left = np.zeros(B, np.int64)
         self.explore_action = np.zeros(B, np.int64)
-        self.counters = {"env_steps": 0, "updates": 0, "episodes": 0}
+        self.counters = dict.fromkeys(COUNTERS, 0)
         self.pending_updates = 0.0
         # The last 100 training episodes: (outcome, length, kind, return).
         self.recent: deque[tuple[int, int, str, float]] = deque(maxlen=100)
@@ -395,7 +395,20 @@ class Trainer:
             raise CheckpointError(
                 f"{path}: has no replay buffer (save_replay was off); cannot resume"
             )
-        for key in ("policy", "nstep", "history"):
+        for key in (
+            "policy",
+            "nstep",
+            "history",
+            "optimizer",
+            "pending_updates",
+            "rng",
+            "torch_rng",
+            "world",
+            "episodes",
+            "recent",
+            "best",
+            "timing",
+        ):
             if key not in data:
                 raise CheckpointError(
                     f"{path}: has no {key!r} (written by an older release); cannot resume"
@@ -416,6 +429,10 @@ class Trainer:
         self.learner.load_state_dict(data, source)
         self.counters = {k: int(v) for k, v in data["counters"].items()}
         self.pending_updates = float(data["pending_updates"])
+        if set(data["rng"]) != set(self.rngs):
+            raise CheckpointError(
+                f"{source}: field 'rng' must hold the random streams {', '.join(self.rngs)}"
+            )
         for name, state in data["rng"].items():
             self.rngs[name].bit_generator.state = state
         torch.set_rng_state(data["torch_rng"])
