@@ -24,7 +24,7 @@ from midas.roads.resolve import builtin_map
 from midas.scenarios.generic import GenericEpisodes
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
-from midas.sim.world import World
+from midas.sim.world import PARALLEL_MIN_WORLDS, World
 
 
 def _episode_pool(size: int, seed: int) -> list[EpisodeSpec]:
@@ -53,7 +53,11 @@ def measure_world(
     pack = world.pack(pool, validate=False)
     oracle = Oracle()
     st = world.state
-    for _ in range(3):  # warm-up: first calls compile or load the kernels
+    # Warm-up: the first calls compile or load the kernels, the reload's serial and parallel
+    # drivers included (a batch of 8 or more worlds takes the parallel one).
+    for count in sorted({1, min(num_worlds, PARALLEL_MIN_WORLDS)}):
+        world.load_packed(np.arange(count), np.arange(count) % len(pool), pack)
+    for _ in range(3):
         world.step(oracle.act(world), observe=observe)
     agent_steps = 0
     world_steps = 0

@@ -67,6 +67,14 @@ def break_stalemates(
         for start in range(n_slots):
             if forced[start] or not active[start] or act[start]:
                 continue
+            # A vehicle that no standing vehicle waits for closes no cycle: skip its search.
+            awaited = False
+            for j in range(n_slots):
+                if stop_weight[j, start] >= 0.0 and not forced[j] and not act[j] and active[j]:
+                    awaited = True
+                    break
+            if not awaited:
+                continue
             for v in range(n_slots):
                 parent[v] = -2
             head = 0
