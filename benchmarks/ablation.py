@@ -56,6 +56,18 @@ ROWS: dict[str, dict[str, Any]] = {
     "consistent+ema+lr1e-4": {"consistent_bellman": True, "policy_ema": 0.995, "lr": 1e-4},
     "consistent+ema+gamma0.95": {"consistent_bellman": True, "policy_ema": 0.995, "gamma": 0.95},
     "consistent+ema+24k": {"consistent_bellman": True, "policy_ema": 0.995, "total_steps": 24_000},
+    "consistent+ema+24k+ez5": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "total_steps": 24_000,
+        "explore_repeat": 5.0,
+    },
+    "consistent+ema+24k+lr1e-4": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "total_steps": 24_000,
+        "lr": 1e-4,
+    },
     "consistent+ema+steps": {
         "consistent_bellman": True,
         "policy_ema": 0.995,
