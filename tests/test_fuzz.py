@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from midas.errors import MidasError
@@ -26,14 +26,9 @@ from midas.scenarios import GenericEpisodes
 from midas.scenarios.datasets import Dataset, dataset_from_bytes, dataset_to_bytes
 from midas.scenarios.suite import generic_record, load_suite_dataset, write_suite
 from midas.sim.config import SimConfig
+from tests.fuzzing import FUZZ
 
 NET = builtin_map()
-FUZZ = settings(
-    max_examples=120,
-    derandomize=True,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
-)
 
 #: Values a hostile or careless file may hold where something else is expected.
 HOSTILE: list[Any] = [

@@ -15,21 +15,17 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from midas.errors import MidasError
 from midas.learn import QNetworkPlanner, Trainer, preset
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
 from midas.sim import SimConfig, World
+from tests.fuzzing import FUZZ as SHARED_FUZZ
 from tests.learn.scenes import NET, alone_record
 
-FUZZ = settings(
-    max_examples=80,
-    derandomize=True,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
-)
+FUZZ = settings(SHARED_FUZZ, max_examples=80)
 
 #: What a hostile or careless file may hold where something else is expected.
 HOSTILE: list[Any] = [

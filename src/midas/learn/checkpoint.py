@@ -31,6 +31,22 @@ CHECKPOINT_VERSION = 3
 #: load-state-dict hook stacks; its networks load, its optimizer state (laid out per head) does not
 #: fit, so a version-1 run cannot be resumed (the trainer says so).
 READABLE_VERSIONS: tuple[int, ...] = (1, 2, 3)
+#: What resuming a run restores besides the REQUIRED_KEYS (a checkpoint written with
+#: ``save_replay`` also holds ``replay``).
+RESUME_KEYS: tuple[str, ...] = (
+    "policy",
+    "nstep",
+    "history",
+    "optimizer",
+    "pending_updates",
+    "rng",
+    "torch_rng",
+    "world",
+    "episodes",
+    "recent",
+    "best",
+    "timing",
+)
 #: The trainer's counters, every one an integer ≥ 0.
 COUNTERS: tuple[str, ...] = ("env_steps", "updates", "episodes")
 #: What the best validation so far records (the trainer compares the next one with it).

@@ -35,7 +35,13 @@ from midas.errors import CheckpointError, ConfigError, TrainingError
 from midas.evaluate.metrics import episode_metrics
 from midas.evaluate.runner import rollout
 from midas.io import write_atomic
-from midas.learn.checkpoint import COUNTERS, check_finite, load_checkpoint, save_checkpoint
+from midas.learn.checkpoint import (
+    COUNTERS,
+    RESUME_KEYS,
+    check_finite,
+    load_checkpoint,
+    save_checkpoint,
+)
 from midas.learn.config import TrainConfig
 from midas.learn.learner import Learner
 from midas.learn.memory import keep_freed_memory
@@ -395,20 +401,7 @@ class Trainer:
             raise CheckpointError(
                 f"{path}: has no replay buffer (save_replay was off); cannot resume"
             )
-        for key in (
-            "policy",
-            "nstep",
-            "history",
-            "optimizer",
-            "pending_updates",
-            "rng",
-            "torch_rng",
-            "world",
-            "episodes",
-            "recent",
-            "best",
-            "timing",
-        ):
+        for key in RESUME_KEYS:
             if key not in data:
                 raise CheckpointError(
                     f"{path}: has no {key!r} (written by an older release); cannot resume"
