@@ -62,6 +62,13 @@ ROWS: dict[str, dict[str, Any]] = {
         "total_steps": 24_000,
         "explore_repeat": 5.0,
     },
+    "consistent+ema+24k+ez5+noise0.1": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "total_steps": 24_000,
+        "explore_repeat": 5.0,
+        "action_noise": 0.1,
+    },
     "consistent+ema+24k+lr1e-4": {
         "consistent_bellman": True,
         "policy_ema": 0.995,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -21,6 +22,7 @@ from midas.scenarios.datasets import Dataset, EpisodeRecord
 from midas.scenarios.suite import write_suite
 from midas.sim import SimConfig
 from midas.sim import kernels as K
+from midas.sim.world import World
 from tests.learn.scenes import NET, alone_record
 
 
@@ -273,6 +275,7 @@ EVERY_OPTION = {
     "update_schedule": "steps",
     "explore_repeat": 4.0,
     "advantage_learning": 0.5,
+    "action_noise": 0.1,
 }
 
 
@@ -508,6 +511,43 @@ def test_exploratory_actions_are_kept_for_their_drawn_runs(tmp_path: Path, suite
         _config(explore_repeat=0.5)
     with pytest.raises(ConfigError, match="explore_repeat"):
         _config(explore_repeat=float("inf"))
+
+
+def test_training_episodes_carry_the_action_noise_and_validation_does_not(
+    tmp_path: Path, suite: Path
+) -> None:
+    """With ``action_noise`` each training episode gets a fresh noise seed from the episode
+    stream (after its draw from the mix), and the training worlds flip the other agents'
+    actions as a world built with that noise does; the validation's simulator keeps none."""
+    trainer = Trainer(
+        _config(action_noise=0.5, mix=(1.0, 0.0, 0.0)),  # type: ignore[arg-type]
+        tmp_path / "run",
+        datasets_dir=suite,
+        progress=False,
+        tensorboard=False,
+    )
+    assert trainer.sim.action_noise == 0.0
+    cfg = trainer.config
+    stream = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(4)[0])
+    specs = []
+    for b in range(cfg.num_worlds):
+        _, spec = trainer.mix.draw(stream)
+        seed = int(stream.integers(0, 2**64 - 1, dtype=np.uint64, endpoint=True))
+        assert trainer.world.state.seed[b] == seed != spec.seed
+        specs.append(dataclasses.replace(spec, seed=seed))
+    noisy = World(NET, SimConfig(action_noise=0.5), num_worlds=cfg.num_worlds)
+    calm = World(NET, SimConfig(), num_worlds=cfg.num_worlds)
+    for b, spec in enumerate(specs):
+        noisy.load(b, spec)
+        calm.load(b, spec)
+    actions = np.ones(cfg.num_worlds, np.int64)
+    for _ in range(10):
+        for world in (trainer.world, noisy, calm):
+            world.step(actions)
+    np.testing.assert_array_equal(trainer.world.state.s, noisy.state.s)
+    assert not np.array_equal(trainer.world.state.s, calm.state.s), "the noise moved someone"
+    with pytest.raises(ConfigError, match="action_noise"):
+        _config(action_noise=1.5)
 
 
 def test_policy_worlds_act_greedily_with_the_evaluated_policy(tmp_path: Path, suite: Path) -> None:

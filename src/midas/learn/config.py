@@ -90,6 +90,11 @@ class TrainConfig:
             random action and keeps it for a geometric number of steps with this mean, so that
             exploration stands still or drives on for a while instead of flickering between the
             two (1: one step, the paper's ε-greedy).
+        action_noise: Probability that each other agent's action is flipped at each step of a
+            training episode (the simulator's ``action_noise``), so that the ego learns beside
+            drivers that do not always follow the Oracle; every training episode then draws
+            its own noise seed from the run's episode stream. Validation runs without it.
+            0: the paper, whose noise is a test-time perturbation only.
         lr_warmup_steps: The learning rate rises linearly from 0 over this many environment
             steps (0: none).
         lr_end: After the warm-up the learning rate follows a cosine from ``lr`` down to
@@ -133,6 +138,7 @@ class TrainConfig:
     policy_ema: float = 0.0
     policy_worlds: int = 0
     explore_repeat: float = 1.0
+    action_noise: float = 0.0
     lr_warmup_steps: int = 0
     lr_end: float = 1.0
     threads: int = 0
@@ -169,6 +175,7 @@ class TrainConfig:
             ("eps_start", 0.0, 1.0),
             ("eps_end", 0.0, 1.0),
             ("lr_end", 0.0, 1.0),
+            ("action_noise", 0.0, 1.0),
         )
         for name, lo, hi in bounds:
             require_number(name, getattr(self, name), lo, hi)

@@ -56,6 +56,7 @@ from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.suite import TrainingMix, load_suite_dataset
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
+from midas.sim.spec import MAX_SEED
 from midas.sim.world import World
 
 _STREAMS = ("episodes", "exploration", "replay")
@@ -127,7 +128,10 @@ class Trainer:
         self.windows = NStepWindows(config.n_step, config.gamma, config.num_worlds, N, Fdim)
         # Serial kernels: acting is a small part of the work, and the parallel kernels' OpenMP
         # workers spin after each step, starving torch's updates on a small machine.
-        self.world = World(self.road, self.sim, num_worlds=config.num_worlds, parallel=False)
+        training_sim = self.sim
+        if config.action_noise:  # TrainConfig.action_noise: the training episodes' only
+            training_sim = dataclasses.replace(self.sim, action_noise=config.action_noise)
+        self.world = World(self.road, training_sim, num_worlds=config.num_worlds, parallel=False)
         B = config.num_worlds
         self.ep_len = np.zeros(B, np.int64)
         self.ep_return = np.zeros(B)
@@ -163,6 +167,11 @@ class Trainer:
     # ------------------------------------------------------------------ episodes
     def _start_episode(self, b: int) -> None:
         kind, spec = self.mix.draw(self.rngs["episodes"])
+        if self.config.action_noise:
+            # The noise is a hash of the episode's seed: a data-set episode drawn again gets
+            # other flips.
+            seed = int(self.rngs["episodes"].integers(0, MAX_SEED, dtype=np.uint64, endpoint=True))
+            spec = dataclasses.replace(spec, seed=seed)
         self.world.load(b, spec, validate=False)
         self.ep_len[b] = 0
         self.ep_return[b] = 0.0
