@@ -291,6 +291,7 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
             threads=2,
             consistent_bellman=True,
             policy_ema=0.995,
+            explore_repeat=5.0,
         )
     elif name == "smoke":
         cfg = TrainConfig(
