@@ -129,7 +129,7 @@ class Trainer:
         # Serial kernels: acting is a small part of the work, and the parallel kernels' OpenMP
         # workers spin after each step, starving torch's updates on a small machine.
         training_sim = self.sim
-        if config.action_noise:  # TrainConfig.action_noise: the training episodes' only
+        if config.action_noise:  # TrainConfig.action_noise: training episodes only, not validation
             training_sim = dataclasses.replace(self.sim, action_noise=config.action_noise)
         self.world = World(self.road, training_sim, num_worlds=config.num_worlds, parallel=False)
         B = config.num_worlds
