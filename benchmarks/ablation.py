@@ -29,6 +29,7 @@ import numpy as np
 BASE: dict[str, Any] = {
     "consistent_bellman": False,
     "policy_ema": 0.0,
+    "explore_repeat": 1.0,
     "validation_episodes": 100,
 }
 #: Named rows: settings over :data:`BASE`.
@@ -68,6 +69,14 @@ ROWS: dict[str, dict[str, Any]] = {
         "total_steps": 24_000,
         "explore_repeat": 5.0,
         "action_noise": 0.1,
+    },
+    "consistent+ema+24k+ez5+per0.6": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "total_steps": 24_000,
+        "explore_repeat": 5.0,
+        "priority_alpha": 0.6,
+        "priority_beta": 0.4,
     },
     "consistent+ema+24k+lr1e-4": {
         "consistent_bellman": True,

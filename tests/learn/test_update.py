@@ -27,7 +27,7 @@ def _setup(seed: int = 0) -> tuple[torch.nn.Module, torch.nn.Module, Batch]:
 
 def _update(net: torch.nn.Module, lagged: torch.nn.Module, batch: Batch, **kwargs: object) -> float:
     optimizer = make_optimizer(net.parameters(), 1e-3)
-    loss, _ = dqn_update(net, lagged, optimizer, batch, "twin", **kwargs)  # type: ignore[arg-type]
+    loss, _, _ = dqn_update(net, lagged, optimizer, batch, "twin", **kwargs)  # type: ignore[arg-type]
     return loss
 
 
@@ -76,9 +76,9 @@ def test_huber_loss_bounds_the_gradient_of_a_large_error() -> None:
     net, lagged, batch = _setup(2)
     huber, mse = copy.deepcopy(net), copy.deepcopy(net)
     far = dataclasses.replace(batch, reward=batch.reward + 1000.0)
-    loss_huber, _ = dqn_update(
+    loss_huber, _, _ = dqn_update(
         huber, lagged, make_optimizer(huber.parameters(), 0.0), far, "dqn", loss="huber"
     )
-    loss_mse, _ = dqn_update(mse, lagged, make_optimizer(mse.parameters(), 0.0), far, "dqn")
+    loss_mse, _, _ = dqn_update(mse, lagged, make_optimizer(mse.parameters(), 0.0), far, "dqn")
     assert 2 * 900 < loss_huber < 2 * 1100
     assert loss_mse > 2 * 900**2

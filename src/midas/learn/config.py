@@ -95,6 +95,14 @@ class TrainConfig:
             drivers that do not always follow the Oracle; every training episode then draws
             its own noise seed from the run's episode stream. Validation runs without it.
             0: the paper, whose noise is a test-time perturbation only.
+        priority_alpha: α of proportional prioritized replay (Schaul et al., ICLR 2016): a
+            transition is drawn with probability ∝ (|δ| + 10⁻³)^α, δ its TD error at its last
+            update, so that rare, badly predicted transitions (a collision among thousands of
+            uneventful steps) are learned from more often; each loss is weighted by its
+            importance-sampling weight (:class:`~midas.learn.replay.PrioritizedReplayBuffer`).
+            0: uniform drawing, the paper.
+        priority_beta: With ``priority_alpha``, the importance-sampling exponent β at step 0;
+            it rises linearly to 1 at ``total_steps`` (Schaul et al.'s annealing).
         lr_warmup_steps: The learning rate rises linearly from 0 over this many environment
             steps (0: none).
         lr_end: After the warm-up the learning rate follows a cosine from ``lr`` down to
@@ -139,6 +147,8 @@ class TrainConfig:
     policy_worlds: int = 0
     explore_repeat: float = 1.0
     action_noise: float = 0.0
+    priority_alpha: float = 0.0
+    priority_beta: float = 0.4
     lr_warmup_steps: int = 0
     lr_end: float = 1.0
     threads: int = 0
@@ -176,6 +186,8 @@ class TrainConfig:
             ("eps_end", 0.0, 1.0),
             ("lr_end", 0.0, 1.0),
             ("action_noise", 0.0, 1.0),
+            ("priority_alpha", 0.0, 1.0),
+            ("priority_beta", 0.0, 1.0),
         )
         for name, lo, hi in bounds:
             require_number(name, getattr(self, name), lo, hi)
@@ -229,6 +241,12 @@ class TrainConfig:
         scale = self.lr_end + (1.0 - self.lr_end) * 0.5 * (1.0 + math.cos(math.pi * progress))
         return self.lr * scale
 
+    def priority_exponent(self, step: int) -> float:
+        """Prioritized replay's importance-sampling exponent β after ``step`` environment steps:
+        ``priority_beta`` rising linearly to 1 at ``total_steps``."""
+        progress = min(1.0, step / self.total_steps)
+        return self.priority_beta + (1.0 - self.priority_beta) * progress
+
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (for run records and checkpoints)."""
         d = dataclasses.asdict(self)
@@ -268,12 +286,13 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
     - ``paper``: the appendix hyper-parameters: 200k environment steps, batch 128, Adam 2e-5,
       buffer 200k, soft target updates τ = 0.2 every 100 updates, ε from 1 to 0.01 over the first
       500 steps, validation every 10k steps. A GPU job.
-    - ``cpu``: a budget for 2 CPU cores (a MIDAS run: about an hour on one core of a 2-core
-      Xeon beside another run; minutes to half an hour for the others): 24k environment steps,
+    - ``cpu``: a budget for 2 CPU cores (a MIDAS run: about 25 minutes on one core of a 2-core
+      Xeon beside another run; 2–3 minutes for the others): 24k environment steps,
       batch 64, Adam 3e-4 (a larger step to learn in fewer updates), buffer 50k, ε decaying over
       2k steps; the consistent Bellman operator on repeated observations (greedy policies
       stalled for good where standing still leaves the view unchanged) and a Polyak average of
-      the online weights (decay 0.995) as the evaluated policy; validation on all 200 validation
+      the online weights (decay 0.995) as the evaluated policy; εz-greedy exploration (runs of
+      mean 5 steps); validation on all 200 validation
       episodes every 1k steps, the best kept. Chosen on the validation set from the ablation rows
       in ``benchmarks/ABLATIONS.md`` (``benchmarks/ablation.py``): twice the 12k steps of the
       previous recipe raised every model's validation success (3.8–5.8 points for the MLP,

@@ -171,12 +171,13 @@ class TrainerGroup:
     def update(self) -> None:
         """One update of every member: each samples its own batch; one vectorized step."""
         cfg = self.config
-        batch = stack_batches([t.sample() for t in self.trainers])
+        batches = [t.sample() for t in self.trainers]
+        batch = stack_batches(batches)
         for group in self.optimizer.param_groups:
             group["lr"] = cfg.learning_rate(self.trainers[0].counters["env_steps"])
         online = self.online
         frozen = {name: p.detach() for name, p in online.items()}
-        losses, q_taken = td_loss(
+        losses, q_taken, td_error = td_loss(
             functools.partial(self._forward, online),
             functools.partial(self._forward, self.lagged),
             batch,
@@ -195,8 +196,11 @@ class TrainerGroup:
         self.optimizer.step()
         q_means = q_taken.detach().mean(dim=(1, 2)).tolist()
         lagged_due = False
-        for t, loss, q in zip(self.trainers, losses.detach().tolist(), q_means, strict=True):
+        for k, (t, loss, q) in enumerate(
+            zip(self.trainers, losses.detach().tolist(), q_means, strict=True)
+        ):
             t.last_loss, t.last_q = loss, q
+            t.learned_from(batches[k], td_error[k])
             lagged_due = t.count_update()  # the same for every member
         with torch.no_grad():
             if lagged_due:

@@ -94,9 +94,9 @@ class Learner:
         batch: Batch,
         lr: float | None = None,
         no_grad: Callable[[], AbstractContextManager[Any]] = torch.inference_mode,
-    ) -> tuple[float, float]:
+    ) -> tuple[float, float, torch.Tensor]:
         """One gradient step on ``batch`` at learning rate ``lr`` (default: the config's);
-        returns (loss, mean Q(s, a)). Where a compiled forward fails to compile (before any
+        returns (loss, mean Q(s, a), each transition's TD error |δ|). Where a compiled forward fails to compile (before any
         parameter changed), the learner goes on eager and says why on stderr."""
         if lr is not None:
             for group in self.optimizer.param_groups:
@@ -116,7 +116,7 @@ class Learner:
 
     def _step(
         self, batch: Batch, no_grad: Callable[[], AbstractContextManager[Any]]
-    ) -> tuple[float, float]:
+    ) -> tuple[float, float, torch.Tensor]:
         cfg = self.config
         return dqn_update(
             self.net,

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from midas.errors import ConfigError
-from midas.validate import require_int
+from midas.validate import require_int, require_number
 
 #: The fields of a stored transition (the arrays of the buffer, the tensors of a :class:`Batch`).
 TRANSITION_FIELDS = (
@@ -37,7 +37,10 @@ class Batch:
     action (B,) int64; reward (B,) float32 (the discounted sum of an n-step transition's
     rewards); terminated (B,) float32; discount (B,) float32, γᵐ for a transition of m rewards;
     repeat (B,) bool, the next observation equals the observation and every action of the
-    transition's steps was ``action`` (the consistent operator's case).
+    transition's steps was ``action`` (the consistent operator's case). A batch drawn by
+    prioritized replay also holds weight (B,) float32, each transition's importance-sampling
+    weight in its loss, and index (B,), the transitions' places in the buffer (whose priorities
+    the update's TD errors then set); None when drawn uniformly.
     """
 
     obs: Tensor
@@ -50,13 +53,17 @@ class Batch:
     terminated: Tensor
     discount: Tensor
     repeat: Tensor
+    weight: Tensor | None = None
+    index: NDArray[np.int64] | None = None
 
     def to(self, device: torch.device) -> Batch:
         """The batch on ``device``."""
         if device.type == "cpu":
             return self
         return Batch(
-            **{f: getattr(self, f).to(device, non_blocking=True) for f in TRANSITION_FIELDS}
+            **{f: getattr(self, f).to(device, non_blocking=True) for f in TRANSITION_FIELDS},
+            weight=None if self.weight is None else self.weight.to(device, non_blocking=True),
+            index=self.index,
         )
 
 
@@ -75,13 +82,15 @@ def stack_batches(batches: list[Batch]) -> Batch:
             return t
         return torch.cat([t, t.new_zeros((t.shape[0], missing, *t.shape[2:]))], dim=1)
 
+    weights = [b.weight for b in batches if b.weight is not None]
     return Batch(
         **{
             f: torch.stack(
                 [padded(getattr(b, f)) if f in ROW_FIELDS else getattr(b, f) for b in batches]
             )
             for f in TRANSITION_FIELDS
-        }
+        },
+        weight=torch.stack(weights) if len(weights) == len(batches) else None,
     )
 
 
@@ -126,9 +135,9 @@ class ReplayBuffer:
         terminated: NDArray[Any],
         discount: NDArray[Any] | float,
         repeat: NDArray[np.bool_] | None = None,
-    ) -> None:
+    ) -> NDArray[np.int64]:
         """Append k transitions (each argument has leading dimension k; a float ``discount`` is
-        every transition's; ``repeat`` defaults to no repeats)."""
+        every transition's; ``repeat`` defaults to no repeats); returns their places."""
         k = len(action)
         idx = (self.cursor + np.arange(k)) % self.capacity
         self.obs[idx] = obs
@@ -143,12 +152,16 @@ class ReplayBuffer:
         self.repeat[idx] = False if repeat is None else repeat
         self.cursor = int((self.cursor + k) % self.capacity)
         self.size = min(self.capacity, self.size + k)
+        return idx
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
         """``batch_size`` transitions drawn uniformly (with replacement) by ``rng``."""
         if self.size == 0:
             raise ConfigError("cannot sample from an empty replay buffer")
-        idx = rng.integers(0, self.size, size=batch_size)
+        return self.gather(rng.integers(0, self.size, size=batch_size))
+
+    def gather(self, idx: NDArray[np.int64]) -> Batch:
+        """The transitions at ``idx`` as a batch."""
         mask = self.mask[idx]
         next_mask = self.next_mask[idx]
         # Rows are filled from row 0 on (ego first), so the largest count bounds every row used.
@@ -220,3 +233,89 @@ class ReplayBuffer:
             getattr(self, f)[:size] = source
         self.size = size
         self.cursor = cursor
+
+
+#: Added to |δ| before the exponent, so that no transition's probability falls to zero.
+PRIORITY_FLOOR = 1e-3
+
+
+class PrioritizedReplayBuffer(ReplayBuffer):
+    """Proportional prioritized replay (Schaul et al., ICLR 2016).
+
+    Transition i is drawn with probability P(i) = pᵢ / Σⱼ pⱼ, its priority pᵢ = (|δᵢ| + floor)^α
+    set from the TD error δᵢ of the last update that used it (:meth:`update_priorities`); a new
+    transition gets the largest priority so far, so that it is drawn at least once soon. Its
+    loss is weighted by wᵢ = (size · P(i))^(−β), divided by the batch's largest weight, which
+    undoes the bias of the drawing as β → 1. The draw is exact (a cumulative sum of the
+    priorities and a binary search, O(size) per batch: tens of microseconds at 50k).
+
+    Args:
+        capacity, num_rows, num_features: as :class:`ReplayBuffer`'s.
+        alpha: α, how much the priorities count (0 would be uniform).
+    """
+
+    def __init__(self, capacity: int, num_rows: int, num_features: int, alpha: float) -> None:
+        super().__init__(capacity, num_rows, num_features)
+        self.alpha = alpha
+        self.priority = np.zeros(capacity, np.float64)
+        self.max_priority = 1.0
+
+    def add(self, *args: Any, **kwargs: Any) -> NDArray[np.int64]:
+        """As :meth:`ReplayBuffer.add`; the new transitions get the largest priority so far."""
+        idx = super().add(*args, **kwargs)
+        self.priority[idx] = self.max_priority
+        return idx
+
+    def sample(self, batch_size: int, rng: np.random.Generator, beta: float = 1.0) -> Batch:
+        """``batch_size`` transitions drawn (with replacement) by ``rng`` in proportion to their
+        priorities, with their importance-sampling weights at exponent ``beta``."""
+        if self.size == 0:
+            raise ConfigError("cannot sample from an empty replay buffer")
+        cumulative = np.cumsum(self.priority[: self.size])
+        total = cumulative[-1]
+        idx = np.searchsorted(cumulative, rng.random(batch_size) * total, side="right")
+        idx = np.minimum(idx, self.size - 1)
+        weight = (self.size * self.priority[idx] / total) ** -beta
+        batch = self.gather(idx)
+        batch.weight = torch.from_numpy((weight / weight.max()).astype(np.float32))
+        batch.index = idx
+        return batch
+
+    def update_priorities(self, idx: NDArray[np.int64], td_error: NDArray[Any]) -> None:
+        """Priorities (|δ| + floor)^α of the transitions at ``idx`` from their TD errors (a
+        transition drawn twice in one batch keeps its last)."""
+        priority = (np.abs(td_error.astype(np.float64)) + PRIORITY_FLOOR) ** self.alpha
+        self.priority[idx] = priority
+        self.max_priority = max(self.max_priority, float(priority.max()))
+
+    def state_dict(self) -> dict[str, Any]:
+        """As :meth:`ReplayBuffer.state_dict`, with the priorities."""
+        out = super().state_dict()
+        out["priority"] = torch.from_numpy(self.priority[: self.size].copy())
+        out["max_priority"] = self.max_priority
+        return out
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """As :meth:`ReplayBuffer.load_state_dict`; the priorities must be there (a buffer saved
+        without prioritized replay has none), finite and positive.
+
+        Raises:
+            ConfigError: naming the field that does not fit.
+        """
+        if not isinstance(state, Mapping) or "priority" not in state:
+            raise ConfigError(
+                "the saved replay buffer has no priorities (it was trained without priority_alpha)"
+            )
+        value = state["priority"]
+        size = require_int("replay size", state.get("size"))
+        priority = value.numpy() if isinstance(value, torch.Tensor) else None
+        if priority is None or priority.shape != (size,) or priority.dtype != np.float64:
+            raise ConfigError("the saved replay priorities do not fit the buffer")
+        if not (np.isfinite(priority).all() and (priority > 0).all()):
+            raise ConfigError("the saved replay priorities must be finite and positive")
+        max_priority = require_number("replay max_priority", state.get("max_priority"), 0.0)
+        if size and max_priority < priority.max():
+            raise ConfigError("the saved replay max_priority is below its largest priority")
+        super().load_state_dict(state)
+        self.priority[:size] = priority
+        self.max_priority = float(max_priority)

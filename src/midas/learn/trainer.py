@@ -48,7 +48,7 @@ from midas.learn.memory import keep_freed_memory
 from midas.learn.networks import greedy_actions
 from midas.learn.nstep import NStepWindows
 from midas.learn.planner import QNetworkPlanner, q_values
-from midas.learn.replay import Batch, ReplayBuffer
+from midas.learn.replay import Batch, PrioritizedReplayBuffer, ReplayBuffer
 from midas.names import DEFAULT_DATASETS_DIR, DEVICES
 from midas.provenance import git_commit, versions
 from midas.roads.network import RoadNetwork
@@ -124,7 +124,11 @@ class Trainer:
         self.learner = Learner(config, N, Fdim, self.device)
         #: The seeds this run was trained with in one process (None: alone).
         self.group_seeds: list[int] | None = None
-        self.buffer = ReplayBuffer(config.buffer_size, N, Fdim)
+        self.buffer = (
+            PrioritizedReplayBuffer(config.buffer_size, N, Fdim, config.priority_alpha)
+            if config.priority_alpha > 0
+            else ReplayBuffer(config.buffer_size, N, Fdim)
+        )
         self.windows = NStepWindows(config.n_step, config.gamma, config.num_worlds, N, Fdim)
         # Serial kernels: acting is a small part of the work, and the parallel kernels' OpenMP
         # workers spin after each step, starving torch's updates on a small machine.
@@ -194,13 +198,26 @@ class Trainer:
     def sample(self) -> Batch:
         """The next update's batch, drawn by the run's replay stream, on the run's device."""
         start = time.perf_counter()
-        batch = self.buffer.sample(self.config.batch_size, self.rngs["replay"]).to(self.device)
+        cfg, rng = self.config, self.rngs["replay"]
+        if isinstance(self.buffer, PrioritizedReplayBuffer):
+            beta = cfg.priority_exponent(self.counters["env_steps"])
+            batch = self.buffer.sample(cfg.batch_size, rng, beta)
+        else:
+            batch = self.buffer.sample(cfg.batch_size, rng)
         self.timing["sampling_s"] += time.perf_counter() - start
-        return batch
+        return batch.to(self.device)
+
+    def learned_from(self, batch: Batch, td_error: torch.Tensor) -> None:
+        """After an update on ``batch``: its transitions' TD errors become their priorities
+        (prioritized replay; nothing otherwise)."""
+        if isinstance(self.buffer, PrioritizedReplayBuffer) and batch.index is not None:
+            self.buffer.update_priorities(batch.index, td_error.cpu().numpy())
 
     def _update(self) -> None:
         lr = self.config.learning_rate(self.counters["env_steps"])
-        self.last_loss, self.last_q = self.learner.update(self.sample(), lr)
+        batch = self.sample()
+        self.last_loss, self.last_q, td_error = self.learner.update(batch, lr)
+        self.learned_from(batch, td_error)
         if not math.isfinite(self.last_loss):
             self.diverged(f"the loss of update {self.counters['updates'] + 1} is {self.last_loss}")
         if self.count_update():

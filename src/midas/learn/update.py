@@ -37,11 +37,15 @@ def taken_values(q: Tensor, action: Tensor) -> Tensor:
     return q.gather(-1, index)[..., 0]
 
 
-def regression_loss(q_taken: Tensor, y: Tensor, loss: str) -> Tensor:
+def regression_loss(q_taken: Tensor, y: Tensor, loss: str, weight: Tensor | None = None) -> Tensor:
     """Each head's mean ``loss`` (mse or huber) of Q(s, a) against its target over the batch,
     summed over the heads: q_taken and y (B, heads) → a scalar, or (G, B, heads) → (G,), one
-    loss per member of a group (:mod:`midas.learn.group`)."""
+    loss per member of a group (:mod:`midas.learn.group`). With ``weight`` (B,) or (G, B) each
+    transition's loss counts that much in the mean (prioritized replay's importance sampling)."""
     regression = F.mse_loss if loss == "mse" else F.smooth_l1_loss
+    if weight is not None:
+        per_transition = regression(q_taken, y, reduction="none") * weight[..., None]
+        return per_transition.mean(dim=-2).sum(dim=-1)
     if q_taken.dim() == 2:
         return regression(q_taken[:, 0], y[:, 0]) + regression(q_taken[:, 1], y[:, 1])
     return regression(q_taken, y, reduction="none").mean(dim=-2).sum(dim=-1)
@@ -58,13 +62,15 @@ def td_loss(
     consistent_bellman: bool = False,
     repeat_fixed_point: bool = False,
     advantage_learning: float = 0.0,
-) -> tuple[Tensor, Tensor]:
-    """The regression of both heads' Q(s, a) on the variant's target: (loss, Q(s, a)).
+) -> tuple[Tensor, Tensor, Tensor]:
+    """The regression of both heads' Q(s, a) on the variant's target: (loss, Q(s, a), |δ|), the
+    last each transition's TD error |y − Q(s, a)| averaged over the heads (B,), without gradient.
 
     ``online`` and ``lagged`` map (obs, mask, beta) to Q-values (B, 2, 2); they may be compiled
     forwards of the networks. ``online_next`` (default ``online``) is the online network's forward
     on s′, which needs no gradient (a forward compiled for inference, say). ``loss`` is mse or
-    huber; each transition bootstraps with its own ``batch.discount`` (γᵐ), and with
+    huber, each transition's weighted by ``batch.weight`` where it has one; each transition
+    bootstraps with its own ``batch.discount`` (γᵐ), and with
     ``consistent_bellman`` its repeats by the consistent operator, to its fixed point with
     ``repeat_fixed_point``, and with ``advantage_learning`` α > 0 every target loses α times
     the lagged copy's action gap at s, which costs one more lagged forward, on s
@@ -73,7 +79,7 @@ def td_loss(
     that cannot follow inference tensors (``FlopCounterMode``).
 
     A group's batch (every field with a leading member dimension G, the forwards mapping it to
-    (G, B, 2, 2)) gives one loss per member (G,) and Q(s, a) (G, B, 2).
+    (G, B, 2, 2)) gives one loss per member (G,), Q(s, a) (G, B, 2) and |δ| (G, B).
     """
     q = online(batch.obs, batch.mask, batch.beta)
     q_taken = taken_values(q, batch.action)
@@ -108,7 +114,8 @@ def td_loss(
             advantage_learning,
         ).view(q_taken.shape)
     y = y.clone()  # an ordinary tensor (the loss keeps its target for the backward pass)
-    return regression_loss(q_taken, y, loss), q_taken
+    td_error = (y - q_taken.detach()).abs().mean(dim=-1)
+    return regression_loss(q_taken, y, loss, batch.weight), q_taken, td_error
 
 
 def dqn_update(
@@ -125,10 +132,11 @@ def dqn_update(
     consistent_bellman: bool = False,
     repeat_fixed_point: bool = False,
     advantage_learning: float = 0.0,
-) -> tuple[float, float]:
+) -> tuple[float, float, Tensor]:
     """One gradient step of :func:`td_loss` (the arguments are its own); returns (loss, mean
-    Q(s, a)). ``parameters`` are clipped to ``grad_clip`` (norm) when it is > 0."""
-    value, q_taken = td_loss(
+    Q(s, a), each transition's |δ|). ``parameters`` are clipped to ``grad_clip`` (norm) when it
+    is > 0."""
+    value, q_taken, td_error = td_loss(
         online,
         lagged,
         batch,
@@ -145,4 +153,4 @@ def dqn_update(
     if grad_clip > 0:
         torch.nn.utils.clip_grad_norm_(list(parameters), grad_clip)
     optimizer.step()
-    return float(value.detach()), float(q_taken.detach().mean())
+    return float(value.detach()), float(q_taken.detach().mean()), td_error
