@@ -78,6 +78,13 @@ ROWS: dict[str, dict[str, Any]] = {
         "priority_alpha": 0.6,
         "priority_beta": 0.4,
     },
+    "consistent+ema+24k+ez5+valnoise0.1": {
+        "consistent_bellman": True,
+        "policy_ema": 0.995,
+        "total_steps": 24_000,
+        "explore_repeat": 5.0,
+        "validation_noise": 0.1,
+    },
     "consistent+ema+24k+lr1e-4": {
         "consistent_bellman": True,
         "policy_ema": 0.995,

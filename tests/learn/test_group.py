@@ -7,6 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -16,6 +17,7 @@ from midas.learn import Trainer, preset
 from midas.learn.checkpoint import load_checkpoint
 from midas.learn.config import TrainConfig
 from midas.learn.group import TrainerGroup, check_group
+from midas.learn.replay import PrioritizedReplayBuffer
 from midas.names import MODELS
 
 OPTIONS = {
@@ -76,6 +78,27 @@ def test_a_seed_trains_alike_whoever_it_is_trained_beside(
         not torch.equal(x, y)
         for x, y in zip(_params(a.learner.net), _params(first.trainers[1].learner.net), strict=True)
     )
+
+
+def _priorities(trainer: Trainer) -> np.ndarray:
+    assert isinstance(trainer.buffer, PrioritizedReplayBuffer)
+    return trainer.buffer.priority
+
+
+def test_prioritized_members_train_alike_whoever_they_are_trained_beside(
+    tmp_path: Path, suite: Path
+) -> None:
+    """Each member's priorities come from its own TD errors (its slice of the group's)."""
+    first = _group(tmp_path / "a", suite, [0, 1], total_steps=60, priority_alpha=0.6)
+    second = _group(tmp_path / "b", suite, [2, 0], total_steps=60, priority_alpha=0.6)
+    first.train()
+    second.train()
+    a, b = first.trainers[0], second.trainers[1]
+    assert a.counters == b.counters and a.counters["updates"] > 0
+    np.testing.assert_array_equal(_priorities(a), _priorities(b))
+    assert not np.array_equal(_priorities(a), _priorities(first.trainers[1]))
+    for x, y in zip(_params(a.learner.net), _params(b.learner.net), strict=True):
+        torch.testing.assert_close(x, y, rtol=0, atol=0)
 
 
 def _flat(module: torch.nn.Module) -> torch.Tensor:

@@ -10,7 +10,7 @@ import torch
 
 from midas.errors import ConfigError
 from midas.learn.replay import TRANSITION_FIELDS as FIELDS
-from midas.learn.replay import ReplayBuffer
+from midas.learn.replay import PrioritizedReplayBuffer, ReplayBuffer
 
 N, F = 6, 3
 
@@ -144,3 +144,114 @@ def test_loading_into_a_different_capacity_is_a_config_error() -> None:
     state = filled(10, 4).state_dict()
     with pytest.raises(ConfigError, match="capacity"):
         ReplayBuffer(12, N, F).load_state_dict(state)
+
+
+# ---------------------------------------------------------------- prioritized replay
+
+
+def prioritized(count: int, alpha: float = 0.5, capacity: int = 10) -> PrioritizedReplayBuffer:
+    buffer = PrioritizedReplayBuffer(capacity, N, F, alpha)
+    buffer.add(**transitions(0, count))
+    return buffer
+
+
+def test_new_transitions_get_the_largest_priority_so_far() -> None:
+    buffer = prioritized(3)
+    np.testing.assert_array_equal(buffer.priority[:3], [1.0, 1.0, 1.0])
+    # (|δ| + 0.001)^0.5: 3.999 → 2.0, 0.0 → 0.0316…, 0.249 → 0.5
+    buffer.update_priorities(np.array([0, 1, 2]), np.array([-3.999, 0.0, 0.249]))
+    np.testing.assert_allclose(buffer.priority[:3], [2.0, 0.001**0.5, 0.5], rtol=1e-12)
+    assert buffer.max_priority == pytest.approx(2.0)
+    buffer.add(**transitions(3, 2))
+    np.testing.assert_allclose(buffer.priority[3:5], [2.0, 2.0])
+    # A smaller TD error later does not lower the largest priority new transitions get.
+    buffer.update_priorities(np.array([0]), np.array([0.0]))
+    assert buffer.max_priority == pytest.approx(2.0)
+
+
+def test_a_transition_drawn_twice_keeps_its_last_priority() -> None:
+    buffer = prioritized(3, alpha=1.0)
+    buffer.update_priorities(np.array([1, 1]), np.array([0.999, 2.999]))
+    assert buffer.priority[1] == pytest.approx(3.0)
+
+
+def test_prioritized_draws_and_weights_by_hand() -> None:
+    """Priorities 1, 2, 3, 4 (α = 1): cumulative 1, 3, 6, 10; the draws u·10 pick the first
+    cumulative sum above them; wᵢ = (4·pᵢ/10)^−β over the batch's largest."""
+    buffer = prioritized(4, alpha=1.0)
+    buffer.update_priorities(np.arange(4), np.array([1.0, 2.0, 3.0, 4.0]) - 0.001)
+    u = np.random.default_rng(7).random(6) * 10
+    expected = np.array([0 if x < 1 else 1 if x < 3 else 2 if x < 6 else 3 for x in u])
+    batch = buffer.sample(6, np.random.default_rng(7), beta=0.5)
+    assert batch.index is not None and batch.weight is not None
+    np.testing.assert_array_equal(batch.index, expected)
+    np.testing.assert_array_equal(batch.reward.numpy(), expected.astype(np.float32))
+    raw = (4 * (expected + 1) / 10) ** -0.5
+    np.testing.assert_allclose(batch.weight.numpy(), raw / raw.max(), rtol=1e-6)
+    assert batch.weight.dtype == torch.float32
+
+
+def test_prioritized_draws_follow_the_priorities() -> None:
+    buffer = prioritized(4, alpha=1.0)
+    buffer.update_priorities(np.arange(4), np.array([1.0, 2.0, 3.0, 4.0]) - 0.001)
+    batch = buffer.sample(40_000, np.random.default_rng(0), beta=1.0)
+    assert batch.index is not None
+    share = np.bincount(batch.index, minlength=4) / 40_000
+    np.testing.assert_allclose(share, [0.1, 0.2, 0.3, 0.4], atol=0.01)
+    # β = 1 undoes the drawing exactly: wᵢ·P(i) is the same for every transition.
+    assert batch.weight is not None
+    scaled = batch.weight.numpy() * (batch.index + 1)
+    np.testing.assert_allclose(scaled, scaled[0], rtol=1e-6)
+
+
+def test_uniform_batches_carry_no_weights() -> None:
+    batch = filled(10, 5).sample(4, np.random.default_rng(0))
+    assert batch.weight is None and batch.index is None
+
+
+def test_prioritized_state_dict_round_trip() -> None:
+    buffer = prioritized(13, capacity=10)
+    buffer.update_priorities(np.arange(10), np.linspace(0, 5, 10))
+    file = io.BytesIO()
+    torch.save(buffer.state_dict(), file)
+    file.seek(0)
+    restored = PrioritizedReplayBuffer(10, N, F, 0.5)
+    restored.load_state_dict(torch.load(file, weights_only=True))
+    np.testing.assert_array_equal(restored.priority, buffer.priority)
+    assert restored.max_priority == buffer.max_priority
+    a = buffer.sample(8, np.random.default_rng(3), beta=0.4)
+    b = restored.sample(8, np.random.default_rng(3), beta=0.4)
+    assert a.index is not None and b.index is not None and a.weight is not None
+    np.testing.assert_array_equal(a.index, b.index)
+    assert b.weight is not None and torch.equal(a.weight, b.weight)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda s: s.pop("priority"), "no priorities"),
+        (lambda s: s.update(priority=s["priority"][:2]), "do not fit"),
+        (lambda s: s.update(priority=s["priority"].float()), "do not fit"),
+        (lambda s: s["priority"].__setitem__(1, float("nan")), "finite and positive"),
+        (lambda s: s["priority"].__setitem__(1, 0.0), "finite and positive"),
+        (lambda s: s.update(max_priority=0.5), "below its largest"),
+        (lambda s: s.update(max_priority="big"), "max_priority"),
+    ],
+)
+def test_bad_saved_priorities_are_refused_and_change_nothing(change, message) -> None:  # type: ignore[no-untyped-def]
+    state = prioritized(5).state_dict()
+    state["priority"][0] = 3.0
+    state["max_priority"] = 3.0
+    change(state)
+    target = prioritized(2)
+    before = (target.size, target.priority.copy(), target.reward.copy())
+    with pytest.raises(ConfigError, match=message):
+        target.load_state_dict(state)
+    assert target.size == before[0]
+    np.testing.assert_array_equal(target.priority, before[1])
+    np.testing.assert_array_equal(target.reward, before[2])
+
+
+def test_a_uniform_buffers_state_cannot_resume_a_prioritized_one() -> None:
+    with pytest.raises(ConfigError, match="trained without priority_alpha"):
+        PrioritizedReplayBuffer(10, N, F, 0.5).load_state_dict(filled(10, 4).state_dict())

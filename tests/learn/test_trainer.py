@@ -17,6 +17,7 @@ from midas.errors import CheckpointError, ConfigError, TrainingError
 from midas.evaluate import rollout
 from midas.learn import QNetworkPlanner, Trainer, preset
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
+from midas.learn.replay import PrioritizedReplayBuffer
 from midas.learn.trainer import spread_indices
 from midas.scenarios.datasets import Dataset, EpisodeRecord
 from midas.scenarios.suite import write_suite
@@ -234,6 +235,12 @@ def test_the_best_checkpoint_is_success_minus_collision_then_time() -> None:
     assert better(m(80, 0, 90), m(85, 10, 60))  # 80 beats 75, though it times out more
     assert not better(m(85, 10, 60), m(80, 0, 90))
     assert better(m(80, 5, 60), m(80, 5, 61)) and not better(m(80, 5, 61), m(80, 5, 60))
+    # With a noisy validation the two scores are averaged: (80 + 60) / 2 = 70 beats
+    # (85 + 50) / 2 = 67.5, though the first is worse without noise.
+    noisy = {"noise_success": 70.0, "noise_collision": 10.0}
+    noisier = {"noise_success": 60.0, "noise_collision": 10.0}
+    assert better(m(80, 0, 90) | noisy, m(90, 5, 60) | noisier)
+    assert not better(m(90, 5, 60) | noisier, m(80, 0, 90) | noisy)
 
 
 def test_compiled_forwards_on_next_states_still_learn(tmp_path: Path, suite: Path) -> None:
@@ -276,6 +283,8 @@ EVERY_OPTION = {
     "explore_repeat": 4.0,
     "advantage_learning": 0.5,
     "action_noise": 0.1,
+    "priority_alpha": 0.6,
+    "validation_noise": 0.1,
 }
 
 
@@ -374,6 +383,34 @@ def test_learning_rate_schedule_by_hand() -> None:
     assert {constant.learning_rate(s) for s in (0, 100, 10**6)} == {0.5}
 
 
+def test_priority_exponent_by_hand() -> None:
+    cfg = preset("smoke", "mlp", total_steps=200, priority_alpha=0.6, priority_beta=0.4)
+    assert cfg.priority_exponent(0) == pytest.approx(0.4)
+    assert cfg.priority_exponent(100) == pytest.approx(0.7)
+    assert cfg.priority_exponent(200) == cfg.priority_exponent(10**6) == pytest.approx(1.0)
+
+
+def test_prioritized_replay_learns_from_its_td_errors(tmp_path: Path, suite: Path) -> None:
+    """The run's buffer is prioritized; every transition an update drew carries the priority
+    (|δ| + 0.001)^α of its TD error, so the priorities are no longer all the first one's."""
+    trainer = _train(tmp_path / "per", suite, priority_alpha=0.6)
+    buffer = trainer.buffer
+    assert isinstance(buffer, PrioritizedReplayBuffer) and trainer.counters["updates"] > 0
+    priority = buffer.priority[: len(buffer)]
+    assert len(np.unique(priority)) > len(priority) // 2
+    assert buffer.max_priority >= priority.max()
+    batch = trainer.sample()
+    assert batch.weight is not None and float(batch.weight.max()) == 1.0
+    _, _, td_error = trainer.learner.update(batch)
+    trainer.learned_from(batch, td_error)
+    assert batch.index is not None
+    last = {int(i): float(e) for i, e in zip(batch.index, td_error, strict=True)}
+    np.testing.assert_allclose(
+        buffer.priority[list(last)], (np.array(list(last.values())) + 1e-3) ** 0.6, rtol=1e-6
+    )
+    assert not isinstance(_train(tmp_path / "uniform", suite).buffer, PrioritizedReplayBuffer)
+
+
 def test_bad_learner_options() -> None:
     for settings, message in (
         ({"n_step": 0}, "n_step"),
@@ -385,6 +422,9 @@ def test_bad_learner_options() -> None:
         ({"consistent_bellman": 1}, "consistent_bellman"),
         ({"lr_warmup_steps": -1}, "lr_warmup_steps"),
         ({"update_schedule": "updates"}, "update_schedule"),
+        ({"priority_alpha": -0.1}, "priority_alpha"),
+        ({"priority_alpha": 1.5}, "priority_alpha"),
+        ({"priority_beta": 2.0}, "priority_beta"),
     ):
         with pytest.raises(ConfigError, match=message):
             preset("smoke", "mlp").with_settings(settings)
@@ -548,6 +588,30 @@ def test_training_episodes_carry_the_action_noise_and_validation_does_not(
     assert not np.array_equal(trainer.world.state.s, calm.state.s), "the noise moved someone"
     with pytest.raises(ConfigError, match="action_noise"):
         _config(action_noise=1.5)
+
+
+def test_a_noisy_validation_is_the_evaluation_at_that_noise_and_counts_in_the_choice(
+    tmp_path: Path, suite: Path
+) -> None:
+    """``validation_noise``: each validation also runs the validation episodes as ``midas eval
+    --trials 1 --action-noise`` does; the history holds both, the best record both scores."""
+    from midas.evaluate.evaluation import EvalOptions, evaluate
+
+    trainer = _train(tmp_path / "run", suite, validation_noise=0.3, validate_every=200)
+    assert trainer.sim.action_noise == 0.0
+    assert [h["env_steps"] for h in trainer.history] == [200, 400]
+    assert all({"validation", "validation_noise"} <= set(h) for h in trainer.history)
+    planner = QNetworkPlanner(trainer.learner.policy, name="final")
+    noisy = evaluate(NET, SimConfig(), planner, trainer.validation, EvalOptions(action_noise=0.3))
+    noisy_metrics = noisy.result()
+    last = trainer.history[-1]["validation_noise"]
+    for key in ("success", "collision", "timeout"):
+        assert last[key] == pytest.approx(noisy_metrics[key]["mean"])
+    assert trainer.validate(0.3) == last
+    assert trainer.validate() == trainer.history[-1]["validation"]
+    assert trainer.best is not None and "noise_success" in trainer.best
+    with pytest.raises(ConfigError, match="validation_noise"):
+        _config(validation_noise=-0.1)
 
 
 def test_policy_worlds_act_greedily_with_the_evaluated_policy(tmp_path: Path, suite: Path) -> None:

@@ -12,7 +12,14 @@ from torch import Tensor
 from midas.bench.train import collect_transitions
 from midas.learn.networks import make_network
 from midas.learn.replay import Batch
-from midas.learn.update import dqn_update, make_optimizer, soft_update
+from midas.learn.update import (
+    dqn_update,
+    make_optimizer,
+    regression_loss,
+    soft_update,
+    taken_values,
+    td_loss,
+)
 
 
 def _setup(seed: int = 0) -> tuple[torch.nn.Module, torch.nn.Module, Batch]:
@@ -82,3 +89,37 @@ def test_huber_loss_bounds_the_gradient_of_a_large_error() -> None:
     loss_mse, _, _ = dqn_update(mse, lagged, make_optimizer(mse.parameters(), 0.0), far, "dqn")
     assert 2 * 900 < loss_huber < 2 * 1100
     assert loss_mse > 2 * 900**2
+
+
+def test_weighted_regression_loss_by_hand() -> None:
+    """Two transitions of squared errors (1, 4) and (9, 0) in the two heads, weights 1 and 0.5:
+    each head's weighted mean (1·1 + 0.5·9)/2 = 2.75 and (1·4 + 0)/2 = 2, summed 4.75; all
+    weights 1 give the unweighted loss."""
+    q = torch.tensor([[1.0, 2.0], [3.0, 0.0]])
+    y = torch.tensor([[0.0, 0.0], [0.0, 0.0]])
+    assert float(regression_loss(q, y, "mse", torch.tensor([1.0, 0.5]))) == 4.75
+    ones = regression_loss(q, y, "mse", torch.ones(2))
+    assert float(ones) == float(regression_loss(q, y, "mse")) == 7.0
+    # A group's (G, B, heads) with weights (G, B): one loss per member.
+    grouped = regression_loss(
+        torch.stack([q, 2 * q]), torch.zeros(2, 2, 2), "mse", torch.ones(2, 2)
+    )
+    assert grouped.tolist() == [7.0, 28.0]
+
+
+def test_td_errors_are_each_transitions_mean_absolute_error_over_the_heads() -> None:
+    """Every transition terminal: each head's target is the reward, so |δ| is the mean over the
+    heads of |r − Q(s, a)|; weights 0 make the loss 0 and leave the errors as they are."""
+    net, lagged, batch = _setup(3)
+    ended = dataclasses.replace(batch, terminated=torch.ones_like(batch.terminated))
+    _, q_taken, td_error = td_loss(net, lagged, ended, "twin")
+    with torch.no_grad():
+        q = net(batch.obs, batch.mask, batch.beta)
+    by_hand = (batch.reward[:, None] - taken_values(q, batch.action)).abs().mean(dim=1)
+    torch.testing.assert_close(td_error, by_hand)
+    assert td_error.shape == (len(batch.action),) and not td_error.requires_grad
+    unweighted = dataclasses.replace(ended, weight=torch.zeros(16))
+    zero, _, same = td_loss(net, lagged, unweighted, "twin")
+    assert float(zero.detach()) == 0.0
+    torch.testing.assert_close(same, td_error, rtol=0, atol=0)
+    assert q_taken.shape == (16, 2)

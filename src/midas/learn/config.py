@@ -55,6 +55,11 @@ class TrainConfig:
             at the end); the best checkpoint (success % − collision %, then time) is kept.
         validation_episodes: Episodes of the validation set used, spread evenly over it so that
             generic and interaction episodes both count (0: all).
+        validation_noise: Each validation also runs the validation episodes with the other
+            agents' actions flipped with this probability (as ``midas eval --action-noise``),
+            and the best checkpoint is chosen on the mean of the two validations' success %
+            − collision %, so that a policy that only works beside Oracle drivers is not
+            preferred (0: noise-free validation alone, as the paper).
         checkpoint_every: Write ``last.pt`` every this many environment steps (0: only at the end).
         save_replay: Include the replay buffer in checkpoints (needed for an exact resume).
         grad_clip: Clip the gradient norm to this (0: no clipping; the paper does not clip).
@@ -135,6 +140,7 @@ class TrainConfig:
     mix: tuple[float, float, float] = (0.25, 0.25, 0.5)
     validate_every: int = 10_000
     validation_episodes: int = 0
+    validation_noise: float = 0.0
     checkpoint_every: int = 10_000
     save_replay: bool = True
     grad_clip: float = 0.0
@@ -188,6 +194,7 @@ class TrainConfig:
             ("action_noise", 0.0, 1.0),
             ("priority_alpha", 0.0, 1.0),
             ("priority_beta", 0.0, 1.0),
+            ("validation_noise", 0.0, 1.0),
         )
         for name, lo, hi in bounds:
             require_number(name, getattr(self, name), lo, hi)

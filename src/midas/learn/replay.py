@@ -82,16 +82,16 @@ def stack_batches(batches: list[Batch]) -> Batch:
             return t
         return torch.cat([t, t.new_zeros((t.shape[0], missing, *t.shape[2:]))], dim=1)
 
+    stacked: dict[str, Any] = {
+        f: torch.stack(
+            [padded(getattr(b, f)) if f in ROW_FIELDS else getattr(b, f) for b in batches]
+        )
+        for f in TRANSITION_FIELDS
+    }
     weights = [b.weight for b in batches if b.weight is not None]
-    return Batch(
-        **{
-            f: torch.stack(
-                [padded(getattr(b, f)) if f in ROW_FIELDS else getattr(b, f) for b in batches]
-            )
-            for f in TRANSITION_FIELDS
-        },
-        weight=torch.stack(weights) if len(weights) == len(batches) else None,
-    )
+    if len(weights) == len(batches):
+        stacked["weight"] = torch.stack(weights)
+    return Batch(**stacked)
 
 
 class ReplayBuffer:

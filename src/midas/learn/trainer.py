@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from midas.errors import CheckpointError, ConfigError, TrainingError
+from midas.evaluate.evaluation import EvalOptions, eval_config, trial_specs
 from midas.evaluate.metrics import episode_metrics
 from midas.evaluate.runner import rollout
 from midas.io import write_atomic
@@ -312,40 +313,56 @@ class Trainer:
                     self.diverged(f"the {role}'s parameter {name!r} holds NaN or inf")
 
     # ------------------------------------------------------------------ validation
-    def validate(self) -> dict[str, float]:
-        """Metrics of the evaluated greedy policy on the validation episodes."""
+    def validate(self, action_noise: float = 0.0) -> dict[str, float]:
+        """Metrics of the evaluated greedy policy on the validation episodes; with
+        ``action_noise``, the other agents' actions flipped with that probability, as ``midas
+        eval --trials 1 --action-noise`` runs them."""
         planner = QNetworkPlanner(self.learner.policy, name="training", device=str(self.device))
-        rec = rollout(self.road, self.sim, planner, self.validation.specs, num_worlds=256)
+        sim, specs = self.sim, self.validation.specs
+        if action_noise:
+            options = EvalOptions(trials=1, action_noise=action_noise)
+            sim, specs = eval_config(sim, options), trial_specs(self.validation, options, 0)
+        rec = rollout(self.road, sim, planner, specs, num_worlds=256)
         self.learner.net.train()
         return episode_metrics(rec.outcome, rec.steps)
 
     @staticmethod
     def _better(new: dict[str, float], old: dict[str, float] | None) -> bool:
         """Success % minus collision % decides (a policy that collides is not preferred to one
-        that times out as often; close to the original's ``pfmc-2``), then the shorter time."""
+        that times out as often; close to the original's ``pfmc-2``), averaged with the same
+        at the validation's action noise where there is one (``noise_success``,
+        ``noise_collision``), then the shorter time."""
         if old is None:
             return True
 
         def key(m: dict[str, float]) -> tuple[float, float]:
-            return (m["success"] - m["collision"], -m["time_to_finish"])
+            score = m["success"] - m["collision"]
+            if "noise_success" in m:
+                score = (score + m["noise_success"] - m["noise_collision"]) / 2
+            return (score, -m["time_to_finish"])
 
         return key(new) > key(old)
 
     def _validate_and_keep_best(self) -> dict[str, float]:
         start = time.perf_counter()
         metrics = self.validate()
+        entry: dict[str, dict[str, float]] = {"validation": metrics}
+        candidate = dict(metrics)
+        if self.config.validation_noise:
+            noisy = self.validate(self.config.validation_noise)
+            entry["validation_noise"] = noisy
+            candidate |= {f"noise_{k}": v for k, v in noisy.items()}
         self._set_threads()
         self.timing["validation_s"] += time.perf_counter() - start
         step = self.counters["env_steps"]
         self.last_validation = (step, metrics)
-        self.history.append(
-            {"env_steps": step, "validation": metrics, "training": self._training_metrics()}
-        )
+        self.history.append({"env_steps": step, **entry, "training": self._training_metrics()})
         if self.writer is not None:
-            for name, value in metrics.items():
-                self.writer.add_scalar(f"validation/{name}", value, step)
-        if self._better(metrics, self.best):
-            self.best = {**metrics, "env_steps": float(step)}
+            for which in ("validation", "validation_noise"):
+                for name, value in entry.get(which, {}).items():
+                    self.writer.add_scalar(f"{which}/{name}", value, step)
+        if self._better(candidate, self.best):
+            self.best = {**candidate, "env_steps": float(step)}
             self._check_finite()
             save_checkpoint(self.state_dict(include_replay=False), self.run_dir / "best.pt")
         return metrics
