@@ -1,9 +1,12 @@
-"""Small scenes for the learners' tests: the ego alone on a straight road (going is always right)."""
+"""Small scenes for the learners' tests: the ego alone on a straight road (going is always
+right), and two-agent episodes in which going always collides."""
 
 from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+
+import numpy as np
 
 from midas.roads import builtin_map
 from midas.scenarios.datasets import Dataset, EpisodeRecord
@@ -44,6 +47,34 @@ def write_alone_suite(out: Path) -> Path:
             "train-collision": ds("train-collision", collision),
             "train-interaction": ds("train-interaction", [alone_record(k) for k in range(30)]),
             "validation": ds("validation", [alone_record(100 + k) for k in range(12)]),
+        },
+        0,
+        NET,
+    )
+    return out
+
+
+def write_must_stop_suite(out: Path) -> Path:
+    """Episodes with 2 agents in which an ego that always goes collides (and the Oracle ego
+    succeeds): 44 to train on, 16 others to validate on, written to ``out``."""
+    from midas.scenarios.collision import collision_episodes
+    from midas.scenarios.generic import GenericEpisodes
+    from midas.scenarios.suite import generic_record
+
+    specs = collision_episodes(GenericEpisodes(NET), np.random.default_rng(0), 2, 60)
+    records = [
+        generic_record(NET, s, f"collision-02-{k:03d}", "collision") for k, s in enumerate(specs)
+    ]
+
+    def ds(name: str, chosen: list[EpisodeRecord]) -> Dataset:
+        return Dataset(name, NET.name, NET.content_hash(), 0, tuple(chosen))
+
+    write_suite(
+        out,
+        {
+            "train-collision": ds("train-collision", records[:44]),
+            "train-interaction": ds("train-interaction", records[:44]),
+            "validation": ds("validation", records[44:]),
         },
         0,
         NET,

@@ -19,8 +19,6 @@ from midas.learn import QNetworkPlanner, Trainer, preset
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
 from midas.learn.replay import PrioritizedReplayBuffer
 from midas.learn.trainer import spread_indices
-from midas.scenarios.datasets import Dataset, EpisodeRecord
-from midas.scenarios.suite import write_suite
 from midas.sim import SimConfig
 from midas.sim import kernels as K
 from midas.sim.world import World
@@ -241,6 +239,8 @@ def test_the_best_checkpoint_is_success_minus_collision_then_time() -> None:
     noisier = {"noise_success": 60.0, "noise_collision": 10.0}
     assert better(m(80, 0, 90) | noisy, m(90, 5, 60) | noisier)
     assert not better(m(90, 5, 60) | noisier, m(80, 0, 90) | noisy)
+    # A record without a noisy validation (a run resumed with the option changed): noise-free.
+    assert not better(m(80, 0, 90) | noisy, m(90, 5, 60))
 
 
 def test_compiled_forwards_on_next_states_still_learn(tmp_path: Path, suite: Path) -> None:
@@ -430,36 +430,6 @@ def test_bad_learner_options() -> None:
             preset("smoke", "mlp").with_settings(settings)
     with pytest.raises(ConfigError, match="unknown training setting"):
         preset("smoke", "mlp").with_settings({"n_steps": 3})
-
-
-@pytest.fixture(scope="module")
-def must_stop_suite(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Episodes with 2 agents in which an ego that always goes collides (and the Oracle ego
-    succeeds): 44 to train on, 16 others to validate on."""
-    from midas.scenarios.collision import collision_episodes
-    from midas.scenarios.generic import GenericEpisodes
-    from midas.scenarios.suite import generic_record
-
-    specs = collision_episodes(GenericEpisodes(NET), np.random.default_rng(0), 2, 60)
-    records = [
-        generic_record(NET, s, f"collision-02-{k:03d}", "collision") for k, s in enumerate(specs)
-    ]
-    out = tmp_path_factory.mktemp("must-stop-suite")
-
-    def ds(name: str, chosen: list[EpisodeRecord]) -> Dataset:
-        return Dataset(name, NET.name, NET.content_hash(), 0, tuple(chosen))
-
-    write_suite(
-        out,
-        {
-            "train-collision": ds("train-collision", records[:44]),
-            "train-interaction": ds("train-interaction", records[:44]),
-            "validation": ds("validation", records[44:]),
-        },
-        0,
-        NET,
-    )
-    return out
 
 
 def test_learns_to_stop_where_going_always_collides(tmp_path: Path, must_stop_suite: Path) -> None:

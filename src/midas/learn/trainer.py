@@ -205,8 +205,9 @@ class Trainer:
             batch = self.buffer.sample(cfg.batch_size, rng, beta)
         else:
             batch = self.buffer.sample(cfg.batch_size, rng)
+        batch = batch.to(self.device)
         self.timing["sampling_s"] += time.perf_counter() - start
-        return batch.to(self.device)
+        return batch
 
     def learned_from(self, batch: Batch, td_error: torch.Tensor) -> None:
         """After an update on ``batch``: its transitions' TD errors become their priorities
@@ -330,14 +331,15 @@ class Trainer:
     def _better(new: dict[str, float], old: dict[str, float] | None) -> bool:
         """Success % minus collision % decides (a policy that collides is not preferred to one
         that times out as often; close to the original's ``pfmc-2``), averaged with the same
-        at the validation's action noise where there is one (``noise_success``,
+        at the validation's action noise where both have one (``noise_success``,
         ``noise_collision``), then the shorter time."""
         if old is None:
             return True
+        both_noisy = "noise_success" in new and "noise_success" in old
 
         def key(m: dict[str, float]) -> tuple[float, float]:
             score = m["success"] - m["collision"]
-            if "noise_success" in m:
+            if both_noisy:
                 score = (score + m["noise_success"] - m["noise_collision"]) / 2
             return (score, -m["time_to_finish"])
 
