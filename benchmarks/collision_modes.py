@@ -2,7 +2,8 @@
 
 For each planner and action noise, every validation episode is run once (trial 0, as ``midas eval
 --trials 1``), and each collision is classified by the kind of its episode (the validation set is
-100 generic episodes, then 100 interaction episodes) and by the ego's action at its last step
+100 generic episodes, then 100 interaction episodes; the mean number of agents of each kind is
+reported too) and by the ego's action at its last step
 (go: the ego drove into the conflict; stop: it was standing when hit) and over its last 5 steps.
 A diagnostic, on the validation set only: it chooses nothing.
 
@@ -38,6 +39,7 @@ def collision_modes(planner_name: str, noise: float, datasets_dir: str) -> dict[
         trial_specs(validation, options, 0),
     )
     kinds = [ep.kind for ep in validation.episodes]
+    kind_of = np.array(kinds)
     collided = np.flatnonzero(records.outcome == 2)
     last = [int(records.ego_actions[e, records.steps[e] - 1]) for e in collided]
     go_last5 = [
@@ -50,6 +52,9 @@ def collision_modes(planner_name: str, noise: float, datasets_dir: str) -> dict[
         "action_noise": noise,
         "episodes": len(kinds),
         "episodes_by_kind": {k: kinds.count(k) for k in sorted(set(kinds))},
+        "agents_by_kind": {
+            k: round(float(records.num_agents[kind_of == k].mean()), 2) for k in sorted(set(kinds))
+        },
         "collisions": len(collided),
         "collisions_by_kind": by_kind,
         "last_action_go": int(sum(last)),

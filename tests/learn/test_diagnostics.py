@@ -36,6 +36,7 @@ def test_collision_modes_are_the_evaluations_collisions(must_stop_suite: Path) -
     result = evaluate(NET, SimConfig(), CarFollower(), validation, EvalOptions(trials=1))
     collided = [i for i, r in enumerate(result.records) if r["outcome"] == "collision"]
     assert modes["episodes"] == 16 and modes["episodes_by_kind"] == {"collision": 16}
+    assert modes["agents_by_kind"] == {"collision": 2.0}
     assert modes["episode_indices"] == collided and modes["collisions"] > 0
     assert modes["collisions_by_kind"] == {"collision": len(collided)}
     assert sum(modes["go_steps_in_last_5"]) == modes["collisions"] == modes["last_action_go"]

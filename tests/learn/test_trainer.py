@@ -699,10 +699,10 @@ def test_a_diverging_run_stops_and_keeps_its_last_good_checkpoint(
     update = trainer.learner.update
     calls = {"n": 0}
 
-    def diverging(*args: object, **kwargs: object) -> tuple[float, float]:
-        loss, q = update(*args, **kwargs)  # type: ignore[arg-type]
+    def diverging(*args: object, **kwargs: object) -> tuple[float, float, torch.Tensor]:
+        loss, q, td_error = update(*args, **kwargs)  # type: ignore[arg-type]
         calls["n"] += 1
-        return (math.nan, q) if trainer.counters["env_steps"] > 200 else (loss, q)
+        return (math.nan if trainer.counters["env_steps"] > 200 else loss, q, td_error)
 
     monkeypatch.setattr(trainer.learner, "update", diverging)
     with pytest.raises(TrainingError, match=r"diverged at step \d+: the loss of update \d+ is nan"):
