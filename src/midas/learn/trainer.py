@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from midas.errors import CheckpointError, ConfigError, TrainingError
+from midas.evaluate.evaluation import EvalOptions, eval_config, trial_specs
 from midas.evaluate.metrics import episode_metrics
 from midas.evaluate.runner import rollout
 from midas.io import write_atomic
@@ -48,7 +49,7 @@ from midas.learn.memory import keep_freed_memory
 from midas.learn.networks import greedy_actions
 from midas.learn.nstep import NStepWindows
 from midas.learn.planner import QNetworkPlanner, q_values
-from midas.learn.replay import Batch, ReplayBuffer
+from midas.learn.replay import Batch, PrioritizedReplayBuffer, ReplayBuffer
 from midas.names import DEFAULT_DATASETS_DIR, DEVICES
 from midas.provenance import git_commit, versions
 from midas.roads.network import RoadNetwork
@@ -124,7 +125,11 @@ class Trainer:
         self.learner = Learner(config, N, Fdim, self.device)
         #: The seeds this run was trained with in one process (None: alone).
         self.group_seeds: list[int] | None = None
-        self.buffer = ReplayBuffer(config.buffer_size, N, Fdim)
+        self.buffer = (
+            PrioritizedReplayBuffer(config.buffer_size, N, Fdim, config.priority_alpha)
+            if config.priority_alpha > 0
+            else ReplayBuffer(config.buffer_size, N, Fdim)
+        )
         self.windows = NStepWindows(config.n_step, config.gamma, config.num_worlds, N, Fdim)
         # Serial kernels: acting is a small part of the work, and the parallel kernels' OpenMP
         # workers spin after each step, starving torch's updates on a small machine.
@@ -194,13 +199,27 @@ class Trainer:
     def sample(self) -> Batch:
         """The next update's batch, drawn by the run's replay stream, on the run's device."""
         start = time.perf_counter()
-        batch = self.buffer.sample(self.config.batch_size, self.rngs["replay"]).to(self.device)
+        cfg, rng = self.config, self.rngs["replay"]
+        if isinstance(self.buffer, PrioritizedReplayBuffer):
+            beta = cfg.priority_exponent(self.counters["env_steps"])
+            batch = self.buffer.sample(cfg.batch_size, rng, beta)
+        else:
+            batch = self.buffer.sample(cfg.batch_size, rng)
+        batch = batch.to(self.device)
         self.timing["sampling_s"] += time.perf_counter() - start
         return batch
 
+    def learned_from(self, batch: Batch, td_error: torch.Tensor) -> None:
+        """After an update on ``batch``: its transitions' TD errors become their priorities
+        (prioritized replay; nothing otherwise)."""
+        if isinstance(self.buffer, PrioritizedReplayBuffer) and batch.index is not None:
+            self.buffer.update_priorities(batch.index, td_error.cpu().numpy())
+
     def _update(self) -> None:
         lr = self.config.learning_rate(self.counters["env_steps"])
-        self.last_loss, self.last_q = self.learner.update(self.sample(), lr)
+        batch = self.sample()
+        self.last_loss, self.last_q, td_error = self.learner.update(batch, lr)
+        self.learned_from(batch, td_error)
         if not math.isfinite(self.last_loss):
             self.diverged(f"the loss of update {self.counters['updates'] + 1} is {self.last_loss}")
         if self.count_update():
@@ -295,40 +314,57 @@ class Trainer:
                     self.diverged(f"the {role}'s parameter {name!r} holds NaN or inf")
 
     # ------------------------------------------------------------------ validation
-    def validate(self) -> dict[str, float]:
-        """Metrics of the evaluated greedy policy on the validation episodes."""
+    def validate(self, action_noise: float = 0.0) -> dict[str, float]:
+        """Metrics of the evaluated greedy policy on the validation episodes; with
+        ``action_noise``, the other agents' actions flipped with that probability, as ``midas
+        eval --trials 1 --action-noise`` runs them."""
         planner = QNetworkPlanner(self.learner.policy, name="training", device=str(self.device))
-        rec = rollout(self.road, self.sim, planner, self.validation.specs, num_worlds=256)
+        sim, specs = self.sim, self.validation.specs
+        if action_noise:
+            options = EvalOptions(trials=1, action_noise=action_noise)
+            sim, specs = eval_config(sim, options), trial_specs(self.validation, options, 0)
+        rec = rollout(self.road, sim, planner, specs, num_worlds=256)
         self.learner.net.train()
         return episode_metrics(rec.outcome, rec.steps)
 
     @staticmethod
     def _better(new: dict[str, float], old: dict[str, float] | None) -> bool:
         """Success % minus collision % decides (a policy that collides is not preferred to one
-        that times out as often; close to the original's ``pfmc-2``), then the shorter time."""
+        that times out as often; close to the original's ``pfmc-2``), averaged with the same
+        at the validation's action noise where both have one (``noise_success``,
+        ``noise_collision``), then the shorter time."""
         if old is None:
             return True
+        both_noisy = "noise_success" in new and "noise_success" in old
 
         def key(m: dict[str, float]) -> tuple[float, float]:
-            return (m["success"] - m["collision"], -m["time_to_finish"])
+            score = m["success"] - m["collision"]
+            if both_noisy:
+                score = (score + m["noise_success"] - m["noise_collision"]) / 2
+            return (score, -m["time_to_finish"])
 
         return key(new) > key(old)
 
     def _validate_and_keep_best(self) -> dict[str, float]:
         start = time.perf_counter()
         metrics = self.validate()
+        entry: dict[str, dict[str, float]] = {"validation": metrics}
+        candidate = dict(metrics)
+        if self.config.validation_noise:
+            noisy = self.validate(self.config.validation_noise)
+            entry["validation_noise"] = noisy
+            candidate |= {f"noise_{k}": v for k, v in noisy.items()}
         self._set_threads()
         self.timing["validation_s"] += time.perf_counter() - start
         step = self.counters["env_steps"]
         self.last_validation = (step, metrics)
-        self.history.append(
-            {"env_steps": step, "validation": metrics, "training": self._training_metrics()}
-        )
+        self.history.append({"env_steps": step, **entry, "training": self._training_metrics()})
         if self.writer is not None:
-            for name, value in metrics.items():
-                self.writer.add_scalar(f"validation/{name}", value, step)
-        if self._better(metrics, self.best):
-            self.best = {**metrics, "env_steps": float(step)}
+            for which in ("validation", "validation_noise"):
+                for name, value in entry.get(which, {}).items():
+                    self.writer.add_scalar(f"{which}/{name}", value, step)
+        if self._better(candidate, self.best):
+            self.best = {**candidate, "env_steps": float(step)}
             self._check_finite()
             save_checkpoint(self.state_dict(include_replay=False), self.run_dir / "best.pt")
         return metrics
