@@ -299,11 +299,11 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
       2k steps; the consistent Bellman operator on repeated observations (greedy policies
       stalled for good where standing still leaves the view unchanged) and a Polyak average of
       the online weights (decay 0.995) as the evaluated policy; εz-greedy exploration (runs of
-      mean 5 steps); validation on all 200 validation
-      episodes every 1k steps, the best kept. Chosen on the validation set from the ablation rows
-      in ``benchmarks/ABLATIONS.md`` (``benchmarks/ablation.py``): twice the 12k steps of the
-      previous recipe raised every model's validation success (3.8–5.8 points for the MLP,
-      DeepSet and MIDAS, 1.9 for SocialAttention).
+      mean 5 steps); validation on all 200 validation episodes every 1k steps, the best kept.
+      Chosen on the validation set from the ablation rows in ``benchmarks/ABLATIONS.md``
+      (``benchmarks/ablation.py``): twice the 12k steps of the previous recipe raised every
+      model's validation success (3.8–5.8 points for the MLP, DeepSet and MIDAS, 1.9 for
+      SocialAttention), and εz-greedy exploration then raised SocialAttention's (91.4 → 97.8 %).
     - ``smoke``: seconds, for tests: 600 steps, batch 16, 4 worlds, no validation until the end.
     """
     if name == "paper":

@@ -96,8 +96,9 @@ class Learner:
         no_grad: Callable[[], AbstractContextManager[Any]] = torch.inference_mode,
     ) -> tuple[float, float, torch.Tensor]:
         """One gradient step on ``batch`` at learning rate ``lr`` (default: the config's);
-        returns (loss, mean Q(s, a), each transition's TD error |δ|). Where a compiled forward fails to compile (before any
-        parameter changed), the learner goes on eager and says why on stderr."""
+        returns (loss, mean Q(s, a), each transition's TD error |δ|). Where a compiled forward
+        fails to compile (before any parameter changed), the learner goes on eager and says why
+        on stderr."""
         if lr is not None:
             for group in self.optimizer.param_groups:
                 group["lr"] = lr

@@ -70,8 +70,8 @@ def td_loss(
     forwards of the networks. ``online_next`` (default ``online``) is the online network's forward
     on s′, which needs no gradient (a forward compiled for inference, say). ``loss`` is mse or
     huber, each transition's weighted by ``batch.weight`` where it has one; each transition
-    bootstraps with its own ``batch.discount`` (γᵐ), and with
-    ``consistent_bellman`` its repeats by the consistent operator, to its fixed point with
+    bootstraps with its own ``batch.discount`` (γᵐ), and with ``consistent_bellman`` its
+    repeats by the consistent operator, to its fixed point with
     ``repeat_fixed_point``, and with ``advantage_learning`` α > 0 every target loses α times
     the lagged copy's action gap at s, which costs one more lagged forward, on s
     (:func:`midas.learn.targets.td_targets`). The forwards on s′ run under
