@@ -25,8 +25,12 @@ from typing import Any
 import numpy as np
 
 #: The base of every row: the ``cpu`` preset as it was before these ablations chose its learner
-#: options (the paper's learner; validation on 100 episodes spread over the set).
+#: options (the paper's learner, 12k environment steps at one update each; validation on 100
+#: episodes spread over the set). Everything the preset has gained since is pinned off here, so
+#: that every recorded row reproduces.
 BASE: dict[str, Any] = {
+    "total_steps": 12_000,
+    "updates_per_episode_step": 1.0,
     "consistent_bellman": False,
     "policy_ema": 0.0,
     "explore_repeat": 1.0,

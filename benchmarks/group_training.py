@@ -33,6 +33,7 @@ from typing import Any
 AIM = 2.5
 SETTINGS = (
     "update_schedule=steps",
+    "updates_per_episode_step=1",  # as measured in RESULTS.md, before the preset's 0.5
     "validate_every=0",
     "validation_episodes=8",
     "checkpoint_every=0",
