@@ -40,11 +40,11 @@ run: setup
 	$(VENV)/bin/midas render --seed 3 --agents 12 --out out/episode.gif
 
 # The learned rows of Table 1 on CPU and the shipped policies: each model × 4 seeds with the cpu
-# preset, two runs at a time on one torch thread each (MIDAS first: it takes longest); a run
-# stopped half-way resumes from its last.pt, a finished one is kept. Then every run's best policy
-# is evaluated (validation, test, test-interaction; action noise 0 and 0.1) and written into the
-# package (src/midas/learn/pretrained/) as soon as its run is done, with the table of all shipped
-# policies and the training curves in out/.
+# preset, two runs at a time on one thread each (torch's and the simulator's; MIDAS first: it
+# takes longest); a run stopped half-way resumes from its last.pt, a finished one is kept. Then
+# every run's best policy is evaluated (one thread too: validation, test, test-interaction;
+# action noise 0 and 0.1) and written into the package (src/midas/learn/pretrained/) as soon as
+# its run is done, with the table of all shipped policies and the training curves in out/.
 # Needs the suite from `make run`.
 SEEDS ?= 0 1 2 3
 MODELS ?= midas social-attention deepset mlp
@@ -60,7 +60,7 @@ learned: $(STAMP)
 	      $(VENV)/bin/midas train --model $$model --preset cpu --seed $$seed --threads 1 \
 	        --quiet --out $(RUNS) $$resume || exit 255; \
 	    fi; \
-	    $(VENV)/bin/midas policies export --out $(POLICIES) $(RUNS)/$$run || exit 255' _ {}
+	    $(VENV)/bin/midas policies export --threads 1 --out $(POLICIES) $(RUNS)/$$run || exit 255' _ {}
 	$(VENV)/bin/midas policies table --dir $(POLICIES) > out/learned.md
 	$(VENV)/bin/midas plot curves --out out/curves \
 	  $(foreach m,$(MODELS),$(foreach s,$(SEEDS),$(RUNS)/$(m)-cpu-seed$(s)))

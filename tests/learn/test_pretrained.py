@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numba
 import pytest
+import torch
 
 from midas.cli import main
 from midas.errors import CheckpointError
@@ -106,6 +108,19 @@ def test_export_load_and_check_round_trip(
     assert "| MLP | validation | 0 | 1 |" in results_table([card])
     assert main(["policies", "table", "--dir", str(shipped)]) == 0
     assert "| MLP | test |" in capsys.readouterr().out
+    # the command, keeping to one thread (as `make learned` runs it beside a training run)
+    again = tmp_path / "again"
+    argv = ["policies", "export", "--out", str(again), "--datasets-dir", str(suite), str(run)]
+    before = (torch.get_num_threads(), numba.get_num_threads())
+    try:
+        assert main([*argv, "--threads", "1"]) == 0
+        assert (torch.get_num_threads(), numba.get_num_threads()) == (1, 1)
+    finally:
+        torch.set_num_threads(before[0])
+        numba.set_num_threads(before[1])
+    assert (again / "mlp-seed5.json").read_bytes() == (shipped / "mlp-seed5.json").read_bytes()
+    with pytest.raises(SystemExit):
+        main([*argv, "--threads", "0"])
 
     weights = shipped / "mlp-seed5.pt"
     weights.write_bytes(weights.read_bytes()[:-10] + b"0123456789")

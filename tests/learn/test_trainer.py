@@ -94,6 +94,24 @@ def test_stopped_and_resumed_equals_uninterrupted(tmp_path: Path, suite: Path) -
         _resumed(tmp_path / "split", suite, lr=0.5)
 
 
+def test_a_run_keeps_the_simulator_to_its_threads(tmp_path: Path, suite: Path) -> None:
+    """``threads``: torch's and the simulator's parallel kernels' (validation runs them: beside
+    another run on a small machine, more threads than the run's share cost several times the
+    work). The parameters do not depend on it."""
+    import numba
+
+    before = (torch.get_num_threads(), numba.get_num_threads())
+    try:
+        one = _train(tmp_path / "one", suite, threads=1)
+        assert (torch.get_num_threads(), numba.get_num_threads()) == (1, 1)
+    finally:
+        torch.set_num_threads(before[0])
+        numba.set_num_threads(before[1])
+    default = _train(tmp_path / "default", suite)
+    for x, y in zip(_params(one), _params(default), strict=True):
+        torch.testing.assert_close(x, y, rtol=0, atol=0)
+
+
 def test_bad_checkpoints_fail_clearly(tmp_path: Path, suite: Path) -> None:
     _train(tmp_path / "run", suite, total_steps=40)
     good = tmp_path / "run" / "final.pt"

@@ -13,6 +13,7 @@ from midas.scenarios import GenericEpisodes
 from midas.sim import SimConfig, World
 from midas.sim import kernels as K
 from midas.sim.state import Constants
+from midas.sim.world import set_simulator_threads
 from tests.sim.scenes import EAST_STRAIGHT, FAR_AWAY, NET, go, make_spec, stop, world_with
 
 
@@ -160,6 +161,35 @@ def test_world_in_a_batch_equals_the_same_episode_alone() -> None:
     alone.load(0, specs[0])
     for a, b in zip(_run(batch, 150), _run(alone, 150), strict=True):
         np.testing.assert_array_equal(a[0], b[0])
+
+
+def test_parallel_kernels_give_the_same_worlds_on_one_thread() -> None:
+    """``set_simulator_threads``: a process sharing the cores keeps to its share (the trainer's
+    and ``--threads``'s validation and evaluations); the worlds do not depend on it."""
+    import numba
+
+    cfg = SimConfig(action_noise=0.1)
+    gen = GenericEpisodes(NET, cfg)
+    specs = [gen.draw(np.random.default_rng(s), num_agents=20) for s in range(16)]
+    before = numba.get_num_threads()
+    traces = []
+    try:
+        for threads in (1, numba.config.NUMBA_NUM_THREADS):
+            set_simulator_threads(threads)
+            assert numba.get_num_threads() == threads
+            world = World(NET, cfg, num_worlds=16)
+            assert world._step is K.step_parallel
+            world.reset(specs)
+            traces.append(_run(world, 100))
+        set_simulator_threads(10_000)  # more than numba has: all of them
+        assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
+    finally:
+        numba.set_num_threads(before)
+    for a, b in zip(*traces, strict=True):
+        np.testing.assert_array_equal(a, b)
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ConfigError, match="threads must be a positive integer"):
+            set_simulator_threads(bad)  # type: ignore[arg-type]
 
 
 def test_action_noise_changes_behaviour_deterministically() -> None:

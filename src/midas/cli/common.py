@@ -3,6 +3,7 @@ an argument names."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -64,3 +65,15 @@ def planner(name: str, sim: Any, device: str = "cpu") -> Any:
     from midas.planners.base import make_planner
 
     return make_planner(name)
+
+
+def apply_threads(threads: int | None) -> None:
+    """``--threads``: the simulator's parallel kernels and torch (where a planner loaded it) use
+    that many threads; None leaves both at their defaults (one per core)."""
+    if threads is None:
+        return
+    from midas.sim.world import set_simulator_threads
+
+    set_simulator_threads(threads)
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(threads)

@@ -24,6 +24,7 @@ from midas.cli.options import (
     positive_int,
     probability,
     seed_option,
+    threads_option,
     worlds_option,
 )
 from midas.errors import MidasError
@@ -131,6 +132,9 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         help="the ego's exploration probability (default: %(default)s)",
     )
     worlds_option(p)
+    threads_option(
+        p, "threads of the simulator and of a learned planner's torch (default: one per core)"
+    )
     p.add_argument(
         "--tie-break",
         choices=TIE_BREAKS,
@@ -343,6 +347,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         num_worlds=args.worlds,
     )
     planner = common.planner(args.planner, sim, args.device)
+    common.apply_threads(args.threads)
     evaluation = evaluate(network, sim, planner, dataset, options)
     result = {**evaluation.result(), "tie_break": args.tie_break}
     print(

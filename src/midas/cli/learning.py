@@ -90,6 +90,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         "--out", default=None, help="where to write (default: the package's policy directory)"
     )
     datasets_dir_option(q)
+    threads_option(q, "threads of the simulator and torch (default: one per core)")
     q.set_defaults(func=_cmd_policies_export)
     q = pol.add_parser("table", help="the Markdown table of the shipped policies' scores")
     q.add_argument("--dir", default=None, help="policy directory (default: the package's)")
@@ -203,6 +204,7 @@ def _cmd_policies_export(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else POLICY_DIR
     common.check_output_dir(str(out))
+    common.apply_threads(args.threads)  # torch is loaded (midas.learn.pretrained imports it)
     for run in args.runs:
         card = export_policy(run, datasets_dir=args.datasets_dir, directory=out)
         test = card["scores"]["test@0.0"]

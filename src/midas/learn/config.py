@@ -112,7 +112,7 @@ class TrainConfig:
             steps (0: none).
         lr_end: After the warm-up the learning rate follows a cosine from ``lr`` down to
             ``lr_end``·``lr`` at ``total_steps`` (1: constant, the paper).
-        threads: torch intra-op threads (0: torch's default).
+        threads: torch intra-op threads and the simulator's parallel kernels' (0: their defaults).
         compile: Run the two forwards on s′ of each update (the lagged network's and the online
             network's, without gradient) through ``torch.compile``, one compile per batch row
             count: MIDAS updates 5–11% faster on 2 cores, after tens of seconds of compiling. The

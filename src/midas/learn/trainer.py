@@ -58,7 +58,7 @@ from midas.scenarios.suite import TrainingMix, load_suite_dataset
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 from midas.sim.spec import MAX_SEED
-from midas.sim.world import World
+from midas.sim.world import World, set_simulator_threads
 
 _STREAMS = ("episodes", "exploration", "replay")
 
@@ -500,9 +500,12 @@ class Trainer:
 
     # ------------------------------------------------------------------ the loop
     def _set_threads(self) -> None:
-        # The simulator's parallel kernels share the OpenMP runtime with torch and reset its
-        # thread count when they first run, so the setting is applied again after them.
+        # The run's threads for torch and for the simulator's parallel kernels (validation runs
+        # them: with more threads than its share of a shared machine they cost 4-16x as much).
+        # The kernels share the OpenMP runtime with torch and reset its thread count when they
+        # first run, so the setting is applied again after them.
         if self.config.threads:
+            set_simulator_threads(self.config.threads)
             torch.set_num_threads(self.config.threads)
 
     def train(self) -> dict[str, Any]:

@@ -38,9 +38,24 @@ from midas.sim.state import Buffers, Constants, EpisodePack, WorldState, feature
 #: Batches of at least this many worlds are stepped with the parallel kernels.
 PARALLEL_MIN_WORLDS = 8
 
+
+def set_simulator_threads(threads: int) -> None:
+    """Threads of the parallel kernels in this thread (at most numba's ``NUMBA_NUM_THREADS``,
+    by default one per core). A process that shares the cores with others should keep to its
+    share: the kernels' workers wait for each other at every step, and on a busy core that wait
+    costs several times the work (the validation of a one-thread MIDAS run beside another run:
+    2.3–2.6 s with one thread, 9.9–41.5 s with two; ``benchmarks/RESULTS.md``). Results do not
+    depend on it: worlds never read each other's state."""
+    import numba
+
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ConfigError(f"threads must be a positive integer, got {threads!r}")
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+
+
 OUTCOMES = K.OUTCOMES
 
-__all__ = ["OUTCOMES", "PARALLEL_MIN_WORLDS", "World", "WorldState"]
+__all__ = ["OUTCOMES", "PARALLEL_MIN_WORLDS", "World", "WorldState", "set_simulator_threads"]
 
 
 class World:
