@@ -501,7 +501,7 @@ class Trainer:
     # ------------------------------------------------------------------ the loop
     def _set_threads(self) -> None:
         # The run's threads for torch and for the simulator's parallel kernels (validation runs
-        # them: with more threads than its share of a shared machine they cost 4-16x as much).
+        # them: beside another run, more threads than the run's share slow it by a third or more).
         # The kernels share the OpenMP runtime with torch and reset its thread count when they
         # first run, so the setting is applied again after them.
         if self.config.threads:

@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from itertools import accumulate
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -42,12 +43,12 @@ PARALLEL_MIN_WORLDS = 8
 def set_simulator_threads(threads: int) -> None:
     """Threads of the parallel kernels in this thread (at most numba's ``NUMBA_NUM_THREADS``,
     by default one per core). A process that shares the cores with others should keep to its
-    share: the kernels' workers wait for each other at every step, and on a busy core that wait
-    costs several times the work (the validation of a one-thread MIDAS run beside another run:
-    2.3–2.6 s with one thread, 9.9–41.5 s with two; ``benchmarks/RESULTS.md``). Results do not
-    depend on it: worlds never read each other's state."""
-    import numba
-
+    share: the kernels' workers wait for each other at every step, and beside a busy core that
+    wait adds a third or more to the work (``make learned``'s one-thread runs, two on two
+    cores: a MIDAS run's 48 validations took 129–146 s on one thread, 213–248 s on two;
+    ``benchmarks/RESULTS.md``, "Sharing the cores"). Results do not depend on it: worlds never
+    read each other's state.
+    """
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise ConfigError(f"threads must be a positive integer, got {threads!r}")
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
