@@ -8,6 +8,7 @@ import math
 import re
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 import torch
@@ -96,10 +97,8 @@ def test_stopped_and_resumed_equals_uninterrupted(tmp_path: Path, suite: Path) -
 
 def test_a_run_keeps_the_simulator_to_its_threads(tmp_path: Path, suite: Path) -> None:
     """``threads``: torch's and the simulator's parallel kernels' (validation runs them: beside
-    another run on a small machine, more threads than the run's share cost several times the
-    work). The parameters do not depend on it."""
-    import numba
-
+    another run on a small machine, more threads than the run's share slow it by a third or
+    more). The parameters do not depend on it."""
     before = (torch.get_num_threads(), numba.get_num_threads())
     try:
         one = _train(tmp_path / "one", suite, threads=1)
@@ -206,6 +205,17 @@ def test_train_and_eval_from_the_command_line(
         == 0
     )
     assert json.loads(out.read_text())["planner"].startswith("checkpoint:")
+    one = tmp_path / "eval-one-thread.json"
+    before = (torch.get_num_threads(), numba.get_num_threads())
+    try:
+        eval_argv = ["eval", "--planner", f"checkpoint:{run / 'best.pt'}", "--dataset"]
+        eval_argv += ["validation", "--datasets-dir", str(suite), "--trials", "1"]
+        assert main([*eval_argv, "--threads", "1", "--json", str(one)]) == 0
+        assert (torch.get_num_threads(), numba.get_num_threads()) == (1, 1)
+    finally:
+        torch.set_num_threads(before[0])
+        numba.set_num_threads(before[1])
+    assert one.read_text() == out.read_text()  # the same result on one thread
     assert (
         main(
             [
