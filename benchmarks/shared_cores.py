@@ -3,12 +3,12 @@
 What ``make learned`` meets on two cores: two one-thread training runs share the machine, and
 each run's validation (a rollout of the validation episodes) steps the simulator with its
 parallel kernels, whose workers wait for each other at every step; with the other core busy,
-that wait can cost several times the work. This measures, in the same run, one planner's
+that wait adds to the work. This measures, in the same run, one planner's
 rollout of a data set with the simulator on numba's default threads (one per core) and on one
 (:func:`midas.sim.world.set_simulator_threads`, what a training run's ``threads`` and ``--threads``
 now set), torch on one thread, each on an idle machine and beside a busy neighbour (a one-thread
-torch loop standing in for the other training run); the settings alternate, and both must give
-the same records. Prints one JSON object.
+torch loop standing in for the other training run); one process per setting, the settings
+alternating, and all must give the same records. Prints one JSON object.
 
     python benchmarks/shared_cores.py --planner pretrained:midas/0 --dataset validation
 """
@@ -41,6 +41,7 @@ def _measure(args: argparse.Namespace) -> dict[str, Any]:
     one; ``args.repeats`` rollouts after a warm-up; their seconds and the records' digest."""
     import hashlib
 
+    import numba
     import numpy as np
     import torch
 
@@ -66,8 +67,6 @@ def _measure(args: argparse.Namespace) -> dict[str, Any]:
         seconds.append(round(time.perf_counter() - start, 3))
         pair = np.stack([records.outcome.astype(np.int64), records.steps])
         digests.add(hashlib.sha256(pair.tobytes()).hexdigest())
-    import numba
-
     return {
         "simulator_threads": numba.get_num_threads(),
         "torch_threads": torch.get_num_threads(),
