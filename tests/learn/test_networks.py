@@ -267,6 +267,7 @@ def test_a_version_1_checkpoint_is_a_planner_and_the_current_version_is_written(
     obs, mask, beta = observation(3, [1, 4, 26])
     assert torch.equal(planner.network(obs, mask, beta), net(obs, mask, beta))
     save_checkpoint(
-        {k: v for k, v in payload.items() if k not in ("format", "version")}, tmp_path / "v3.pt"
+        {k: v for k, v in payload.items() if k not in ("format", "version")},
+        tmp_path / "current.pt",
     )
-    assert load_checkpoint(tmp_path / "v3.pt")["version"] == CHECKPOINT_VERSION == 3
+    assert load_checkpoint(tmp_path / "current.pt")["version"] == CHECKPOINT_VERSION == 4

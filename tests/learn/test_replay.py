@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from midas.errors import ConfigError
+from midas.learn.replay import PRESENT_ROWS, PrioritizedReplayBuffer, ReplayBuffer
 from midas.learn.replay import TRANSITION_FIELDS as FIELDS
-from midas.learn.replay import PrioritizedReplayBuffer, ReplayBuffer
 
 N, F = 6, 3
 
@@ -138,6 +138,52 @@ def test_state_dict_round_trip(count: int) -> None:
     buffer.add(**transitions(100, 2))
     restored.add(**transitions(100, 2))
     np.testing.assert_array_equal(restored.reward, buffer.reward)
+
+
+def test_a_state_holds_the_observations_present_rows_only() -> None:
+    """Absent rows are zeros, so a state keeps the rows its masks mark, in order, and loads back
+    to the whole arrays (as a state of whole observations, written before, still does)."""
+    buffer = filled(10, 13)
+    state = buffer.state_dict()
+    assert "obs" not in state and "next_obs" not in state
+    present = buffer.mask.sum()
+    assert state["obs_rows"].shape == (present, F) and present < buffer.mask.size
+    np.testing.assert_array_equal(state["obs_rows"][:, 0], buffer.obs[buffer.mask][:, 0])
+    whole = {k: v for k, v in state.items() if not k.endswith("_rows")}
+    whole |= {f: torch.from_numpy(getattr(buffer, f).copy()) for f in ("obs", "next_obs")}
+    for saved in (state, whole):
+        restored = ReplayBuffer(10, N, F)
+        restored.load_state_dict(saved)
+        for field in FIELDS:
+            np.testing.assert_array_equal(getattr(restored, field), getattr(buffer, field), field)
+
+
+def test_observations_with_a_nonzero_absent_row_are_saved_whole() -> None:
+    buffer = filled(10, 7)
+    buffer.next_obs[2, N - 1, 0] = 5.0  # row N − 1 of transition 2 is absent (1 + 4 rows marked)
+    assert not buffer.next_mask[2, N - 1]
+    state = buffer.state_dict()
+    assert "next_obs" in state and "next_obs_rows" not in state and "obs_rows" in state
+    restored = ReplayBuffer(10, N, F)
+    restored.load_state_dict(state)
+    np.testing.assert_array_equal(restored.next_obs, buffer.next_obs)
+
+
+@pytest.mark.parametrize("field", ["obs", "next_obs"])
+def test_present_rows_that_do_not_match_their_mask_are_refused(field: str) -> None:
+    state = filled(10, 7).state_dict()
+    mask = PRESENT_ROWS[field]
+    flipped = state[mask].clone()
+    flipped[0, N - 1] = not bool(flipped[0, N - 1])
+    target = filled(10, 3)
+    before = target.obs.copy()
+    for changed in ({mask: flipped}, {f"{field}_rows": state[f"{field}_rows"][1:]}):
+        with pytest.raises(ConfigError, match=f"replay field '{field}' does not fit"):
+            target.load_state_dict(state | changed)
+    np.testing.assert_array_equal(target.obs, before)
+    del state[f"{field}_rows"]
+    with pytest.raises(ConfigError, match=f"lacks {field}"):
+        target.load_state_dict(state)
 
 
 def test_loading_into_a_different_capacity_is_a_config_error() -> None:

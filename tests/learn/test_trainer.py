@@ -660,7 +660,7 @@ def test_untrustworthy_checkpoints_are_refused(tmp_path: Path, suite: Path) -> N
     _train(tmp_path / "run", suite, total_steps=40)
     final = tmp_path / "run" / "final.pt"
     data = load_checkpoint(final)
-    assert data["version"] == 3
+    assert data["version"] == 4
     # A flipped byte inside the weights: the checksum catches it (torch would not).
     raw = bytearray(final.read_bytes())
     flipped = tmp_path / "flipped.pt"

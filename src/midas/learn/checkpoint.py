@@ -1,9 +1,9 @@
 """Checkpoints: versioned, complete, checksummed, written atomically, validated on load.
 
-A version-3 file holds ``{"format", "version", "sha256", "payload"}``: ``payload`` is the bytes
-of the checkpoint's dict as :func:`torch.save` wrote them and ``sha256`` their digest, checked
-before they are read, so that a bit flipped anywhere in the tensors is found (torch itself
-verifies no zip checksum). Versions 1 and 2 (the dict itself, no checksum) are still read.
+A file of version 3 or later holds ``{"format", "version", "sha256", "payload"}``: ``payload`` is
+the bytes of the checkpoint's dict as :func:`torch.save` wrote them and ``sha256`` their digest,
+checked before they are read, so that a bit flipped anywhere in the tensors is found (torch
+itself verifies no zip checksum). Versions 1 and 2 (the dict itself, no checksum) are still read.
 """
 
 from __future__ import annotations
@@ -24,13 +24,15 @@ from midas.scenarios.datasets import EPISODE_KINDS
 from midas.validate import is_finite_number, is_version, short_repr
 
 CHECKPOINT_FORMAT = "midas-checkpoint"
-#: The version written. 3: the checkpoint's bytes with their SHA-256 (module docstring);
-#: 2: MIDAS's Q-value heads stored stacked (``heads.stacked.…``).
-CHECKPOINT_VERSION = 3
+#: The version written. 4: the replay buffer's observations as their present rows
+#: (:data:`midas.learn.replay.PRESENT_ROWS`; a version-3 buffer's whole observations still load);
+#: 3: the checkpoint's bytes with their SHA-256 (module docstring); 2: MIDAS's Q-value heads
+#: stored stacked (``heads.stacked.…``).
+CHECKPOINT_VERSION = 4
 #: The versions read. 1: MIDAS's heads one entry per head (``heads.0.…``), which their
 #: load-state-dict hook stacks; its networks load, its optimizer state (laid out per head) does not
 #: fit, so a version-1 run cannot be resumed (the trainer says so).
-READABLE_VERSIONS: tuple[int, ...] = (1, 2, 3)
+READABLE_VERSIONS: tuple[int, ...] = (1, 2, 3, 4)
 #: What resuming a run restores besides the REQUIRED_KEYS (a checkpoint written with
 #: ``save_replay`` also holds ``replay``).
 RESUME_KEYS: tuple[str, ...] = (

@@ -70,6 +70,12 @@ class Batch:
 #: The fields of a :class:`Batch` that hold rows (padded to the batch's largest row count).
 ROW_FIELDS = ("obs", "mask", "next_obs", "next_mask")
 
+#: The observation fields a checkpoint holds as their present rows only, each with the mask that
+#: marks them: ``<field>_rows`` of shape (rows marked, F), the marked rows in order. An
+#: observation's absent rows are zeros, and most of its N rows are absent (the ego sees a few
+#: agents of up to N − 1), so this keeps a run's checkpoints several times smaller.
+PRESENT_ROWS: dict[str, str] = {"obs": "mask", "next_obs": "next_mask"}
+
 
 def stack_batches(batches: list[Batch]) -> Batch:
     """One batch of a group's members' batches (equal sizes): every field gains a leading member
@@ -180,16 +186,24 @@ class ReplayBuffer:
         )
 
     def state_dict(self) -> dict[str, Any]:
-        """The filled part of the buffer as tensors (for checkpoints)."""
+        """The filled part of the buffer as tensors (for checkpoints); the observations as their
+        present rows (:data:`PRESENT_ROWS`), or whole where an absent row is not zeros."""
         out: dict[str, Any] = {"cursor": self.cursor, "size": self.size, "capacity": self.capacity}
         for f in TRANSITION_FIELDS:
-            out[f] = torch.from_numpy(getattr(self, f)[: self.size].copy())
+            value = getattr(self, f)[: self.size]
+            if f in PRESENT_ROWS:
+                rows = value[getattr(self, PRESENT_ROWS[f])[: self.size]]
+                if np.count_nonzero(rows) == np.count_nonzero(value):  # absent rows all zeros
+                    out[f"{f}_rows"] = torch.from_numpy(rows)
+                    continue
+            out[f] = torch.from_numpy(value.copy())
         return out
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore from :meth:`state_dict` (the capacity must match). Every field is checked
-        (shape, dtype, actions 0 or 1, finite values, size and cursor within the capacity)
-        before the buffer changes.
+        """Restore from :meth:`state_dict` (the capacity must match; observations whole or as
+        their present rows). Every field is checked (shape, dtype, actions 0 or 1, finite values,
+        as many present rows as their mask marks, size and cursor within the capacity) before
+        the buffer changes.
 
         Raises:
             ConfigError: naming the field that does not fit.
@@ -200,7 +214,11 @@ class ReplayBuffer:
             raise ConfigError(
                 f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"
             )
-        missing = [f for f in TRANSITION_FIELDS if f not in state]
+        missing = [
+            f
+            for f in TRANSITION_FIELDS
+            if f not in state and not (f in PRESENT_ROWS and f"{f}_rows" in state)
+        ]
         if missing:
             raise ConfigError(
                 f"the saved replay buffer lacks {', '.join(missing)} (written by an older release)"
@@ -209,12 +227,18 @@ class ReplayBuffer:
         cursor = require_int("replay cursor", state["cursor"])
         if not (0 <= size <= self.capacity and 0 <= cursor < self.capacity):
             raise ConfigError(f"replay size {size} or cursor {cursor} outside the capacity")
-        arrays = {}
-        for f in TRANSITION_FIELDS:
-            value = state[f]
-            source = value.numpy() if isinstance(value, torch.Tensor) else None
+        arrays: dict[str, NDArray[Any]] = {}
+        # Whole fields first: the masks then say how many rows the present-rows fields hold.
+        for f in sorted(TRANSITION_FIELDS, key=lambda f: f not in state):
             target = getattr(self, f)
-            if source is None or source.shape != (size, *target.shape[1:]):
+            if f in state:
+                shape = (size, *target.shape[1:])
+                value = state[f]
+            else:
+                shape = (int(arrays[PRESENT_ROWS[f]].sum()), target.shape[2])
+                value = state[f"{f}_rows"]
+            source = value.numpy() if isinstance(value, torch.Tensor) else None
+            if source is None or source.shape != shape:
                 raise ConfigError(f"the saved replay field {f!r} does not fit the buffer")
             if source.dtype != target.dtype:
                 raise ConfigError(
@@ -222,6 +246,10 @@ class ReplayBuffer:
                 )
             if source.dtype.kind == "f" and not np.isfinite(source).all():
                 raise ConfigError(f"the saved replay field {f!r} holds NaN or inf")
+            if f not in state:
+                whole = np.zeros((size, *target.shape[1:]), target.dtype)
+                whole[arrays[PRESENT_ROWS[f]]] = source
+                source = whole
             arrays[f] = source
         if ((arrays["action"] != 0) & (arrays["action"] != 1)).any():
             raise ConfigError("the saved replay field 'action' holds actions other than 0 and 1")
