@@ -293,14 +293,13 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
     - ``paper``: the appendix hyper-parameters: 200k environment steps, batch 128, Adam 2e-5,
       buffer 200k, soft target updates τ = 0.2 every 100 updates, ε from 1 to 0.01 over the first
       500 steps, validation every 10k steps. A GPU job.
-    - ``cpu``: a budget for 2 CPU cores (a MIDAS run: about 29–31 minutes on one core of a 2-core
-      Xeon beside another run; 2.5–4 minutes for the others): 96k environment steps with a
-      quarter of an update per step (24k updates), batch 64, Adam 3e-4 (a larger step to learn in
-      fewer updates), buffer 100k (every transition of the run kept), ε decaying over 2k steps;
+    - ``cpu``: a budget for 2 CPU cores: 192k environment steps with a tenth of an update per
+      step (19.2k updates), batch 64, Adam 3e-4 (a larger step to learn in fewer updates), buffer
+      200k (every transition of the run kept), ε decaying over 2k steps;
       the consistent Bellman operator on repeated observations (greedy policies stalled for good
       where standing still leaves the view unchanged) and a Polyak average of the online weights
       (decay 0.995) as the evaluated policy; εz-greedy exploration (runs of mean 5 steps);
-      validation on all 200 validation episodes every 2k steps, the best kept. Chosen on the
+      validation on all 200 validation episodes every 4k steps, the best kept. Chosen on the
       validation set from the ablation rows in ``benchmarks/ABLATIONS.md``
       (``benchmarks/ablation.py``): 24k instead of 12k steps raised every model's validation
       success (3.8–5.8 points for the MLP, DeepSet and MIDAS, 1.9 for SocialAttention),
@@ -318,14 +317,14 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
             seed=seed,
             lr=3e-4,
             batch_size=64,
-            buffer_size=100_000,
-            total_steps=96_000,
-            updates_per_episode_step=0.25,
+            buffer_size=200_000,
+            total_steps=192_000,
+            updates_per_episode_step=0.1,
             num_worlds=16,
             eps_decay_steps=2_000.0,
-            validate_every=2_000,
+            validate_every=4_000,
             validation_episodes=0,
-            checkpoint_every=8_000,
+            checkpoint_every=16_000,
             threads=2,
             consistent_bellman=True,
             policy_ema=0.995,
