@@ -10,8 +10,9 @@ the mean episode length in steps, the metrics of ``midas eval``.
     python examples/sb3_dqn.py --flatten --seed 1       # DQN, MlpPolicy
     python examples/sb3_dqn.py --algo ppo --json out/sb3-ppo.json
 
-24k is the number of updates of our own learners' ``cpu`` preset (``midas train --preset cpu``,
-which takes them from 48k environment steps at half an update each). Every hyper-parameter is
+24k was the number of updates of our own learners' ``cpu`` preset (``midas train --preset cpu``)
+when the comparison in docs/envs-and-tools.md was measured; it now makes 19.2k, from 192k
+environment steps at a tenth of an update each. Every hyper-parameter is
 SB3's default (DQN: lr 1e-4, batch 32, γ 0.99, an update every 4 steps, learning from step 100,
 ε from 1 to 0.05 over the first 10 % of the steps, a hard target-network sync every 10k steps);
 ``--sb3-kwargs`` passes others, as JSON.
