@@ -45,7 +45,7 @@ run: setup
 # every run's best policy is evaluated (one thread too: validation, test, test-interaction;
 # action noise 0 and 0.1) and written into the package (src/midas/learn/pretrained/) as soon as
 # its run is done, with the table of all shipped policies and the training curves in out/.
-# Needs the suite from `make run`.
+# Builds the suite first where `make run` has not (about 20 s; the same files, seed 0).
 SEEDS ?= 0 1 2 3
 MODELS ?= midas social-attention deepset mlp
 RUNS ?= runs
@@ -53,6 +53,7 @@ JOBS ?= 2
 POLICIES ?= src/midas/learn/pretrained
 learned: $(STAMP)
 	mkdir -p out $(RUNS) $(POLICIES)
+	[ -f datasets/manifest.json ] || $(VENV)/bin/midas datasets build --seed 0 --out datasets
 	printf '%s\n' $(foreach m,$(MODELS),$(foreach s,$(SEEDS),$(m)-cpu-seed$(s))) | \
 	  xargs -P $(JOBS) -I{} sh -c 'run=$$1; model=$${run%-cpu-seed*}; seed=$${run##*-seed}; \
 	    if [ ! -f $(RUNS)/$$run/run.json ]; then \
