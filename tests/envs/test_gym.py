@@ -139,6 +139,26 @@ def test_vector_env_matches_single_envs_and_autoresets_next_step() -> None:
     assert reward[0] == 0.0 and not te[0] and not tr[0] and info["t"][0] == 0
 
 
+def test_vector_env_renders_each_world_as_the_single_env_does() -> None:
+    """The vector env's frames are its worlds' own: world i's frame equals the single env's frame
+    of the same episode; a closed env renders again, and no render mode renders nothing."""
+    venv = NeighborhoodVectorEnv(num_envs=2, render_mode="rgb_array")
+    venv.reset(seed=[3, 4])
+    venv.step(np.ones(2, np.int64))
+    frames = venv.render()
+    assert frames is not None and len(frames) == 2
+    for i, seed in enumerate((3, 4)):
+        env = NeighborhoodEnv(render_mode="rgb_array")
+        env.reset(seed=seed)
+        env.step(1)
+        np.testing.assert_array_equal(frames[i], env.render())
+        env.close()
+        again = env.render()
+        assert again is not None and again.shape == frames[i].shape
+    assert not np.array_equal(frames[0], frames[1])
+    assert NeighborhoodVectorEnv(num_envs=2).render() is None
+
+
 def test_vector_env_spaces_and_errors() -> None:
     venv = NeighborhoodVectorEnv(num_envs=4)
     obs, info = venv.reset(seed=0)

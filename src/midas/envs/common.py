@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from numpy.typing import NDArray
 
 from midas.errors import ConfigError, DatasetError, SpecError
 from midas.names import DEFAULT_DATASETS_DIR
@@ -19,8 +20,33 @@ from midas.scenarios.generic import GenericConfig, GenericEpisodes
 from midas.scenarios.suite import load_suite_dataset
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
+from midas.sim.world import World
 
 RESET_OPTIONS = ("episode", "num_agents")
+
+
+class Frames:
+    """An env's ``rgb_array`` frames: the renderer is made at the first frame, so an env that
+    never renders never imports matplotlib."""
+
+    def __init__(self, network: RoadNetwork, sim_config: SimConfig) -> None:
+        self.network = network
+        self.sim_config = sim_config
+        self._renderer: Any = None
+
+    def frame(self, world: World, b: int) -> NDArray[np.uint8]:
+        """World ``b``'s current frame, (H, W, 3) uint8."""
+        if self._renderer is None:
+            from midas.viz.render import Renderer
+
+            self._renderer = Renderer(self.network, self.sim_config)
+        frame: NDArray[np.uint8] = self._renderer.frame(world, b)
+        return frame
+
+    def close(self) -> None:
+        """Drop the renderer (a later frame makes a new one)."""
+        self._renderer = None
+
 
 #: What an env's ``episodes`` argument may be.
 Episodes = str | os.PathLike[str] | Dataset | Sequence[EpisodeSpec]

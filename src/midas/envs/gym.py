@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from midas.envs.common import (
     Episodes,
     EpisodeSource,
+    Frames,
     check_seed,
     observation_space,
     reset_options,
@@ -110,7 +111,7 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
         self.observation_space = observation_space(self.sim_config)  # type: ignore[assignment]
         self.action_space = spaces.Discrete(2)
         self.episode: EpisodeSpec | None = None
-        self._renderer: Any = None
+        self._frames = Frames(self.network, self.sim_config)
         self._action = np.zeros(1, np.int64)
 
     def reset(
@@ -158,15 +159,10 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
-        if self._renderer is None:
-            from midas.viz.render import Renderer
-
-            self._renderer = Renderer(self.network, self.sim_config)
-        frame: NDArray[np.uint8] = self._renderer.frame(self.world, 0)
-        return frame
+        return self._frames.frame(self.world, 0)
 
     def close(self) -> None:
-        self._renderer = None
+        self._frames.close()
 
 
 def _info_at(world: World, b: int) -> dict[str, Any]:
@@ -292,7 +288,7 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         }
         self._needs_reset = np.zeros(num_envs, np.bool_)
         self._started = False
-        self._renderer: Any = None
+        self._frames = Frames(self.network, self.sim_config)
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -404,11 +400,7 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
         if self.render_mode != "rgb_array":
             return None
-        if self._renderer is None:
-            from midas.viz.render import Renderer
-
-            self._renderer = Renderer(self.network, self.sim_config)
-        return tuple(self._renderer.frame(self.world, b) for b in range(self.num_envs))
+        return tuple(self._frames.frame(self.world, b) for b in range(self.num_envs))
 
 
 __all__ = ["OUTCOMES", "NeighborhoodEnv", "NeighborhoodVectorEnv"]

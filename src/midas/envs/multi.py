@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from midas.envs.common import (
     Episodes,
     EpisodeSource,
+    Frames,
     check_seed,
     observation_space,
     reset_options,
@@ -215,7 +216,7 @@ class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: igno
         self._mask = np.zeros((1, M, N), np.bool_)
         self._actions = np.zeros((1, N), np.int64)
         self._controlled = np.zeros((1, N), np.bool_)
-        self._renderer: Any = None
+        self._frames = Frames(self.network, self.sim_config)
 
     # ------------------------------------------------------------------ PettingZoo API
     def observation_space(self, agent: str) -> spaces.Dict:
@@ -331,15 +332,10 @@ class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: igno
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
-        if self._renderer is None:
-            from midas.viz.render import Renderer
-
-            self._renderer = Renderer(self.network, self.sim_config)
-        frame: NDArray[np.uint8] = self._renderer.frame(self.world, 0)
-        return frame
+        return self._frames.frame(self.world, 0)
 
     def close(self) -> None:
-        self._renderer = None
+        self._frames.close()
 
     # ------------------------------------------------------------------ helpers
     def _check_agent(self, agent: str) -> str:
