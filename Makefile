@@ -1,30 +1,55 @@
-# Set-up and entry points. `make run` (the main job) and `make test` create .venv on first use.
+# Set-up and entry points. `make run` (the main job) and `make test` create .venv on first use,
+# from the lock: exactly the versions of requirements/lock.txt (every extra, the CPU build of
+# torch), then the package itself, editable, with no dependency resolution of its own.
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-# torch is installed first: by default the CPU build (torch==2.13.0). For a GPU, pass a CUDA build's
-# requirement, e.g. `make setup TORCH=torch` (PyPI's default Linux wheel is a CUDA build).
-TORCH ?= torch==2.13.0
+LOCK := requirements/lock.txt
+# The torch of the lock is the CPU build (torch==2.13.0+cpu), which pip finds where its
+# find-links hold it (this project's machines) or in PyTorch's CPU index: elsewhere pass
+# TORCH_INDEX=https://download.pytorch.org/whl/cpu. For a GPU, pass a CUDA build's requirement,
+# e.g. `make setup TORCH=torch==2.13.0` (PyPI's Linux wheel; its CUDA libraries are not locked).
+TORCH ?= $(shell sed -n 's/^\(torch==[^ ;]*\).*/\1/p' $(LOCK))
+TORCH_INDEX ?=
+UV_VERSION := 0.13.15
+LOCK_VENV := .venv-lock
 
-.PHONY: setup run learned test lint bench clean
+.PHONY: setup run learned test test-setup test-latest test-lowest lint lock upgrade check-lock bench clean
 
-$(STAMP): pyproject.toml
+check-lock:
+	@$(PYTHON) tools/lock.py check
+
+$(STAMP): pyproject.toml $(LOCK) requirements/torch-cpu.txt
+	@$(PYTHON) tools/lock.py check
+	rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check $(TORCH)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,peers,learn,ray,multi,sb3]'
+	grep -v '^torch==' $(LOCK) > $(VENV)/lock-without-torch.txt
+	$(PY) -m pip install --quiet --no-deps -r $(VENV)/lock-without-torch.txt
+	$(PY) -m pip install --quiet $(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX)) '$(TORCH)' || { \
+	  echo "could not install $(TORCH): outside this project's machines the CPU build is in PyTorch's" \
+	    "CPU index (make ... TORCH_INDEX=https://download.pytorch.org/whl/cpu)"; exit 1; }
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m pip check
 	touch $(STAMP)
 
-# Headless Chromium (Debian's package) for the replay viewer's browser tests, installed where it
-# is missing and apt-get and root are at hand; elsewhere those tests are skipped, saying why.
 setup: $(STAMP)
-	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
-	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } || \
-	  echo "chromium not installed (needs apt-get and root): the browser tests will be skipped"
+
+# Headless Chromium (Debian's package, about 460 MB with what it pulls in) for the replay
+# viewer's browser tests: a test dependency only. Installed where it is missing and apt-get and
+# root are at hand, saying so first; NO_BROWSER=1 skips it (those tests are then skipped, saying
+# why).
+test-setup: $(STAMP)
+	@if [ -n "$(NO_BROWSER)" ] || command -v chromium >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing Debian's chromium (about 460 MB) for the replay viewer's browser tests" \
+	    "(NO_BROWSER=1 skips it)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	else echo "chromium not installed (needs apt-get and root): the browser tests will be skipped"; fi
 
 # The main job: the data-set suite, Table-1 rows of the rule-based planners (4 trials, action
 # noise 0 and 0.1) on test and test-interaction, 1000 generic episodes, and a GIF of one episode.
-run: setup
+run: $(STAMP)
 	mkdir -p out
 	$(VENV)/bin/midas datasets build --seed 0 --out datasets
 	for planner in oracle car-follower; do \
@@ -67,16 +92,62 @@ learned: $(STAMP)
 	  $(foreach m,$(MODELS),$(foreach s,$(SEEDS),$(RUNS)/$(m)-cpu-seed$(s)))
 	cat out/learned.md
 
-lint: setup
-	$(VENV)/bin/ruff check src tests benchmarks
-	$(VENV)/bin/ruff format --check src tests benchmarks
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests benchmarks tools
+	$(VENV)/bin/ruff format --check src tests benchmarks tools
 	$(VENV)/bin/mypy
 
-test: lint
+test: lint test-setup
 	$(PY) -m pytest
+
+# The newest versions pyproject.toml allows (torch held at the lock's CPU build), in a venv of
+# their own: what a user who installs the package into a new environment gets today. Reported,
+# not gating (.ci/run).
+LATEST_VENV := .venv-latest
+test-latest: test-setup
+	rm -rf $(LATEST_VENV)
+	$(PYTHON) -m venv $(LATEST_VENV)
+	echo '$(TORCH)' > $(LATEST_VENV)/torch.txt
+	$(LATEST_VENV)/bin/python -m pip install --quiet $(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX)) \
+	  -c $(LATEST_VENV)/torch.txt -e '.[dev,peers,learn,ray,multi,sb3]'
+	$(LATEST_VENV)/bin/python -m pip check
+	$(LATEST_VENV)/bin/python -m pip freeze --exclude-editable > $(LATEST_VENV)/freeze.txt
+	$(LATEST_VENV)/bin/python tools/lock.py diff $(LOCK) $(LATEST_VENV)/freeze.txt
+	$(LATEST_VENV)/bin/ruff check src tests benchmarks tools
+	$(LATEST_VENV)/bin/ruff format --check src tests benchmarks tools
+	$(LATEST_VENV)/bin/mypy
+	$(LATEST_VENV)/bin/python -m pytest
+
+# The lower bounds of pyproject.toml: each direct requirement at the lowest version it allows
+# (their own dependencies as new as allowed), for $(PYTHON), resolved by uv; the test suite only
+# (the type checker reads the installed stubs, which are the lock's business). Not in CI: run it
+# when a lower bound moves.
+LOWEST_VENV := .venv-lowest
+test-lowest: $(LOCK_VENV)/bin/uv test-setup
+	rm -rf $(LOWEST_VENV)
+	$(PYTHON) -m venv $(LOWEST_VENV)
+	$(PYTHON) tools/lock.py lowest --uv $(LOCK_VENV)/bin/uv --output $(LOWEST_VENV)/lowest.txt
+	$(LOWEST_VENV)/bin/python -m pip install --quiet --no-deps -r $(LOWEST_VENV)/lowest.txt
+	$(LOWEST_VENV)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(LOWEST_VENV)/bin/python -m pip check
+	$(LOWEST_VENV)/bin/python -m pytest
+
+# The lock: `make lock` after editing pyproject.toml's requirements (today's pins are kept where
+# they still fit); `make upgrade` moves every pin to the newest version allowed, prints what
+# moved, and runs the whole suite in a new venv from the new lock. uv resolves; pip installs.
+$(LOCK_VENV)/bin/uv:
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install --quiet uv==$(UV_VERSION)
+
+lock: $(LOCK_VENV)/bin/uv
+	$(PYTHON) tools/lock.py compile --uv $(LOCK_VENV)/bin/uv
+
+upgrade: $(LOCK_VENV)/bin/uv
+	$(PYTHON) tools/lock.py compile --uv $(LOCK_VENV)/bin/uv --upgrade
+	$(MAKE) test
 
 bench: $(STAMP)
 	$(VENV)/bin/midas bench sim --json
 
 clean:
-	rm -rf $(VENV) out datasets
+	rm -rf $(VENV) $(LATEST_VENV) $(LOWEST_VENV) $(LOCK_VENV) out datasets

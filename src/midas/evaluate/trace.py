@@ -15,7 +15,8 @@ Q-values per head.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +33,13 @@ from midas.sim.world import World
 #: The TTC hypotheses a scene records, in this order: (current, current), (go, stop), (go, go).
 SCENE_HYPOTHESES: tuple[str, ...] = ("current", "go-stop", "go-go")
 _SCENE_HYPOTHESIS_INDEX = np.array([K.HYP_CURRENT, K.HYP_GO_STOP, K.HYP_GO_GO])
+
+_Scalar = TypeVar("_Scalar", bound=np.generic)
+
+
+def _joined(parts: list[NDArray[_Scalar]], order: NDArray[np.intp]) -> NDArray[_Scalar]:
+    """The rows collected step by step, as one array in ``order``."""
+    return np.concatenate(parts)[order]
 
 
 @dataclass(frozen=True)
@@ -136,10 +144,7 @@ def trace(
     )
     st = world.state
     reach = observation_reach(config)
-    rows: dict[str, list[NDArray[np.generic]]] = {
-        k: []
-        for k in ("episode", "t", "action", "tau10", "tau11", "in_range", "front_gap", "reward")
-    }
+    rows = _StepRows()
     shadow_rows: list[list[NDArray[np.int8]]] = [[] for _ in shadows]
     outcome = np.zeros(E, np.int8)
     draws = np.zeros((2, B))
@@ -160,15 +165,15 @@ def trace(
         actions = explore(st, np.asarray(driver.act(world), dtype=np.int64), epsilon, draws)
         if scene is not None:
             scene.before_step(world, running, near, last_q_values(driver, B))
-        rows["episode"].append(slot_episode[running].copy())
-        rows["t"].append(st.t[running].astype(np.int64))
-        rows["action"].append(actions[running].astype(np.int8))
-        rows["tau10"].append(tau10)
-        rows["tau11"].append(tau11)
-        rows["in_range"].append(near.sum(axis=1).astype(np.int64))
-        rows["front_gap"].append(st.front_gap[running].copy())
+        rows.episode.append(slot_episode[running].copy())
+        rows.t.append(st.t[running].astype(np.int64))
+        rows.action.append(actions[running].astype(np.int8))
+        rows.tau10.append(tau10)
+        rows.tau11.append(tau11)
+        rows.in_range.append(near.sum(axis=1).astype(np.int64))
+        rows.front_gap.append(st.front_gap[running].copy())
         world.step(actions, observe=observe)
-        rows["reward"].append(world.reward[running].copy())
+        rows.reward.append(world.reward[running].copy())
         if scene is not None:
             scene.after_step(world, running)
         for b in np.flatnonzero(live & (st.outcome != K.RUNNING)):
@@ -183,26 +188,39 @@ def trace(
                 next_episode += 1
             else:
                 live[b] = False
-    cat = {k: np.concatenate(v) for k, v in rows.items()}
-    order = np.lexsort((cat["t"], cat["episode"]))
+    order = np.lexsort((np.concatenate(rows.t), np.concatenate(rows.episode)))
     shadow = (
         np.stack([np.concatenate(r) for r in shadow_rows])[:, order]
         if shadows
         else np.zeros((0, len(order)), np.int8)
     )
     return StepTrace(
-        episode=cat["episode"][order],
-        t=cat["t"][order],
-        action=cat["action"][order],
+        episode=_joined(rows.episode, order),
+        t=_joined(rows.t, order),
+        action=_joined(rows.action, order),
         shadow_actions=shadow,
-        tau10=cat["tau10"][order],
-        tau11=cat["tau11"][order],
-        in_range=cat["in_range"][order],
-        front_gap=cat["front_gap"][order],
-        reward=cat["reward"][order],
+        tau10=_joined(rows.tau10, order),
+        tau11=_joined(rows.tau11, order),
+        in_range=_joined(rows.in_range, order),
+        front_gap=_joined(rows.front_gap, order),
+        reward=_joined(rows.reward, order),
         outcome=outcome,
         scene=None if scene is None else scene.result(order),
     )
+
+
+@dataclass
+class _StepRows:
+    """The :class:`StepTrace` fields, one array of rows per step, in the order the steps come."""
+
+    episode: list[NDArray[np.int64]] = field(default_factory=list)
+    t: list[NDArray[np.int64]] = field(default_factory=list)
+    action: list[NDArray[np.int8]] = field(default_factory=list)
+    tau10: list[NDArray[np.float64]] = field(default_factory=list)
+    tau11: list[NDArray[np.float64]] = field(default_factory=list)
+    in_range: list[NDArray[np.int64]] = field(default_factory=list)
+    front_gap: list[NDArray[np.float64]] = field(default_factory=list)
+    reward: list[NDArray[np.float64]] = field(default_factory=list)
 
 
 class _SceneRecorder:
@@ -213,9 +231,12 @@ class _SceneRecorder:
         self.agent_id = np.full((E, N), -1, np.int32)
         self.final_poses = np.zeros((E, N, 3))
         self.final_active = np.zeros((E, N), np.bool_)
-        self.rows: dict[str, list[NDArray[np.generic]]] = {
-            k: [] for k in ("poses", "active", "executed", "ttc", "near", "q_values")
-        }
+        self.poses: list[NDArray[np.float64]] = []
+        self.active: list[NDArray[np.bool_]] = []
+        self.executed: list[NDArray[np.int8]] = []
+        self.ttc: list[NDArray[np.float64]] = []
+        self.near: list[NDArray[np.bool_]] = []
+        self.q_values: list[NDArray[np.float32]] = []
 
     def before_step(
         self,
@@ -229,31 +250,30 @@ class _SceneRecorder:
         others = active.copy()
         others[:, 0] = False
         ttc = st.ttc[running[:, None], _SCENE_HYPOTHESIS_INDEX[None, :], 0]
-        self.rows["poses"].append(st.horizon[running, :, 0, :])
-        self.rows["active"].append(active)
-        self.rows["ttc"].append(np.where(others[:, None, :], ttc, np.inf))
-        self.rows["near"].append(np.concatenate([np.zeros((len(running), 1), np.bool_), near], 1))
+        self.poses.append(st.horizon[running, :, 0, :])
+        self.active.append(active)
+        self.ttc.append(np.where(others[:, None, :], ttc, np.inf))
+        self.near.append(np.concatenate([np.zeros((len(running), 1), np.bool_), near], 1))
         if q is not None:
-            self.rows["q_values"].append(q[running])
+            self.q_values.append(q[running])
 
     def after_step(self, world: World, running: NDArray[np.intp]) -> None:
-        was_active = self.rows["active"][-1]
+        was_active = self.active[-1]
         went = world.action_taken[running].astype(np.int8)
-        self.rows["executed"].append(np.where(was_active, went, np.int8(-1)).astype(np.int8))
+        self.executed.append(np.where(was_active, went, np.int8(-1)).astype(np.int8))
 
     def finish(self, world: World, b: int, e: int) -> None:
         self.final_poses[e] = world.state.horizon[b, :, 0, :]
         self.final_active[e] = world.state.active[b]
 
     def result(self, order: NDArray[np.intp]) -> SceneTrace:
-        cat = {k: np.concatenate(v)[order] for k, v in self.rows.items() if v}
         return SceneTrace(
-            poses=cat["poses"],
-            active=cat["active"],
-            executed=cat["executed"],
-            ttc=cat["ttc"],
-            near=cat["near"],
-            q_values=cat.get("q_values"),
+            poses=_joined(self.poses, order),
+            active=_joined(self.active, order),
+            executed=_joined(self.executed, order),
+            ttc=_joined(self.ttc, order),
+            near=_joined(self.near, order),
+            q_values=_joined(self.q_values, order) if self.q_values else None,
             agent_id=self.agent_id,
             final_poses=self.final_poses,
             final_active=self.final_active,
