@@ -39,7 +39,7 @@ setup: $(STAMP)
 # viewer's browser tests: a test dependency only. Installed where it is missing and apt-get and
 # root are at hand, saying so first; NO_BROWSER=1 skips it (those tests are then skipped, saying
 # why).
-test-setup: $(STAMP)
+test-setup:
 	@if [ -n "$(NO_BROWSER)" ] || command -v chromium >/dev/null 2>&1; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 	  echo "installing Debian's chromium (about 460 MB) for the replay viewer's browser tests" \
