@@ -44,7 +44,8 @@ test-setup:
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 	  echo "installing Debian's chromium (about 460 MB) for the replay viewer's browser tests" \
 	    "(NO_BROWSER=1 skips it)"; \
-	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } || \
+	    echo "chromium could not be installed: the browser tests will be skipped"; \
 	else echo "chromium not installed (needs apt-get and root): the browser tests will be skipped"; fi
 
 # The main job: the data-set suite, Table-1 rows of the rule-based planners (4 trials, action

@@ -135,7 +135,8 @@ def test_eval_on_a_suite_by_name(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert "time-to-finish" in text and "oracle on test" in text
     result = json.loads(out.read_text())
     assert result["dataset"] == "test" and result["trials"] == 2 and result["episodes"] == 8
-    assert {"mean", "std"} == set(result["collision"])
+    assert {"mean", "std", "interval"} == set(result["collision"])
+    assert "95 % interval over episodes" in text
     assert len(records.read_text().splitlines()) == 1 + 16
     assert result["tie_break"] == "uniform"
     # A data-set file can be given by path too.

@@ -37,7 +37,9 @@ def test_result_has_table_one_fields(dataset: Dataset) -> None:
     assert r["planner"] == "oracle" and r["dataset"] == "mini" and r["trials"] == 2
     assert r["dataset_hash"] == dataset.content_hash()
     for k in ("time_to_finish", "collision", "timeout", "success"):
-        assert set(r[k]) == {"mean", "std"}
+        assert set(r[k]) == {"mean", "std", "interval"}
+        low, high = r[k]["interval"]
+        assert low <= r[k]["mean"] + 1e-9 and r[k]["mean"] <= high + 1e-9
     total = r["collision"]["mean"] + r["timeout"]["mean"] + r["success"]["mean"]
     assert total == pytest.approx(100.0)
     assert set(r["by_intersection"]) <= {"t-intersection", "roundabout", "corner"}
@@ -45,6 +47,25 @@ def test_result_has_table_one_fields(dataset: Dataset) -> None:
     # Without noise the Oracle is deterministic: the trials agree.
     assert r["success"]["std"] == 0.0
     assert len(ev.records) == 48
+
+
+def test_intervals_resample_episodes_not_trials(dataset: Dataset) -> None:
+    from midas.evaluate.stats import bootstrap_mean
+
+    noisy = EvalOptions(trials=3, action_noise=0.3, num_worlds=8)
+    ev = evaluate(NET, SimConfig(), CarFollower(), dataset, noisy)
+    values = ev.episode_values()
+    assert values["episode"] == [ep.id for ep in dataset.episodes]
+    outcome = np.array([r["outcome"] for r in ev.records]).reshape(3, 24)
+    assert values["collision"] == pytest.approx(100 * (outcome == "collision").mean(axis=0))
+    r = ev.result()
+    expected = bootstrap_mean(values["success"], values["kind"])
+    assert r["success"]["interval"] == [round(expected.low, 4), round(expected.high, 4)]
+    assert r["success"]["mean"] == pytest.approx(expected.estimate)
+    for kind, row in r["by_intersection"].items():
+        at = ev.episode_values(kind)
+        assert len(at["success"]) == row["episodes"]
+        assert row["success"]["mean"] == pytest.approx(float(np.mean(at["success"])))
 
 
 def test_records_are_complete_and_consistent(dataset: Dataset) -> None:

@@ -356,15 +356,16 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         f"tie-break {result['tie_break']}, "
         f"hash {result['dataset_hash'][:12]})"
     )
-    header = f"{'':16s} {'time-to-finish':>16s} {'collision %':>14s} {'timeout %':>14s} {'success %':>14s}"
-    print(header)
+    print("mean over trials, [95 % interval over episodes]")
+    names = ("time-to-finish", "collision %", "timeout %", "success %")
+    print(f"{'':16s} " + " ".join(f"{n:>22s}" for n in names))
 
     def row(label: str, m: dict[str, Any]) -> str:
         cells = [
-            f"{m[k]['mean']:7.2f} ± {m[k]['std']:5.2f}"
+            f"{m[k]['mean']:6.2f} [{m[k]['interval'][0]:6.2f}, {m[k]['interval'][1]:6.2f}]"
             for k in ("time_to_finish", "collision", "timeout", "success")
         ]
-        return f"{label:16s} " + " ".join(f"{c:>14s}" for c in cells)
+        return f"{label:16s} " + " ".join(f"{c:>22s}" for c in cells)
 
     print(row("all", result))
     for kind, m in result["by_intersection"].items():
