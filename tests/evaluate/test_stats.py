@@ -10,6 +10,7 @@ from midas.evaluate.stats import (
     Comparison,
     Interval,
     bootstrap_mean,
+    bootstrap_means,
     compare,
     probability_of_improvement,
 )
@@ -124,3 +125,13 @@ def test_interval_helpers() -> None:
     assert ci.scaled(100) == Interval(1.0, 0.5, 2.0)
     assert ci.as_dict(3) == {"estimate": 0.01, "low": 0.005, "high": 0.02, "level": 0.95}
     assert Comparison(Interval(0.1, 0.05, 0.2), Interval(0.9, 0.8, 1.0)).verdict("higher") == "X"
+
+
+def test_metrics_resampled_together_equal_each_alone() -> None:
+    rng = np.random.default_rng(5)
+    stack = rng.random((3, 4, 200))
+    strata = np.arange(200) % 3
+    together = bootstrap_means(stack, strata, seed=2)
+    assert together == [bootstrap_mean(m, strata, seed=2) for m in stack]
+    with pytest.raises(ConfigError, match="metrics, runs, episodes"):
+        bootstrap_means(stack[0])

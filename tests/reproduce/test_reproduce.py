@@ -93,6 +93,11 @@ def test_smoke_budget_end_to_end(tmp_path: Path, tiny_suite: Path) -> None:
         for role in ("test", "test-interaction"):
             assert all(math.isfinite(x) for x in _numbers(rows["noise=0"][role]))
             assert all(math.isfinite(x) for x in _numbers(rows["noise=0.1"][role]))
+            for metric in ("time_to_finish", "collision", "timeout", "success"):
+                entry = rows["noise=0"][role][metric]
+                low, high = entry["interval"]
+                assert low - 1e-6 <= entry["mean"] <= high + 1e-6, (role, metric)
+    assert "] | " in (out / "table1-noise-0.md").read_text()  # the intervals are in the table
     for section in ("noise_sweep", "driver_type", "tie_break", "per_intersection"):
         assert results[section] and all(math.isfinite(x) for x in _numbers(results[section]))
     for name, entry in results["influence"].items():

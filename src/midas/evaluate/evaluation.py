@@ -12,9 +12,15 @@ from typing import Any
 import numpy as np
 
 from midas.errors import ConfigError
-from midas.evaluate.metrics import METRICS, episode_metrics, mean_std
+from midas.evaluate.metrics import (
+    episode_metrics,
+    mean_std,
+    metric_intervals,
+    per_episode_metrics,
+    with_intervals,
+)
 from midas.evaluate.runner import rollout
-from midas.evaluate.stats import Interval, bootstrap_mean
+from midas.evaluate.stats import Interval
 from midas.io import write_atomic
 from midas.names import INTERSECTION_KINDS
 from midas.planners.base import Planner
@@ -118,7 +124,7 @@ class Evaluation:
             "action_noise": self.options.action_noise,
             "ego_beta": self.options.ego_beta,
             "epsilon": self.options.epsilon,
-            **_with_intervals(mean_std(per_trial), intervals),
+            **with_intervals(mean_std(per_trial), intervals),
         }
         by_kind: dict[str, Any] = {}
         for kind in INTERSECTION_KINDS:
@@ -133,39 +139,33 @@ class Evaluation:
             by_kind[kind] = {
                 "episodes": sum(1 for r in self.records if r["intersection_kind"] == kind)
                 // self.options.trials,
-                **_with_intervals(mean_std(per), self.intervals(kind)),
+                **with_intervals(mean_std(per), self.intervals(kind)),
             }
         out["by_intersection"] = by_kind
         return out
 
     def episode_values(self, intersection_kind: str | None = None) -> dict[str, Any]:
-        """Each metric per episode, averaged over the trials ((E,) arrays: a rate as the share
-        of the trials with that outcome, in percent; time-to-finish in steps), with the
-        episodes' ``kind`` (E,) and their ``episode`` ids, for those at ``intersection_kind``
-        (None: all)."""
+        """Each metric per episode over its trials (:func:`per_episode_metrics`: (E,) arrays,
+        rates in percent, time-to-finish in steps), with the episodes' ``kind`` (E,) and their
+        ``episode`` ids, for those at ``intersection_kind`` (None: all)."""
         n, K = len(self.dataset), self.options.trials
         outcome = np.array([OUTCOMES.index(r["outcome"]) for r in self.records]).reshape(K, n)
-        steps = np.array([r["length"] for r in self.records], np.float64).reshape(K, n)
+        steps = np.array([r["length"] for r in self.records]).reshape(K, n)
         keep = np.array(
             [intersection_kind in (None, ep.intersection_kind) for ep in self.dataset.episodes]
         )
-        rates = {
-            name: 100.0 * (outcome == OUTCOMES.index(name)).mean(axis=0)
-            for name in ("collision", "timeout", "success")
-        }
-        values: dict[str, Any] = {"time_to_finish": steps.mean(axis=0), **rates}
+        values = per_episode_metrics(outcome[:, keep], steps[:, keep])
         return {
-            **{name: values[name][keep] for name in METRICS},
+            **values,
             "kind": np.array([ep.kind for ep in self.dataset.episodes])[keep],
             "episode": [ep.id for ep, k in zip(self.dataset.episodes, keep, strict=True) if k],
         }
 
     def intervals(self, intersection_kind: str | None = None) -> dict[str, Interval]:
         """Each metric's 95 % bootstrap interval over the episodes (at ``intersection_kind``;
-        None: all), stratified by episode kind (:func:`midas.evaluate.stats.bootstrap_mean`;
-        the trials of an episode are averaged first: they are repeats, not new samples)."""
+        None: all), stratified by episode kind (:func:`metric_intervals`)."""
         values = self.episode_values(intersection_kind)
-        return {name: bootstrap_mean(values[name], values["kind"]) for name in METRICS}
+        return metric_intervals(values, values["kind"])
 
     def _metrics(self, keep: Any) -> dict[str, float]:
         rows = [r for r in self.records if keep(r)]
@@ -185,15 +185,6 @@ class Evaluation:
     def save_records(self, path: str | os.PathLike[str]) -> None:
         """Write the records as CSV, atomically."""
         write_atomic(path, self.records_csv())
-
-
-def _with_intervals(
-    metrics: dict[str, dict[str, float]], intervals: dict[str, Interval]
-) -> dict[str, dict[str, Any]]:
-    return {
-        name: {**entry, "interval": [round(intervals[name].low, 4), round(intervals[name].high, 4)]}
-        for name, entry in metrics.items()
-    }
 
 
 def evaluate(

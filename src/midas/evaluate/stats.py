@@ -167,15 +167,39 @@ def bootstrap_mean(
     """The mean of ``values`` ((S, E) runs × episodes, or (E,) for one run) with its stratified
     two-level bootstrap interval; ``strata`` (E,) labels the episodes' strata (None: one)."""
     data = _values("values", values)
+    (interval,) = bootstrap_means(data[None], strata, resamples=resamples, level=level, seed=seed)
+    return interval
+
+
+def bootstrap_means(
+    values: ArrayLike,
+    strata: ArrayLike | None = None,
+    *,
+    resamples: int = RESAMPLES,
+    level: float = 0.95,
+    seed: int = 0,
+) -> list[Interval]:
+    """:func:`bootstrap_mean` of M metrics of the same runs and episodes at once, ``values``
+    (M, S, E), every metric resampled with the same draws (so each equals its own
+    :func:`bootstrap_mean`, at a quarter of the cost for four)."""
+    stack = np.asarray(values, dtype=np.float64)
+    if stack.ndim != 3:
+        raise ConfigError(f"values: expected (metrics, runs, episodes), got shape {stack.shape}")
+    data = [_values("values", m) for m in stack]
     _check(level, resamples)
-    S, E = data.shape
+    S, E = data[0].shape
     groups = _strata(strata, E)
     rng = np.random.default_rng(seed)
-    replicates = []
+    replicates: list[list[NDArray[np.float64]]] = [[] for _ in data]
     for r in _chunks(resamples):
         runs = rng.integers(0, S, (r, S)) if S > 1 else np.zeros((r, 1), np.intp)
-        replicates.append(_run_means(data, runs, _episode_draws(rng, groups, (r, S))).mean(1))
-    return _interval(float(data.mean()), np.concatenate(replicates), level)
+        episodes = _episode_draws(rng, groups, (r, S))
+        for m, metric in enumerate(data):
+            replicates[m].append(_run_means(metric, runs, episodes).mean(1))
+    return [
+        _interval(float(metric.mean()), np.concatenate(reps), level)
+        for metric, reps in zip(data, replicates, strict=True)
+    ]
 
 
 def probability_of_improvement(x_runs: ArrayLike, y_runs: ArrayLike) -> float:

@@ -19,7 +19,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from midas.errors import ConfigError
-from midas.evaluate.metrics import episode_metrics, mean_std
+from midas.evaluate.metrics import (
+    METRICS,
+    episode_metrics,
+    mean_std,
+    metric_intervals,
+    per_episode_metrics,
+    with_intervals,
+)
 from midas.names import INTERSECTION_KINDS, MODELS, RULE_PLANNERS, TIE_BREAKS
 from midas.reproduce import experiments as X
 from midas.reproduce.jobs import Job
@@ -222,6 +229,23 @@ def _over_trials(result: Mapping[str, Any], name: str, kind: int | None = None) 
     return dict(mean_std(rows))
 
 
+def _episode_values(
+    result: Mapping[str, Any], name: str, kind: int | None = None
+) -> tuple[dict[str, NDArray[np.float64]], NDArray[np.int8]]:
+    """Each metric per episode of block ``name`` over its trials (at intersection kind
+    ``kind``; None: all), and the episodes' kinds (the strata of the intervals)."""
+    keep = result["block"] == result["blocks"].index(name)
+    trials = np.unique(result["trial"][keep]).size
+    shape = (trials, int(keep.sum()) // trials)  # trial-major within the block
+    at = np.ones(shape[1], np.bool_)
+    if kind is not None:
+        at = result["intersection_kind"][keep].reshape(shape)[0] == kind
+    values = per_episode_metrics(
+        result["outcome"][keep].reshape(shape)[:, at], result["length"][keep].reshape(shape)[:, at]
+    )
+    return values, result["kind"][keep].reshape(shape)[0, at]
+
+
 def _row(
     policies: Sequence[Policy],
     results: Mapping[str, Any],
@@ -239,12 +263,18 @@ def _row(
     if not found:
         return None
     first, result = found[0]
+    per_run = [_episode_values(r, block, kind) for _, r in found]
+    strata = per_run[0][1]
+    stacked = {m: np.stack([values[m] for values, _ in per_run]) for m in METRICS}
+    intervals = metric_intervals(stacked, strata)
     if first.seed is None:
         trials = int(
             np.unique(result["trial"][result["block"] == result["blocks"].index(block)]).size
         )
-        return X.rule_row({**_over_trials(result, block, kind), "trials": trials})
-    return X.over_runs([_over_trials(r, block, kind) for _, r in found])
+        row = X.rule_row({**_over_trials(result, block, kind), "trials": trials})
+    else:
+        row = X.over_runs([_over_trials(r, block, kind) for _, r in found])
+    return with_intervals(row, intervals)
 
 
 def model_groups(policies: Sequence[Policy]) -> dict[str, list[Policy]]:

@@ -46,7 +46,11 @@ def _cell(entry: Mapping[str, Any] | tuple[float, float] | None) -> str:
     if entry is None:
         return ""
     mean, std = (entry["mean"], entry["std"]) if isinstance(entry, Mapping) else entry
-    return f"{mean:.2f} ± {std:.2f}"
+    text = f"{mean:.2f} ± {std:.2f}"
+    if isinstance(entry, Mapping) and "interval" in entry:
+        low, high = entry["interval"]
+        text += f" [{low:.2f}, {high:.2f}]"
+    return text
 
 
 class Table:
