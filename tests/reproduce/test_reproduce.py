@@ -98,6 +98,14 @@ def test_smoke_budget_end_to_end(tmp_path: Path, tiny_suite: Path) -> None:
                 low, high = entry["interval"]
                 assert low - 1e-6 <= entry["mean"] <= high + 1e-6, (role, metric)
     assert "] | " in (out / "table1-noise-0.md").read_text()  # the intervals are in the table
+    # The claims: a row for each, its verdict one of three, first on the page.
+    ids = [c["id"] for c in results["claims"]]
+    assert {"table1-collision-test", "noise-unchanged-test", "driver-type-safest"} <= set(ids)
+    assert {"intersection-safest-t-intersection", "driver-type-flat-timeout"} <= set(ids)
+    assert all(
+        c["verdict"] in ("holds", "does not hold", "not resolved") for c in results["claims"]
+    )
+    assert (out / "claims.csv").read_text().count("\n") == 1 + len(ids)
     for section in ("noise_sweep", "driver_type", "tie_break", "per_intersection"):
         assert results[section] and all(math.isfinite(x) for x in _numbers(results[section]))
     for name, entry in results["influence"].items():
@@ -114,6 +122,9 @@ def test_smoke_budget_end_to_end(tmp_path: Path, tiny_suite: Path) -> None:
     assert provenance["command"] == "midas reproduce --budget smoke"
     assert set(provenance["dataset_hashes"]) >= {"test", "test-interaction", "validation"}
     assert provenance["jobs_failed"] == {}
+    assert provenance["policy_source"] == "trained: smoke"
+    assert set(provenance["policies"]) == {"oracle", "car-follower", *(f"{m}-0" for m in MODELS)}
+    assert all(len(provenance["policies"][f"{m}-0"]["sha256"]) == 64 for m in MODELS)
     # The page: every figure inline, every link to a file that exists, nothing from a network.
     page = (out / "index.html").read_text()
     links = re.findall(r"(?:href|src)=['\"]([^'\"]+)['\"]", page)
@@ -121,6 +132,7 @@ def test_smoke_budget_end_to_end(tmp_path: Path, tiny_suite: Path) -> None:
     assert files and all((out / link).is_file() for link in files)
     assert not [link for link in links if "://" in link]
     assert page.count("src='data:image/svg+xml;base64,") == len(FIGURES)
+    assert page.index("id='claims'") < page.index("<figure")
     # A rerun: every job from the cache, the same numbers.
     _, again = reproduce(
         out,

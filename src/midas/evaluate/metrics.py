@@ -35,9 +35,9 @@ def per_episode_metrics(outcome: ArrayLike, steps: ArrayLike) -> dict[str, NDArr
     noise draws: this is the unit the intervals resample."""
     out = np.asarray(outcome)
     length = np.asarray(steps, dtype=np.float64)
-    if out.ndim != 2 or out.shape != length.shape or out.size == 0:
+    if out.ndim != 2 or out.shape != length.shape or out.shape[0] == 0:
         raise ConfigError(
-            f"expected (trials, episodes) outcomes and lengths of one shape, got {out.shape} "
+            f"expected (trials ≥ 1, episodes) outcomes and lengths of one shape, got {out.shape} "
             f"and {length.shape}"
         )
     return {

@@ -17,6 +17,7 @@ from typing import Any
 from midas.errors import ConfigError, DatasetError
 from midas.names import DEFAULT_DATASETS_DIR, MODELS
 from midas.provenance import versions
+from midas.reproduce.claims import claims
 from midas.reproduce.jobs import Job, JobReport, run_jobs
 from midas.reproduce.pipeline import (
     TABLE_SETS,
@@ -173,6 +174,7 @@ def reproduce(
     if train_report is not None:
         report.failures.update(train_report.failures)
     data = assemble(every, report.results)
+    data["claims"] = claims(every, report.results)
     extra: dict[str, str] = {}
     if _plot_training_curves(runs_dir, out_dir / "training-curves"):
         extra["training-curves"] = (
@@ -182,7 +184,8 @@ def reproduce(
     provenance = _provenance(argv, every, hashes, report, time.perf_counter() - start)
     provenance["code_sha256"] = code["code"]
     provenance["budget"] = budget
-    provenance["policies"] = policies if budget is None else f"trained: {budget}"
+    # Where the policies came from; provenance["policies"] keeps each one's hash.
+    provenance["policy_source"] = policies if budget is None else f"trained: {budget}"
     write_report(out_dir, data, provenance, extra)
     return out_dir, report
 

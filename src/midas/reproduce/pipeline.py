@@ -246,6 +246,46 @@ def _episode_values(
     return values, result["kind"][keep].reshape(shape)[0, at]
 
 
+@dataclass(frozen=True)
+class EpisodeStack:
+    """One planner's per-episode metrics on one block: ``values`` metric → (S, E) (S runs: the
+    seeds of a learned model, one for a rule-based planner; each entry an episode's value over
+    its trials), ``strata`` (E,) the episodes' kinds."""
+
+    values: dict[str, NDArray[np.float64]]
+    strata: NDArray[np.int8]
+
+
+def _found(
+    policies: Sequence[Policy], results: Mapping[str, Any], job: str
+) -> list[tuple[Policy, Mapping[str, Any]]]:
+    return [
+        (p, results[job.format(label=p.label)])
+        for p in policies
+        if job.format(label=p.label) in results
+    ]
+
+
+def episode_stack(
+    policies: Sequence[Policy],
+    results: Mapping[str, Any],
+    job: str,
+    block: str,
+    kind: int | None = None,
+) -> EpisodeStack | None:
+    """The per-episode metrics of a planner's runs (``policies``: its seeds) of ``job`` (a
+    template with ``{label}``) on ``block`` (at intersection kind ``kind``), or None where no
+    run has finished, or its runs hold no such block or no episode at that kind."""
+    found = [(p, r) for p, r in _found(policies, results, job) if block in r["blocks"]]
+    if not found:
+        return None
+    per_run = [_episode_values(r, block, kind) for _, r in found]
+    if per_run[0][1].size == 0:
+        return None
+    values = {m: np.stack([v[m] for v, _ in per_run]) for m in METRICS}
+    return EpisodeStack(values, per_run[0][1])
+
+
 def _row(
     policies: Sequence[Policy],
     results: Mapping[str, Any],
@@ -254,19 +294,12 @@ def _row(
     kind: int | None = None,
 ) -> dict[str, Any] | None:
     """One model's row: over the trials of a rule-based planner, or over a learned model's
-    seeds (each seed's value kept)."""
-    found = [
-        (p, results[job.format(label=p.label)])
-        for p in policies
-        if job.format(label=p.label) in results
-    ]
-    if not found:
+    seeds (each seed's value kept), each metric with its interval (:func:`episode_stack`)."""
+    stack = episode_stack(policies, results, job, block, kind)
+    if stack is None:
         return None
+    found = _found(policies, results, job)
     first, result = found[0]
-    per_run = [_episode_values(r, block, kind) for _, r in found]
-    strata = per_run[0][1]
-    stacked = {m: np.stack([values[m] for values, _ in per_run]) for m in METRICS}
-    intervals = metric_intervals(stacked, strata)
     if first.seed is None:
         trials = int(
             np.unique(result["trial"][result["block"] == result["blocks"].index(block)]).size
@@ -274,7 +307,7 @@ def _row(
         row = X.rule_row({**_over_trials(result, block, kind), "trials": trials})
     else:
         row = X.over_runs([_over_trials(r, block, kind) for _, r in found])
-    return with_intervals(row, intervals)
+    return with_intervals(row, metric_intervals(stack.values, stack.strata))
 
 
 def model_groups(policies: Sequence[Policy]) -> dict[str, list[Policy]]:

@@ -84,9 +84,23 @@ class Table:
 
 
 # ---------------------------------------------------------------------------------- tables
+def claims_table(rows: Sequence[Mapping[str, str]]) -> Table:
+    """The claims table (:mod:`midas.reproduce.claims`)."""
+    t = Table(
+        "claims",
+        "The paper's claims against ours: each value with its 95 % interval (seeds and episodes "
+        "resampled), the verdict computed from the intervals",
+        ["Claim", "Where", "The paper", "Ours", "Verdict"],
+    )
+    for row in rows:
+        t.add([row["claim"], row["section"], row["paper"], row["ours"], row["verdict"]])
+    return t
+
+
 def tables(data: Mapping[str, Any]) -> list[Table]:
-    """Every table of the report from :func:`midas.reproduce.pipeline.assemble`'s data."""
-    out = []
+    """Every table of the report from :func:`midas.reproduce.pipeline.assemble`'s data (with
+    the claims table first where ``data["claims"]`` holds its rows)."""
+    out = [claims_table(data["claims"])] if data.get("claims") else []
     metrics = list(_METRIC_TITLES)
     for noise in ("0", "0.1"):
         t = Table(
@@ -551,6 +565,10 @@ def _page(
         "<h1>MIDAS: the paper's section 4, reproduced</h1>",
         f"<p>Command: <code>{html.escape(str(provenance.get('command', '')))}</code></p>",
     ]
+    claims = [t for t in table_list if t.name == "claims"]
+    for t in claims:
+        parts.append(f"<h2 id='claims'>{html.escape(t.title)}</h2>{t.html()}")
+        parts.append("<p><a href='claims.csv'>CSV</a> · <a href='claims.md'>Markdown</a></p>")
     for name, caption in captions.items():
         # Each figure embedded whole as a data URI: the page needs no other file, and the
         # figures' SVG ids cannot collide.
@@ -562,6 +580,8 @@ def _page(
             "</figcaption></figure>"
         )
     for t in table_list:
+        if t.name == "claims":
+            continue
         parts.append(f"<h2 id='{html.escape(t.name)}'>{html.escape(t.title)}</h2>{t.html()}")
         parts.append(f"<p><a href='{t.name}.csv'>CSV</a> · <a href='{t.name}.md'>Markdown</a></p>")
     parts.append(
