@@ -10,6 +10,8 @@ older than its inputs is caught without a network.
     python tools/lock.py compile            # make lock: re-resolve, keeping today's pins
     python tools/lock.py compile --upgrade  # make upgrade: the newest versions allowed
     python tools/lock.py check              # exit 1, saying why, when the lock is stale
+    python tools/lock.py lowest --output F  # make test-lowest: the lower bounds, this Python
+    python tools/lock.py diff LOCK FREEZE   # make test-latest: what differs from the lock
 
 The digest check needs only the standard library (it runs before any venv exists); where
 ``packaging`` is importable, ``check`` also evaluates every requirement against its pin on every

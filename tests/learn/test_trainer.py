@@ -95,6 +95,18 @@ def test_stopped_and_resumed_equals_uninterrupted(tmp_path: Path, suite: Path) -
         _resumed(tmp_path / "split", suite, lr=0.5)
 
 
+def test_resume_refuses_more_updates_than_its_steps_earn(tmp_path: Path, suite: Path) -> None:
+    _train(tmp_path / "run", suite, total_steps=200)
+    state = load_checkpoint(tmp_path / "run" / "last.pt")
+    earned = state["counters"]["env_steps"] * state["train_config"]["updates_per_episode_step"]
+    assert state["counters"]["updates"] + state["pending_updates"] <= earned + 1
+    for pending in (10**40, earned + 2.0):  # 10**40 pending updates ran on for ever
+        hostile = {k: v for k, v in state.items() if k not in ("format", "version")}
+        save_checkpoint({**hostile, "pending_updates": pending}, tmp_path / "run" / "last.pt")
+        with pytest.raises(CheckpointError, match="environment steps earn"):
+            _resumed(tmp_path / "run", suite)
+
+
 def test_a_run_keeps_the_simulator_to_its_threads(tmp_path: Path, suite: Path) -> None:
     """``threads``: torch's and the simulator's parallel kernels' (validation runs them: beside
     another run on a small machine, more threads than the run's share slow it by a third or

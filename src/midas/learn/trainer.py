@@ -467,6 +467,16 @@ class Trainer:
         self.learner.load_state_dict(data, source)
         self.counters = {k: int(v) for k, v in data["counters"].items()}
         self.pending_updates = float(data["pending_updates"])
+        # Updates are earned by environment steps only: more than those earned would run on
+        # for as long as they say (10**40 of them is a hang, not an error).
+        earned = self.counters["env_steps"] * self.config.updates_per_episode_step
+        owed = self.counters["updates"] + self.pending_updates
+        if owed > earned * (1 + 1e-9) + 1:
+            raise CheckpointError(
+                f"{source}: {self.counters['updates']} updates done and {self.pending_updates:g} "
+                f"pending exceed the {earned:g} that {self.counters['env_steps']} environment "
+                "steps earn"
+            )
         if set(data["rng"]) != set(self.rngs):
             raise CheckpointError(
                 f"{source}: field 'rng' must hold the random streams {', '.join(self.rngs)}"
