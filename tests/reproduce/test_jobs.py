@@ -185,3 +185,31 @@ def test_auto_runs_on_ray_where_installed_unless_local_workers_are_asked_for(
     assert jobs.choose_backend("ray", None, None) == "ray"
     with pytest.raises(ConfigError, match="backend must be one of auto, local, ray"):
         jobs.choose_backend("dask", None, None)
+
+
+def test_progress_weighs_the_eta_by_cost(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from midas.reproduce import jobs as J
+
+    clock = iter([100.0, 190.0])  # started at 100 s; the costly job ends 90 s later
+    monkeypatch.setattr(J.time, "perf_counter", lambda: next(clock))
+    heavy, light = Job("heavy", "m:f", {}, cost=9.0), Job("light", "m:f", {}, cost=1.0)
+    shown = J._Progress([heavy, light], enabled=True)
+    if shown.bar is not None:  # the plain line, as without tqdm
+        shown.bar.close()
+        shown.bar = None
+    capsys.readouterr()
+    shown.update(1, finished=[heavy])
+    line = capsys.readouterr().err.strip()
+    assert line == "1/2 jobs, 1 running, 0 left, ETA 0.2 min"  # 90 s × 1/9 = 10 s
+
+
+def test_jobs_carry_their_cost_outside_the_cache_key() -> None:
+    from midas.reproduce.pipeline import by_cost
+
+    cheap = Job("a", "m:f", {"planner": "oracle", "blocks": [{"trials": 1}]})
+    dear = Job("b", "m:f", {"planner": "pretrained:midas/0", "blocks": [{"trials": 2}]})
+    ordered = by_cost([cheap, dear])
+    assert [(j.name, j.cost) for j in ordered] == [("b", 20.0), ("a", 1.0)]
+    assert ordered[1].key() == cheap.key()

@@ -123,6 +123,7 @@ def test_smoke_budget_end_to_end(tmp_path: Path, tiny_suite: Path) -> None:
     assert set(provenance["dataset_hashes"]) >= {"test", "test-interaction", "validation"}
     assert provenance["jobs_failed"] == {}
     assert provenance["policy_source"] == "trained: smoke"
+    assert provenance["backend"] in ("local", "ray") and "ray" in provenance["versions"]
     assert set(provenance["policies"]) == {"oracle", "car-follower", *(f"{m}-0" for m in MODELS)}
     assert all(len(provenance["policies"][f"{m}-0"]["sha256"]) == 64 for m in MODELS)
     # The page: every figure inline, every link to a file that exists, nothing from a network.

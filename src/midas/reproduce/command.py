@@ -16,7 +16,7 @@ from typing import Any
 
 from midas.errors import ConfigError, DatasetError
 from midas.names import DEFAULT_DATASETS_DIR, MODELS
-from midas.provenance import versions
+from midas.provenance import PACKAGES, versions
 from midas.reproduce.claims import claims
 from midas.reproduce.jobs import Job, JobReport, run_jobs
 from midas.reproduce.pipeline import (
@@ -228,6 +228,7 @@ def _provenance(
         "jobs_failed": {n: f.error for n, f in report.failures.items()},
         "wall_s": round(wall_s, 1),
         "job_wall_s": round(sum(report.wall_s.values()), 1),
-        "versions": versions(),
+        "backend": report.backend,
+        "versions": versions((*PACKAGES, "ray")),
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
     }

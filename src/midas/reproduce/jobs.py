@@ -76,12 +76,15 @@ class Job:
             config, returning a dict (JSON values and NumPy arrays).
         config: Its JSON-ready argument.
         inputs: Name → content hash of every file the job reads.
+        cost: Its expected cost relative to the others (the progress line's ETA weighs the
+            jobs by it; not part of :meth:`key`).
     """
 
     name: str
     function: str
     config: Mapping[str, Any]
     inputs: Mapping[str, str] = field(default_factory=dict)
+    cost: float = 1.0
 
     def key(self) -> str:
         """SHA-256 of the function, the config and the inputs' hashes (hex)."""
@@ -118,6 +121,8 @@ class JobReport:
         cached: Names of the jobs whose results came from the cache.
         rejected: Names of the jobs whose cache entry failed its checksum (run again).
         wall_s: Job name → seconds its successful run took (cached jobs: as recorded).
+        backend: Where the jobs ran: ``local`` (a process pool, or in this process with no
+            workers) or ``ray`` (:func:`choose_backend`'s choice for ``auto``).
     """
 
     results: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -125,6 +130,7 @@ class JobReport:
     cached: list[str] = field(default_factory=list)
     rejected: list[str] = field(default_factory=list)
     wall_s: dict[str, float] = field(default_factory=dict)
+    backend: str = "local"
 
 
 # ---------------------------------------------------------------------------------- the cache
@@ -255,11 +261,15 @@ def _worker_execute(function: str, config: dict[str, Any]) -> tuple[dict[str, An
 
 
 class _Progress:
-    """Jobs done / running / left with an ETA, on one line (tqdm when installed)."""
+    """Jobs done / running / left with an ETA, on one line (tqdm when installed). The ETA
+    weighs the jobs by their :attr:`Job.cost`: the cost done so far against the time it took."""
 
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.enabled, self.start = total, enabled, time.perf_counter()
+    def __init__(self, jobs: Sequence[Job], enabled: bool) -> None:
+        self.total, self.enabled, self.start = len(jobs), enabled, time.perf_counter()
+        self.cost = {job.name: max(float(job.cost), 1e-9) for job in jobs}
+        self.total_cost = sum(self.cost.values())
         self.done = self.failed = 0
+        self.done_cost = 0.0
         self.bar: Any = None
         if enabled:
             try:
@@ -267,24 +277,37 @@ class _Progress:
             except ImportError:
                 pass
             else:
-                self.bar = tqdm(total=total, unit="job", file=sys.stderr, dynamic_ncols=True)
+                self.bar = tqdm(
+                    total=self.total_cost,
+                    file=sys.stderr,
+                    dynamic_ncols=True,
+                    bar_format="{percentage:3.0f}%|{bar}| {elapsed}<{remaining}, {postfix}",
+                )
 
-    def update(self, running: int, finished: int = 0, failed: int = 0) -> None:
-        self.done += finished
-        self.failed += failed
+    def update(
+        self, running: int, finished: Sequence[Job] = (), failed: Sequence[Job] = ()
+    ) -> None:
+        """``running`` jobs under way now; ``finished`` and ``failed`` just ended."""
+        self.done += len(finished)
+        self.failed += len(failed)
+        cost = sum(self.cost[j.name] for j in (*finished, *failed))
+        self.done_cost += cost
         if not self.enabled:
             return
-        left = self.total - self.done - self.failed - running
-        status = f"{running} running, {left} left" + (f", {self.failed} failed" if failed else "")
+        ended = self.done + self.failed
+        left = self.total - ended - running
+        status = f"{ended}/{self.total} jobs, {running} running, {left} left" + (
+            f", {self.failed} failed" if self.failed else ""
+        )
         if self.bar is not None:
-            self.bar.update(finished + failed)
+            self.bar.update(cost)
             self.bar.set_postfix_str(status, refresh=True)
             return
         elapsed = time.perf_counter() - self.start
-        finished_all = self.done + self.failed
-        eta = elapsed / finished_all * (self.total - finished_all) if finished_all else math.nan
+        share = self.done_cost / self.total_cost
+        eta = elapsed / share * (1 - share) if share > 0 else math.nan
         eta_text = f"{eta / 60:.1f} min" if math.isfinite(eta) else "?"
-        print(f"jobs {finished_all}/{self.total} done, {status}, ETA {eta_text}", file=sys.stderr)
+        print(f"{status}, ETA {eta_text}", file=sys.stderr)
 
     def close(self) -> None:
         if self.bar is not None:
@@ -323,7 +346,7 @@ def run_jobs(
     backend = choose_backend(backend, workers, ray_address)
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
-    report = JobReport()
+    report = JobReport(backend=backend)
     todo: list[Job] = []
     for job in jobs:
         try:
@@ -337,8 +360,8 @@ def run_jobs(
         else:
             report.results[job.name], report.wall_s[job.name] = hit
             report.cached.append(job.name)
-    shown = _Progress(len(jobs), progress)
-    shown.update(0, finished=len(report.cached))
+    shown = _Progress(jobs, progress)
+    shown.update(0, finished=[job for job in jobs if job.name in set(report.cached)])
     try:
         if not todo:
             return report
@@ -382,10 +405,10 @@ def _run_here(
             except Exception as error:
                 if attempt == retries:
                     report.failures[job.name] = _failure(job, error, attempt + 1)
-                    shown.update(0, failed=1)
+                    shown.update(0, failed=[job])
                 continue
             _finish(job, outcome, cache, report)
-            shown.update(0, finished=1)
+            shown.update(0, finished=[job])
             break
 
 
@@ -429,10 +452,10 @@ def _run_pool(
                                 ] = job
                         else:
                             report.failures[job.name] = _failure(job, error, tries[job.name])
-                            shown.update(min(workers, len(running)), failed=1)
+                            shown.update(min(workers, len(running)), failed=[job])
                         continue
                     _finish(job, outcome, cache, report)
-                    shown.update(min(workers, len(running)), finished=1)
+                    shown.update(min(workers, len(running)), finished=[job])
 
 
 def _run_ray(
@@ -463,7 +486,9 @@ def _run_ray(
 
         for job in todo:
             submit(job)
-        shown.update(len(running))
+        # Every job is submitted at once; only as many as the cluster has CPUs run at a time.
+        slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        shown.update(min(slots, len(running)))
         while running:
             done, _ = ray.wait(list(running), num_returns=1)
             for ref in done:
@@ -476,10 +501,10 @@ def _run_ray(
                         submit(job)
                     else:
                         report.failures[job.name] = _failure(job, cause, tries[job.name])
-                        shown.update(len(running), failed=1)
+                        shown.update(min(slots, len(running)), failed=[job])
                     continue
                 _finish(job, outcome, cache, report)
-                shown.update(len(running), finished=1)
+                shown.update(min(slots, len(running)), finished=[job])
     finally:
         if started:
             ray.shutdown()

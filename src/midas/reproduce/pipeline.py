@@ -7,6 +7,7 @@ draws and writes them.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -202,8 +203,9 @@ _STEP_COST = {"midas": 10.0, "social-attention": 2.0, "deepset": 2.0, "mlp": 1.0
 
 
 def by_cost(jobs: Sequence[Job]) -> list[Job]:
-    """The jobs, most expensive first (so that two workers do not end on one long job): the
-    planner's step cost times the episode-trials of the job's blocks, roughly."""
+    """The jobs with their :attr:`Job.cost`, most expensive first (so that two workers do not
+    end on one long job): the planner's step cost times the trials of the job's blocks,
+    roughly."""
 
     def cost(job: Job) -> float:
         c = job.config
@@ -213,7 +215,8 @@ def by_cost(jobs: Sequence[Job]) -> list[Job]:
         blocks = c.get("blocks", [{"trials": 1}])
         return step * sum(int(b.get("trials", 1)) for b in blocks)
 
-    return sorted(jobs, key=cost, reverse=True)
+    costed = [dataclasses.replace(job, cost=cost(job)) for job in jobs]
+    return sorted(costed, key=lambda job: job.cost, reverse=True)
 
 
 # ---------------------------------------------------------------------------------- assembly

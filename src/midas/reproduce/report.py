@@ -30,7 +30,7 @@ from midas.reproduce.experiments import INFLUENCE_REGION_BOUNDS, INFLUENCE_REGIO
 from midas.reproduce.pipeline import BETA_SWEEP, FRAMES_KEY, NOISE_SWEEP, TABLE_SETS
 
 _METRIC_TITLES = {
-    "time_to_finish": "Time-to-finish",
+    "time_to_finish": "Time-to-finish (steps)",
     "collision": "Collision (%)",
     "timeout": "Timeout (%)",
     "success": "Success (%)",
@@ -327,16 +327,27 @@ def _agreement_figure(data: Mapping[str, Any]) -> Any:
 
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
     for model, entry in data["agreement"].items():
-        xs = [x if math.isfinite(x) else 4.0 for x in entry["threshold_s"]]
-        ax.errorbar(
-            xs,
-            entry["agree_pct"],
-            yerr=entry["agree_pct_std"],
+        finite = [i for i, x in enumerate(entry["threshold_s"]) if math.isfinite(x)]
+        every = [i for i, x in enumerate(entry["threshold_s"]) if not math.isfinite(x)]
+        (line, *_) = ax.errorbar(
+            [entry["threshold_s"][i] for i in finite],
+            [entry["agree_pct"][i] for i in finite],
+            yerr=[entry["agree_pct_std"][i] for i in finite],
             marker="o",
             capsize=3,
             label=display(model),
         )
-    ax.set_xlabel("τ₁₀ threshold (s; 4 = all steps)")
+        if every:  # all steps: a point of its own, not a threshold on the same curve
+            ax.errorbar(
+                [4.0] * len(every),
+                [entry["agree_pct"][i] for i in every],
+                yerr=[entry["agree_pct_std"][i] for i in every],
+                marker="s",
+                linestyle="none",
+                capsize=3,
+                color=line.get_color(),
+            )
+    ax.set_xlabel("τ₁₀ threshold (s; the squares at 4: all steps)")
     ax.set_ylabel("agrees with the Oracle (% of steps)")
     ax.set_title("Experiment 4: highly interactive situations")
     ax.legend(fontsize=8)

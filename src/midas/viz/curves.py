@@ -121,9 +121,10 @@ def plot_histories(by_model: Histories, out: str | os.PathLike[str]) -> list[Pat
             mean, std = (np.array(x) for x in mean_std_over_runs(values))
             label = f"{MODEL_DISPLAY_NAMES.get(model, model)} ({entry['seeds']} seeds)"
             (line,) = ax.plot(entry["steps"], mean, label=label)
-            ax.fill_between(
-                entry["steps"], mean - std, mean + std, alpha=0.2, color=line.get_color()
-            )
+            low, high = mean - std, mean + std
+            if section == "validation":  # rates: a band past 0 or 100 % means nothing
+                low, high = np.clip(low, 0.0, 100.0), np.clip(high, 0.0, 100.0)
+            ax.fill_between(entry["steps"], low, high, alpha=0.2, color=line.get_color())
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)
