@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numba
@@ -13,12 +14,14 @@ from midas.errors import CheckpointError
 from midas.learn import Trainer, preset
 from midas.learn.pretrained import (
     CARD_ROWS,
+    card_episode_values,
     check_policy,
     export_policy,
     list_policies,
     load_policy,
     parse_policy_name,
     pretrained_planner,
+    rescore_policies,
     results_table,
 )
 from midas.roads import builtin_map
@@ -106,6 +109,34 @@ def test_export_load_and_check_round_trip(
     assert (outcome, steps) == (card["check"]["outcome"], card["check"]["steps"])
     assert len(outcome) == 12  # the whole (small) validation set
     assert "| MLP | validation | 0 | 1 |" in results_table([card])
+    # Each row holds each episode's outcome and length: the table's intervals come from them.
+    row = card["scores"]["test-interaction@0.1"]
+    assert len(row["outcomes"]) == len(row["lengths"].split()) == 6 and set(row["outcomes"]) <= set(
+        "sct"
+    )
+    values = card_episode_values(row, "row")
+    assert values is not None and values["success"].mean() == pytest.approx(row["success"])
+    assert values["time_to_finish"].mean() == pytest.approx(row["time_to_finish"])
+    assert "100.00 ± 0.00 [100.00, 100.00] |" in results_table([card])
+    for bad in ({"outcomes": "sx", "lengths": "1 2"}, {"outcomes": "ss", "lengths": "1"}):
+        with pytest.raises(CheckpointError, match="outcomes"):
+            card_episode_values({**row, **bad}, "row")
+    # A card of an older export gains them by `policies rescore`; a score that moved is refused.
+    card_path = shipped / "mlp-seed5.json"
+    exported = card_path.read_bytes()
+    old = json.loads(exported)
+    for r in old["scores"].values():
+        del r["outcomes"], r["lengths"]
+    card_path.write_text(json.dumps(old, indent=1) + "\n")
+    assert "±" in results_table([old]) and "[" not in results_table([old]).splitlines()[2]
+    assert main(["policies", "rescore", "--dir", str(shipped), "--datasets-dir", str(suite)]) == 0
+    assert card_path.read_bytes() == exported
+    old["scores"]["test@0.0"]["collision"] = 50.0
+    card_path.write_text(json.dumps(old, indent=1) + "\n")
+    with pytest.raises(CheckpointError, match=r"test@0\.0 scores"):
+        rescore_policies(shipped, suite)
+    assert json.loads(card_path.read_text())["scores"]["test@0.0"]["collision"] == 50.0
+    card_path.write_bytes(exported)
     assert main(["policies", "table", "--dir", str(shipped)]) == 0
     assert "| MLP | test |" in capsys.readouterr().out
     # the command, keeping to one thread (as `make learned` runs it beside a training run)

@@ -92,6 +92,15 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     datasets_dir_option(q)
     threads_option(q, "threads of the simulator and torch (default: one per core)")
     q.set_defaults(func=_cmd_policies_export)
+    q = pol.add_parser(
+        "rescore",
+        help="evaluate the policies again and write each episode's outcome into the cards that "
+        "lack it (cards of an older export); refuses where a score differs from its card",
+    )
+    q.add_argument("--dir", default=None, help="policy directory (default: the package's)")
+    datasets_dir_option(q)
+    threads_option(q, "threads of the simulator and torch (default: one per core)")
+    q.set_defaults(func=_cmd_policies_rescore)
     q = pol.add_parser("table", help="the Markdown table of the shipped policies' scores")
     q.add_argument("--dir", default=None, help="policy directory (default: the package's)")
     q.set_defaults(func=_cmd_policies_table)
@@ -212,6 +221,18 @@ def _cmd_policies_export(args: argparse.Namespace) -> int:
             f"{run} → {out}/{card['model']}-seed{card['seed']}: test success {test['success']:.1f}%, "
             f"collision {test['collision']:.1f}%, timeout {test['timeout']:.1f}%"
         )
+    return 0
+
+
+def _cmd_policies_rescore(args: argparse.Namespace) -> int:
+    from midas.learn.pretrained import POLICY_DIR, rescore_policies
+
+    common.apply_threads(args.threads)
+    changed = rescore_policies(args.dir or POLICY_DIR, args.datasets_dir)
+    for path in changed:
+        print(f"wrote the per-episode outcomes into {path}")
+    if not changed:
+        print("every card holds its per-episode outcomes already")
     return 0
 
 

@@ -25,6 +25,18 @@ from midas.sim.world import World
 RESET_OPTIONS = ("episode", "num_agents")
 
 
+def is_action(space: spaces.Space[Any], action: Any) -> bool:
+    """Whether ``action`` is a member of the stop/go ``space``: a plain int 0 or 1 at once, the
+    space deciding for the rest (numpy integers, bools), and a value the space cannot even
+    convert (Gymnasium 1.1 raises OverflowError on ints past int64) is not a member."""
+    if type(action) is int:
+        return 0 <= action <= 1
+    try:
+        return bool(space.contains(action))
+    except (OverflowError, TypeError, ValueError):
+        return False
+
+
 class Frames:
     """An env's ``rgb_array`` frames: the renderer is made at the first frame, so an env that
     never renders never imports matplotlib."""

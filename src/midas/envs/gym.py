@@ -20,6 +20,7 @@ from midas.envs.common import (
     EpisodeSource,
     Frames,
     check_seed,
+    is_action,
     observation_space,
     reset_options,
     resolve_settings,
@@ -132,7 +133,7 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
     ) -> tuple[Observation, SupportsFloat, bool, bool, dict[str, Any]]:
         if self.episode is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        if not self.action_space.contains(action):
+        if not is_action(self.action_space, action):
             raise ConfigError(f"action must be 0 (stop) or 1 (go), got {action!r}")
         self._action[0] = int(action)
         self.world.step(self._action)

@@ -23,6 +23,7 @@ from midas.envs.common import (
     EpisodeSource,
     Frames,
     check_seed,
+    is_action,
     observation_space,
     reset_options,
     resolve_settings,
@@ -291,11 +292,7 @@ class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: igno
         self._actions[0] = 0
         for agent in self.agents:
             action = actions[agent]
-            # The common case first; the space decides for the rest (numpy integers, bools).
-            if not (
-                (type(action) is int and 0 <= action <= 1)
-                or self.action_spaces[agent].contains(action)
-            ):
+            if not is_action(self.action_spaces[agent], action):
                 raise ConfigError(f"{agent}: action must be 0 (stop) or 1 (go), got {action!r}")
             self._actions[0, self._vehicle_of[agent]] = int(action)
         self.world.step_vehicles(self._actions, self._controlled)

@@ -164,6 +164,105 @@ def planner_by_name(name: str, sim: SimConfig, device: str = "cpu") -> Planner:
     return make_planner(name)
 
 
+#: How a card row writes each episode's outcome (one letter per episode, in the data set's order).
+OUTCOME_LETTERS: dict[str, str] = {"success": "s", "collision": "c", "timeout": "t"}
+_SCORED = ("success", "collision", "timeout", "time_to_finish")
+
+
+def card_scores(planner: Planner, sim: SimConfig, datasets: dict[str, Any]) -> dict[str, Any]:
+    """A card's ``scores``: for each row of :data:`CARD_ROWS` (1 trial) its data set's hash, the
+    four metrics, and each episode's outcome (``outcomes``, :data:`OUTCOME_LETTERS`) and length
+    in steps (``lengths``, space-separated), from which :func:`results_table` draws intervals."""
+    from midas.evaluate.evaluation import EvalOptions, evaluate
+    from midas.roads.resolve import builtin_map
+
+    road = builtin_map()
+    scores: dict[str, Any] = {}
+    for name, noise in CARD_ROWS:
+        evaluation = evaluate(
+            road, sim, planner, datasets[name], EvalOptions(trials=1, action_noise=noise)
+        )
+        row = evaluation.result()
+        scores[f"{name}@{noise}"] = {
+            "dataset_hash": row["dataset_hash"],
+            **{k: row[k]["mean"] for k in _SCORED},
+            "outcomes": "".join(OUTCOME_LETTERS[r["outcome"]] for r in evaluation.records),
+            "lengths": " ".join(str(r["length"]) for r in evaluation.records),
+        }
+    return scores
+
+
+def card_episode_values(row: dict[str, Any], where: str) -> dict[str, Any] | None:
+    """The per-episode metrics of a card row ((E,) arrays, :func:`per_episode_metrics`), or
+    None for a row without them (a card written before they were recorded).
+
+    Raises:
+        CheckpointError: if the outcomes or lengths are malformed or disagree with each other.
+    """
+    import numpy as np
+
+    from midas.evaluate.metrics import per_episode_metrics
+    from midas.sim import kernels as K
+
+    if "outcomes" not in row:
+        return None
+    outcomes, lengths = row.get("outcomes"), row.get("lengths")
+    codes = {"s": K.SUCCESS, "c": K.COLLISION, "t": K.TIMEOUT}
+    if not isinstance(outcomes, str) or not isinstance(lengths, str) or set(outcomes) - set(codes):
+        raise CheckpointError(f"{where}: 'outcomes' must be letters s, c, t and 'lengths' a string")
+    try:
+        steps = [int(x) for x in lengths.split()]
+    except ValueError:
+        raise CheckpointError(f"{where}: 'lengths' must be integers") from None
+    if len(steps) != len(outcomes) or not outcomes:
+        raise CheckpointError(
+            f"{where}: {len(outcomes)} outcomes and {len(steps)} lengths; expected one of each "
+            "per episode"
+        )
+    outcome = np.array([[codes[c] for c in outcomes]])
+    return per_episode_metrics(outcome, np.array([steps]))
+
+
+def rescore_policies(
+    directory: str | os.PathLike[str] = POLICY_DIR,
+    datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
+) -> list[str]:
+    """Evaluate every policy in ``directory`` again on :data:`CARD_ROWS` and write the
+    per-episode outcomes and lengths into the cards that lack them (a card of an older export);
+    returns the cards changed. Nothing is written unless each row's metrics are the card's.
+
+    Raises:
+        CheckpointError: if a policy scores otherwise than its card says (the policy, the data
+            sets or the simulator changed).
+    """
+    from midas.roads.resolve import builtin_map
+    from midas.scenarios.suite import load_suite_dataset
+
+    changed = []
+    for card in list_policies(directory):
+        if all("outcomes" in row for row in card["scores"].values()):
+            continue
+        network, _ = load_policy(card["model"], card["seed"], directory)
+        sim = SimConfig.from_dict(card["sim_config"])
+        planner = QNetworkPlanner(network, name=f"pretrained:{card['model']}/{card['seed']}")
+        road = builtin_map()
+        datasets = {n: load_suite_dataset(n, road, datasets_dir, sim) for n, _ in CARD_ROWS}
+        scores = card_scores(planner, sim, datasets)
+        stem = Path(directory) / policy_stem(card["model"], card["seed"])
+        for key, row in scores.items():
+            old = card["scores"].get(key, {})
+            if any(old.get(k) != row[k] for k in ("dataset_hash", *_SCORED)):
+                raise CheckpointError(
+                    f"{stem}.json: {key} scores {[row[k] for k in _SCORED]} now, the card says "
+                    f"{[old.get(k) for k in _SCORED]}: the policy, the data sets or the "
+                    "simulator changed"
+                )
+        card["scores"] = scores
+        write_atomic(stem.with_suffix(".json"), (json.dumps(card, indent=1) + "\n").encode())
+        changed.append(str(stem.with_suffix(".json")))
+    return changed
+
+
 def export_policy(
     run_dir: str | os.PathLike[str],
     datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
@@ -175,7 +274,6 @@ def export_policy(
     row of :data:`CARD_ROWS` and on its check episodes; writes the weights, the card and the check
     episodes into ``directory``; returns the card.
     """
-    from midas.evaluate.evaluation import EvalOptions, evaluate
     from midas.evaluate.runner import rollout
     from midas.learn.trainer import spread_indices
     from midas.roads.resolve import builtin_map
@@ -203,14 +301,7 @@ def export_policy(
     sim = SimConfig.from_dict(data["sim_config"])
     road = builtin_map()
     datasets = {name: load_suite_dataset(name, road, datasets_dir, sim) for name, _ in CARD_ROWS}
-    scores: dict[str, Any] = {}
-    for name, noise in CARD_ROWS:
-        options = EvalOptions(trials=1, action_noise=noise)
-        row = evaluate(road, sim, planner, datasets[name], options).result()
-        scores[f"{name}@{noise}"] = {
-            "dataset_hash": row["dataset_hash"],
-            **{k: row[k]["mean"] for k in ("success", "collision", "timeout", "time_to_finish")},
-        }
+    scores = card_scores(planner, sim, datasets)
     validation = datasets["validation"]
     check = validation.subset("check", spread_indices(len(validation), CHECK_EPISODES))
     rec = rollout(road, sim, planner, check.specs)
@@ -255,18 +346,27 @@ def export_policy(
 
 def results_table(cards: list[dict[str, Any]]) -> str:
     """Table-1 rows of the given cards: mean ± sample std over each model's seeds, per data set
-    and action noise (the learned rows of docs/results.md are this table of the shipped policies)."""
+    and action noise, and the 95 % interval that resamples the seeds and, within each, the
+    episodes (:func:`midas.evaluate.metrics.metric_intervals`; where every card of the row holds
+    its per-episode outcomes). The learned rows of docs/results.md are this table of the shipped
+    policies."""
     import statistics
 
+    import numpy as np
+
+    from midas.evaluate.metrics import metric_intervals
+
     lines = [
-        "| Model | Data set | Action noise | Seeds | Time-to-finish | Collision % | Timeout % "
-        "| Success % |",
+        "| Model | Data set | Action noise | Seeds | Time-to-finish (steps) | Collision % "
+        "| Timeout % | Success % |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    metrics = ("time_to_finish", "collision", "timeout", "success")
 
-    def cell(values: list[float]) -> str:
+    def cell(values: list[float], interval: Any = None) -> str:
         std = statistics.stdev(values) if len(values) > 1 else 0.0
-        return f"{statistics.fmean(values):.2f} ± {std:.2f}"
+        text = f"{statistics.fmean(values):.2f} ± {std:.2f}"
+        return text + (f" [{interval.low:.2f}, {interval.high:.2f}]" if interval else "")
 
     for model in MODELS:
         group = [c for c in cards if c["model"] == model]
@@ -274,11 +374,21 @@ def results_table(cards: list[dict[str, Any]]) -> str:
             continue
         for name, noise in CARD_ROWS:
             key = f"{name}@{noise}"
-            rows = [c["scores"][key] for c in group if key in c["scores"]]
-            if not rows:
+            found = [c for c in group if key in c["scores"]]
+            if not found:
                 continue
-            metrics = ("time_to_finish", "collision", "timeout", "success")
-            cells = " | ".join(cell([r[m] for r in rows]) for m in metrics)
+            rows = [c["scores"][key] for c in found]
+            per_seed = [
+                card_episode_values(c["scores"][key], f"{model}/{c['seed']} {key}") for c in found
+            ]
+            intervals: dict[str, Any] = {}
+            if (
+                all(v is not None for v in per_seed)
+                and len({len(v["success"]) for v in per_seed if v}) == 1
+            ):
+                stacked = {m: np.stack([v[m] for v in per_seed if v is not None]) for m in metrics}
+                intervals = metric_intervals(stacked)
+            cells = " | ".join(cell([r[m] for r in rows], intervals.get(m)) for m in metrics)
             lines.append(
                 f"| {MODEL_DISPLAY_NAMES[model]} | {name} | {noise:g} | {len(rows)} | {cells} |"
             )
