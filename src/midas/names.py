@@ -21,6 +21,14 @@ PRESETS: tuple[str, ...] = ("paper", "cpu", "smoke")
 RULE_PLANNERS: tuple[str, ...] = ("oracle", "car-follower")
 #: How tables and figures write them.
 RULE_PLANNER_DISPLAY_NAMES: dict[str, str] = {"oracle": "Oracle", "car-follower": "Car Follower"}
+
+
+def display_name(planner: str) -> str:
+    """How tables, figures and claims name a planner (a model or a rule-based planner; any
+    other name as it is)."""
+    return MODEL_DISPLAY_NAMES.get(planner) or RULE_PLANNER_DISPLAY_NAMES.get(planner, planner)
+
+
 #: How a learned planner's name begins: ``checkpoint:PATH`` (a network of ``midas train``) or
 #: ``pretrained:MODEL[/SEED]`` (a shipped one, :mod:`midas.learn.pretrained`).
 LEARNED_PLANNER_PREFIXES: tuple[str, ...] = ("checkpoint:", "pretrained:")

@@ -11,7 +11,9 @@ from midas.evaluate.stats import (
     Interval,
     bootstrap_mean,
     bootstrap_means,
+    bootstrap_ratio,
     compare,
+    compare_ratios,
     probability_of_improvement,
 )
 
@@ -135,3 +137,54 @@ def test_metrics_resampled_together_equal_each_alone() -> None:
     assert together == [bootstrap_mean(m, strata, seed=2) for m in stack]
     with pytest.raises(ConfigError, match="metrics, runs, episodes"):
         bootstrap_means(stack[0])
+
+
+def test_a_ratio_with_unit_denominators_is_the_mean() -> None:
+    rng = np.random.default_rng(6)
+    x, y = rng.random((4, 300)), rng.random((3, 300))
+    strata = np.arange(300) % 4
+    ones_x, ones_y = np.ones_like(x), np.ones_like(y)
+    mean = bootstrap_mean(x, strata, seed=3)
+    ratio = bootstrap_ratio(x, ones_x, strata, seed=3)
+    assert ratio.estimate == pytest.approx(mean.estimate)
+    assert (ratio.low, ratio.high) == pytest.approx((mean.low, mean.high))
+    difference = compare_ratios((x, ones_x), (y, ones_y), strata, seed=3)
+    assert difference.low == pytest.approx(compare(x, y, strata, seed=3).difference.low)
+    assert difference.high == pytest.approx(compare(x, y, strata, seed=3).difference.high)
+
+
+def test_a_ratio_pools_the_steps_of_its_episodes() -> None:
+    # two episodes: one went 1 of 1 steps, the other 0 of 3: the pooled rate is 1/4, not 1/2
+    ci = bootstrap_ratio([[1.0, 0.0]], [[1.0, 3.0]], resamples=500)
+    assert ci.estimate == pytest.approx(0.25)
+    # the only replicates are {e1,e1} 1.0, {e1,e2} 0.25, {e2,e2} 0.0: the interval spans them
+    assert ci.low == 0.0 and ci.high == 1.0
+    # a clustered binomial rate: 400 episodes of 5 steps each, all steps of an episode alike
+    went = (np.arange(400) % 4 == 0) * 5.0
+    ci = bootstrap_ratio(went[None], np.full((1, 400), 5.0), resamples=4000, seed=1)
+    half = 1.959964 * np.sqrt(0.25 * 0.75 / 400)  # episodes, not steps, are the samples
+    assert (ci.low, ci.high) == pytest.approx((0.25 - half, 0.25 + half), abs=0.006)
+
+
+def test_a_ratio_refuses_what_has_no_denominator() -> None:
+    with pytest.raises(ConfigError, match="one shape"):
+        bootstrap_ratio(np.zeros((1, 3)), np.ones((1, 4)))
+    with pytest.raises(ConfigError, match="positive sum"):
+        bootstrap_ratio(np.zeros((2, 3)), np.array([[1.0, 1, 1], [0, 0, 0]]))
+    with pytest.raises(ConfigError, match="same episodes"):
+        compare_ratios((np.zeros((1, 3)), np.ones((1, 3))), (np.zeros((1, 4)), np.ones((1, 4))))
+
+
+def test_two_statistics_of_the_same_runs_draw_their_runs_together() -> None:
+    # run 0 scores 0 and run 1 scores 1 in both halves: drawn together, the difference is 0
+    values = np.array([[0.0] * 50, [1.0] * 50])
+    ones = np.ones_like(values)
+    first, second = np.r_[np.ones(25), np.zeros(25)], np.r_[np.zeros(25), np.ones(25)]
+    together = compare_ratios(
+        (values * first, ones * first), (values * second, ones * second), same_runs=True
+    )
+    assert together.low == together.high == 0.0
+    apart = compare_ratios((values * first, ones * first), (values * second, ones * second))
+    assert apart.high - apart.low > 0.5
+    with pytest.raises(ConfigError, match="as many runs"):
+        compare_ratios((values, ones), (values[:1], ones[:1]), same_runs=True)

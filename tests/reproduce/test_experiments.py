@@ -18,9 +18,29 @@ def test_influence_curve_of_a_planner_that_always_goes_or_never_goes() -> None:
     assert always["precedes_s"] == [-0.5, 0.0, 1.0]  # the agent precedes by −shift·dt
     assert always["go_pct"] == [100.0, 100.0, 100.0]
     assert never["go_pct"] == [0.0, 0.0, 0.0]
-    # Per shift, the go steps over all its steps: (15 + 5) / (30 + 20) at shift −10.
+    # Per shift, the mean of its episodes' go %: (15/30 + 5/20) / 2 at shift −10.
     half = X.influence_curve(shift, np.array([15, 5, 25, 0]), length, dt=0.1)
-    assert half["go_pct"] == [0.0, 100.0, 40.0]
+    assert half["go_pct"] == [0.0, 100.0, 37.5]
+    assert half["episodes"] == [1, 1, 2]
+    # An episode without a step (an empty window) is left out; a shift with none is NaN.
+    empty = X.influence_curve(shift, np.array([15, 0, 25, 0]), np.array([30, 0, 25, 0]), 0.1)
+    assert empty["go_pct"][1:] == [100.0, 50.0] and math.isnan(empty["go_pct"][0])
+    assert empty["episodes"] == [0, 1, 1]
+
+
+def test_the_interaction_window_runs_from_the_agent_or_its_latest_step_to_the_site() -> None:
+    # Episode 0: the agent comes into range at step 2 (before the window's latest opening, 4);
+    # the ego reaches the site (s = 10) at step 5. Episode 1: the agent never comes into range:
+    # the window opens at step 3. Episode 2: the ego never moves: to the episode's end.
+    episode = np.array([0] * 7 + [1] * 6 + [2] * 4)
+    t = np.r_[np.arange(7), np.arange(6), np.arange(4)]
+    in_range = np.array([0, 0, 1, 0, 1, 1, 1] + [0] * 6 + [0] * 4)
+    ego_s = np.array([0, 2, 4, 6, 8, 10, 12, 0, 2, 4, 6, 8, 10, 0, 0, 0, 0], float)
+    window = X.interaction_window(episode, t, in_range, ego_s, [4, 3, 1], [10.0, 10.0, 10.0])
+    first = [False, False, True, True, True, False, False]
+    second = [False, False, False, True, True, False]
+    third = [False, True, True, True]
+    assert window.tolist() == first + second + third
 
 
 def test_influence_regions_are_the_papers() -> None:
@@ -49,9 +69,6 @@ def test_influence_regions_are_the_papers() -> None:
         False,
     ]
     assert masks["site clear"].tolist() == [False] * 7 + [True, True]
-    curve = {"precedes_s": x.tolist(), "go_pct": [50, 90, 100, 80, 10, 20, 30, 70, 90]}
-    regions = X.influence_regions(curve)
-    assert regions == {"ambiguous": 90.0, "agent first": 20.0, "site clear": 80.0}
 
 
 def test_agreement_of_the_oracle_with_itself_is_complete() -> None:
@@ -90,6 +107,11 @@ def test_reward_by_agents_groups_the_crowded_steps_together() -> None:
     assert out["0"]["median"] == 2.0 and out["0"]["mean"] == 2.0 and out["0"]["steps"] == 3
     assert out["6+"]["mean"] == -6.0 and out["6+"]["steps"] == 2
     assert out["0"]["q1"] == pytest.approx(1.5) and out["0"]["q3"] == pytest.approx(2.5)
+    # The paper's whiskers (0.5th, 99.5th percentiles) by default; others when asked.
+    assert out["0"]["whisker_low"] == pytest.approx(1.01)
+    assert out["0"]["whisker_high"] == pytest.approx(2.99)
+    wide = X.reward_by_agents(in_range, reward, largest=6, whiskers=(5.0, 95.0))
+    assert wide["0"]["whisker_low"] == pytest.approx(1.1)
 
 
 def test_rows_over_seeds_and_over_trials() -> None:
@@ -132,18 +154,27 @@ def test_illustrations_pick_a_following_and_a_left_turn_episode_by_disagreement(
         X.illustrative_episodes(episode, tau, gap, oracle, model, kinds, left[:2], 10.0)
 
 
-def test_illustration_steps_span_the_disagreement_with_a_margin() -> None:
-    t = np.arange(40)
-    tau = np.full(40, 1.0)
-    oracle = np.zeros(40, np.int8)
-    model = np.zeros(40, np.int8)
-    model[[12, 20]] = 1
-    assert X.illustration_steps(t, tau, oracle, model) == [7, 16, 25]
+def test_illustration_steps_are_a_sequence_around_the_decisive_moment() -> None:
+    t = np.arange(60)
+    tau = np.full(60, 1.0)
+    oracle = np.zeros(60, np.int8)
+    model = np.zeros(60, np.int8)
+    model[[22, 30]] = 1  # the first disagreement, at step 22, is the decisive moment
+    assert X.illustration_steps(t, tau, oracle, model) == [12, 17, 22, 27, 32, 37]
     model[:] = 0
-    model[[1, 38]] = 1  # the margin stops at the episode's ends
-    assert X.illustration_steps(t, tau, oracle, model) == [0, 20, 39]
-    tau[[1, 38]] = 5.0  # not highly interactive: no disagreement, the whole episode is spread
-    assert X.illustration_steps(t, tau, oracle, model) == [0, 20, 39]
+    model[[3, 50]] = 1  # near the start: the sequence begins with the episode
+    assert X.illustration_steps(t, tau, oracle, model) == [0, 5, 10, 15, 20, 25]
+    model[:] = 0
+    model[57] = 1  # near the end: it ends with the episode
+    assert X.illustration_steps(t, tau, oracle, model) == [34, 39, 44, 49, 54, 59]
+    tau[57] = 5.0  # not highly interactive: no decisive moment, from the episode's start
+    assert X.illustration_steps(t, tau, oracle, model) == [0, 5, 10, 15, 20, 25]
+    # an episode shorter than the sequence: the frames closer together; fewer steps than
+    # frames: the last one repeated
+    short = X.illustration_steps(np.arange(12), np.ones(12), np.zeros(12), np.ones(12))
+    assert short == [0, 2, 4, 6, 8, 10]
+    tiny = X.illustration_steps(np.arange(4), np.ones(4), np.zeros(4), np.ones(4))
+    assert tiny == [0, 1, 2, 3, 3, 3]
 
 
 def test_mean_and_std_over_runs_skip_the_missing_points() -> None:

@@ -34,6 +34,8 @@ FIGURES = (
     "fig7-interactive",
     "fig7-episodes",
     "a1-reward-by-agents",
+    "fig1-map",
+    "b1-interaction-settings",
     "training-curves",
 )
 SHIFTS = (-20, -10, 0, 10, 20)  # one per region of the influence figure, and later arrivals
@@ -102,27 +104,34 @@ def test_smoke_budget_end_to_end(tmp_path: Path, tiny_suite: Path) -> None:
     ids = [c["id"] for c in results["claims"]]
     assert {"table1-collision-test", "noise-unchanged-test", "driver-type-safest"} <= set(ids)
     assert {"intersection-safest-t-intersection", "driver-type-flat-timeout"} <= set(ids)
+    assert {"influence-ambiguous", "influence-agent-first", "influence-site-clear"} <= set(ids)
+    assert {"agreement-interactive", "reward-by-density"} <= set(ids)
     assert all(
         c["verdict"] in ("holds", "does not hold", "not resolved") for c in results["claims"]
     )
     assert (out / "claims.csv").read_text().count("\n") == 1 + len(ids)
     for section in ("noise_sweep", "driver_type", "tie_break", "per_intersection"):
         assert results[section] and all(math.isfinite(x) for x in _numbers(results[section]))
-    for name, entry in results["influence"].items():
-        assert all(math.isfinite(v) for v in entry["regions"].values()), name
-        assert entry["precedes_s"] == [2.0, 1.0, 0.0, -1.0, -2.0][::-1]
+    for name, protocols in results["influence"].items():
+        assert list(protocols) == ["window", "all steps"], name
+        for entry in protocols.values():
+            for region in entry["regions"].values():
+                low, high = region["interval"]
+                assert low - 1e-9 <= region["mean"] <= high + 1e-9, name
+            assert entry["precedes_s"] == [2.0, 1.0, 0.0, -1.0, -2.0][::-1]
     assert set(results["agreement"]) == set(MODELS)
     # Experiment 4's typical episodes: drawn from frames, which stay out of results.json.
     assert "illustration_frames" not in results
     drawn = results["typical_episodes"]["midas"]
     assert drawn and {ep["role"] for ep in drawn} <= {"car-following", "left-turn"}
     for ep in drawn:
-        assert len(ep["frame_steps"]) == 3 and set(ep["frame_steps"]) <= set(ep["t"])
+        assert len(ep["frame_steps"]) == 6 and set(ep["frame_steps"]) <= set(ep["t"])
     provenance = record["provenance"]
     assert provenance["command"] == "midas reproduce --budget smoke"
     assert set(provenance["dataset_hashes"]) >= {"test", "test-interaction", "validation"}
     assert provenance["jobs_failed"] == {}
     assert provenance["policy_source"] == "trained: smoke"
+    assert provenance["training_curves_source"].startswith("recomputed from the runs' logs")
     assert provenance["backend"] in ("local", "ray") and "ray" in provenance["versions"]
     assert set(provenance["policies"]) == {"oracle", "car-follower", *(f"{m}-0" for m in MODELS)}
     assert all(len(provenance["policies"][f"{m}-0"]["sha256"]) == 64 for m in MODELS)

@@ -256,3 +256,121 @@ def compare(
             probability_of_improvement(x.mean(1), y.mean(1)), np.concatenate(improvements), level
         ),
     )
+
+
+def _ratio_data(
+    numerators: ArrayLike, denominators: ArrayLike, name: str
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    num = _values(f"{name} numerators", numerators)
+    den = _values(f"{name} denominators", denominators)
+    if num.shape != den.shape:
+        raise ConfigError(
+            f"{name}: numerators {num.shape} and denominators {den.shape} must have one shape"
+        )
+    if (den < 0).any() or (den.sum(axis=1) <= 0).any():
+        raise ConfigError(f"{name}: denominators must be ≥ 0 with a positive sum in every run")
+    return num, den
+
+
+def _run_ratios(
+    num: NDArray[np.float64],
+    den: NDArray[np.float64],
+    runs: NDArray[np.intp],
+    episodes: NDArray[np.intp],
+) -> NDArray[np.float64]:
+    """(r, S) each drawn run's Σ numerators / Σ denominators over its drawn episodes (NaN where
+    the drawn episodes have no denominator)."""
+    top = num[runs[:, :, None], episodes].sum(axis=2)
+    bottom = den[runs[:, :, None], episodes].sum(axis=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.where(bottom > 0, top / bottom, np.nan), dtype=np.float64)
+
+
+def _mean_of_defined(ratios: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(r,) the mean over each replicate's runs whose ratio is defined (NaN where none is)."""
+    defined = np.isfinite(ratios)
+    n = defined.sum(axis=1)
+    total = np.where(defined, ratios, 0.0).sum(axis=1)
+    return np.asarray(np.where(n > 0, total / np.maximum(n, 1), np.nan), np.float64)
+
+
+def _ratio_interval(estimate: float, replicates: NDArray[np.float64], level: float) -> Interval:
+    """:func:`_interval` over the replicates whose drawn episodes had a denominator."""
+    kept = replicates[np.isfinite(replicates)]
+    if kept.size == 0:
+        raise ConfigError("every bootstrap replicate drew episodes without a denominator")
+    return _interval(estimate, kept, level)
+
+
+def bootstrap_ratio(
+    numerators: ArrayLike,
+    denominators: ArrayLike,
+    strata: ArrayLike | None = None,
+    *,
+    resamples: int = RESAMPLES,
+    level: float = 0.95,
+    seed: int = 0,
+) -> Interval:
+    """A pooled ratio per run, averaged over the runs, with its stratified two-level bootstrap
+    interval: ``numerators`` and ``denominators`` are (S, E) per-episode sums (e.g. the steps an
+    episode went and the steps it had in a window), the statistic is the mean over runs of
+    Σₑ numerator / Σₑ denominator. Episodes are the clusters: the steps of one episode are never
+    resampled apart. A drawn run whose drawn episodes have no denominator has no ratio: its
+    replicate averages the others (and a replicate with none is left out). With every
+    denominator 1 this is :func:`bootstrap_mean` (the same draws)."""
+    num, den = _ratio_data(numerators, denominators, "bootstrap_ratio")
+    _check(level, resamples)
+    S, E = num.shape
+    groups = _strata(strata, E)
+    rng = np.random.default_rng(seed)
+    replicates = []
+    for r in _chunks(resamples):
+        runs = rng.integers(0, S, (r, S)) if S > 1 else np.zeros((r, 1), np.intp)
+        episodes = _episode_draws(rng, groups, (r, S))
+        replicates.append(_mean_of_defined(_run_ratios(num, den, runs, episodes)))
+    estimate = float(np.mean(num.sum(axis=1) / den.sum(axis=1)))
+    return _ratio_interval(estimate, np.concatenate(replicates), level)
+
+
+def compare_ratios(
+    x: tuple[ArrayLike, ArrayLike],
+    y: tuple[ArrayLike, ArrayLike],
+    strata: ArrayLike | None = None,
+    *,
+    resamples: int = RESAMPLES,
+    level: float = 0.95,
+    seed: int = 0,
+    same_runs: bool = False,
+) -> Interval:
+    """ratio(X) − ratio(Y) (:func:`bootstrap_ratio`'s statistic) with its interval; ``x`` and
+    ``y`` are (numerators, denominators), (Sx, E) and (Sy, E) over the same episodes, resampled
+    as :func:`compare` does (runs apart, episodes together). With every denominator 1 this is
+    :func:`compare`'s difference (the same draws). ``same_runs``: X and Y are two statistics of
+    the same runs (e.g. two regions of one planner's episodes), drawn together."""
+    xn, xd = _ratio_data(*x, "compare_ratios x")
+    yn, yd = _ratio_data(*y, "compare_ratios y")
+    if xn.shape[1] != yn.shape[1]:
+        raise ConfigError(
+            f"compare_ratios: both planners must have driven the same episodes, got "
+            f"{xn.shape[1]} and {yn.shape[1]}"
+        )
+    _check(level, resamples)
+    (Sx, E), Sy = xn.shape, yn.shape[0]
+    if same_runs and Sx != Sy:
+        raise ConfigError(f"compare_ratios: same_runs needs as many runs of each, got {Sx}, {Sy}")
+    groups = _strata(strata, E)
+    rng = np.random.default_rng(seed)
+    slots = max(Sx, Sy)
+    differences = []
+    for r in _chunks(resamples):
+        episodes = _episode_draws(rng, groups, (r, slots))
+        runs_x = rng.integers(0, Sx, (r, Sx)) if Sx > 1 else np.zeros((r, 1), np.intp)
+        if same_runs:
+            runs_y = runs_x
+        else:
+            runs_y = rng.integers(0, Sy, (r, Sy)) if Sy > 1 else np.zeros((r, 1), np.intp)
+        mx = _mean_of_defined(_run_ratios(xn, xd, runs_x, episodes[:, :Sx]))
+        my = _mean_of_defined(_run_ratios(yn, yd, runs_y, episodes[:, :Sy]))
+        differences.append(mx - my)
+    estimate = float(np.mean(xn.sum(1) / xd.sum(1)) - np.mean(yn.sum(1) / yd.sum(1)))
+    return _ratio_interval(estimate, np.concatenate(differences), level)

@@ -91,6 +91,7 @@ class StepTrace:
         in_range: (S,) int64: agents in the ego's observation range.
         front_gap: (S,) float64, metres: footprint gap from the ego to the vehicle ahead on its
             route (inf: none), as the Car Follower reads it.
+        ego_s: (S,) float64, metres: the ego's arc length along its route before the step.
         reward: (S,) float64: the ego's reward for the step.
         outcome: (E,) int8: each episode's outcome (1 success, 2 collision, 3 timeout).
         scene: The whole scene at every step (``trace(..., scenes=True)``), else None.
@@ -104,6 +105,7 @@ class StepTrace:
     tau11: NDArray[np.float64]
     in_range: NDArray[np.int64]
     front_gap: NDArray[np.float64]
+    ego_s: NDArray[np.float64]
     reward: NDArray[np.float64]
     outcome: NDArray[np.int8]
     scene: SceneTrace | None = None
@@ -172,6 +174,7 @@ def trace(
         rows.tau11.append(tau11)
         rows.in_range.append(near.sum(axis=1).astype(np.int64))
         rows.front_gap.append(st.front_gap[running].copy())
+        rows.ego_s.append(st.s[running, 0].copy())
         world.step(actions, observe=observe)
         rows.reward.append(world.reward[running].copy())
         if scene is not None:
@@ -203,6 +206,7 @@ def trace(
         tau11=_joined(rows.tau11, order),
         in_range=_joined(rows.in_range, order),
         front_gap=_joined(rows.front_gap, order),
+        ego_s=_joined(rows.ego_s, order),
         reward=_joined(rows.reward, order),
         outcome=outcome,
         scene=None if scene is None else scene.result(order),
@@ -220,6 +224,7 @@ class _StepRows:
     tau11: list[NDArray[np.float64]] = field(default_factory=list)
     in_range: list[NDArray[np.int64]] = field(default_factory=list)
     front_gap: list[NDArray[np.float64]] = field(default_factory=list)
+    ego_s: list[NDArray[np.float64]] = field(default_factory=list)
     reward: list[NDArray[np.float64]] = field(default_factory=list)
 
 

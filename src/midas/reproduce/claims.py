@@ -14,6 +14,12 @@ episodes. The rules (each a function below, tested on constructed data):
   points: holds; wholly outside it: does not hold; else not resolved.
 - "flat across driver types" (:func:`flat`): every value's interval inside one band of
   ``FLAT_WIDTH`` points: holds; two values surely further apart than that: does not hold.
+- "more than 94 %" (:func:`exceeds`): the interval lies above the bound: holds; below it: does
+  not hold; it contains the bound: not resolved.
+
+Rates of steps (experiment 3's go %, fig. 6, experiment 4's agreement, A.1's reward per step)
+are pooled per episode and resampled with their episodes (:func:`midas.evaluate.stats.
+bootstrap_ratio`): the steps of one episode are never treated as independent samples.
 """
 
 from __future__ import annotations
@@ -22,8 +28,18 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
-from midas.evaluate.stats import Comparison, Interval, bootstrap_mean, compare
-from midas.names import INTERSECTION_KINDS, MODEL_DISPLAY_NAMES, MODELS, RULE_PLANNER_DISPLAY_NAMES
+import numpy as np
+from numpy.typing import NDArray
+
+from midas.evaluate.stats import (
+    Comparison,
+    Interval,
+    bootstrap_mean,
+    bootstrap_ratio,
+    compare,
+    compare_ratios,
+)
+from midas.names import INTERSECTION_KINDS, MODELS, display_name
 from midas.reproduce import paper
 from midas.reproduce.pipeline import (
     BETA_SWEEP,
@@ -31,8 +47,10 @@ from midas.reproduce.pipeline import (
     EpisodeStack,
     Policy,
     episode_stack,
+    influence_stack,
     model_groups,
 )
+from midas.sim.config import SimConfig
 
 Verdict = Literal["holds", "does not hold", "not resolved"]
 VERDICTS: tuple[Verdict, ...] = ("holds", "does not hold", "not resolved")
@@ -42,6 +60,15 @@ UNCHANGED_MARGIN = 0.5
 #: A rate counts as flat across the driver types when all of it lies in a band this wide,
 #: percentage points.
 FLAT_WIDTH = 1.0
+#: The paper's bound on the ego's go % in the ambiguous region of experiment 3.
+AMBIGUOUS_GO_PCT = 94.0
+#: Fig. 6's "small TTC, collision immediate": the first bin of τ₁₁, seconds.
+SMALL_TTC_S = 0.25
+#: Experiment 4's highly interactive situations: τ₁₀ below this, seconds.
+INTERACTIVE_TAU10_S = 1.0
+#: A.1's reward per step counts as consistent across densities when all of it lies in a band
+#: this wide (a fifth of the reward of a step going at β = 0, 1.5).
+REWARD_FLAT_WIDTH = 0.3
 _SUBJECT = "midas"
 
 
@@ -66,11 +93,13 @@ class Claim:
     verdict: Verdict
 
 
-def better(comparison: Comparison, lower_is_better: bool = True) -> Verdict:
-    """Whether X (the comparison's first planner) is better than Y."""
-    if comparison.difference.high < 0:
+def better(comparison: Comparison | Interval, lower_is_better: bool = True) -> Verdict:
+    """Whether X (the comparison's first planner) is better than Y, from the comparison or the
+    interval of X − Y."""
+    difference = comparison.difference if isinstance(comparison, Comparison) else comparison
+    if difference.high < 0:
         return "holds" if lower_is_better else "does not hold"
-    if comparison.difference.low > 0:
+    if difference.low > 0:
         return "does not hold" if lower_is_better else "holds"
     return "not resolved"
 
@@ -102,12 +131,17 @@ def flat(intervals: Sequence[Interval], width: float = FLAT_WIDTH) -> Verdict:
     return "not resolved"
 
 
+def exceeds(interval: Interval, bound: float) -> Verdict:
+    """Whether a value is above ``bound``."""
+    if interval.low > bound:
+        return "holds"
+    if interval.high < bound:
+        return "does not hold"
+    return "not resolved"
+
+
 def _ci(ci: Interval) -> str:
     return f"{ci.estimate:.2f} [{ci.low:.2f}, {ci.high:.2f}]"
-
-
-def _name(model: str) -> str:
-    return MODEL_DISPLAY_NAMES.get(model) or RULE_PLANNER_DISPLAY_NAMES.get(model, model)
 
 
 class _Data:
@@ -116,6 +150,13 @@ class _Data:
     def __init__(self, policies: Sequence[Policy], results: Mapping[str, Any]) -> None:
         self.groups = model_groups(policies)
         self.results = results
+
+    def runs(self, planner: str, job: str) -> list[Mapping[str, Any]]:
+        """The finished results of ``job`` (a template with ``{label}``) of ``planner``'s runs
+        (none unless all of them finished)."""
+        members = self.groups.get(planner, [])
+        found = [self.results.get(job.format(label=p.label)) for p in members]
+        return [r for r in found if r is not None] if all(r is not None for r in found) else []
 
     def stack(
         self, planner: str, noise: float, block: str, kind: str | None = None
@@ -146,15 +187,15 @@ def _fewest(
         c = compare(subject.values[metric], stack.values[metric], subject.strata)
         parts.append(better(c))
         words.append(
-            f"{_name(rival)} {_ci(bootstrap_mean(stack.values[metric], stack.strata))} "
-            f"(MIDAS − {_name(rival)} [{c.difference.low:.2f}, {c.difference.high:.2f}])"
+            f"{display_name(rival)} {_ci(bootstrap_mean(stack.values[metric], stack.strata))} "
+            f"(MIDAS − {display_name(rival)} [{c.difference.low:.2f}, {c.difference.high:.2f}])"
         )
     return all_of(parts), "; ".join(words)
 
 
 def _paper_rank(metric: str, block: str) -> str:
     learned = [m for m in MODELS if m in paper.TABLE1]
-    return ", ".join(f"{_name(m)} {paper.TABLE1[m][block][metric][0]:.2f}" for m in learned)
+    return ", ".join(f"{display_name(m)} {paper.TABLE1[m][block][metric][0]:.2f}" for m in learned)
 
 
 def table1_claims(data: _Data) -> list[Claim]:
@@ -287,7 +328,7 @@ def intersection_claims(data: _Data) -> list[Claim]:
         ref = paper.TABLE2.get(_SUBJECT, {}).get(kind)
         figures = (
             ", ".join(
-                f"{_name(m)} {paper.TABLE2[m][kind]['collision'][0]:.2f}"
+                f"{display_name(m)} {paper.TABLE2[m][kind]['collision'][0]:.2f}"
                 for m in paper.TABLE2
                 if kind in paper.TABLE2[m]
             )
@@ -307,14 +348,214 @@ def intersection_claims(data: _Data) -> list[Claim]:
     return out
 
 
-def claims(policies: Sequence[Policy], results: Mapping[str, Any]) -> list[dict[str, str]]:
+def influence_claims(data: _Data, dt: float) -> list[Claim]:
+    """Experiment 3 (fig. 5), in the interaction window: MIDAS goes at more than 94 % of the
+    steps in the ambiguous region, less where the agent comes first, more again where the site
+    is clear before it arrives."""
+    members = data.groups.get(_SUBJECT)
+    stack = None if members is None else influence_stack(members, data.results, "window", dt)
+    if stack is None:
+        return []
+    regions = {name: stack.region(name) for name in ("ambiguous", "agent first", "site clear")}
+    if any((den.sum(axis=1) == 0).any() for _, den in regions.values()):
+        return []
+    cis = {name: bootstrap_ratio(*r, stack.shift) for name, r in regions.items()}
+    words = "; ".join(f"{name} {_ci(ci)}" for name, ci in cis.items())
+    out = [
+        Claim(
+            "influence-ambiguous",
+            "Exp. 3, fig. 5",
+            f"MIDAS goes at more than {AMBIGUOUS_GO_PCT:g} % of the steps where the arrivals "
+            "are within 0.3 s of each other (interaction window, %)",
+            f"more than {AMBIGUOUS_GO_PCT:g} % (yellow region)",
+            f"ambiguous {_ci(cis['ambiguous'])}",
+            exceeds(cis["ambiguous"], AMBIGUOUS_GO_PCT),
+        )
+    ]
+    for claim_id, (x, y), words_claim, paper_words in (
+        (
+            "influence-agent-first",
+            ("agent first", "ambiguous"),
+            "MIDAS goes less where the agent comes first by 0.3–1.5 s than where the arrivals "
+            "are ambiguous",
+            "likely to stop (red region)",
+        ),
+        (
+            "influence-site-clear",
+            ("agent first", "site clear"),
+            "MIDAS goes more again where the agent comes first by more than 1.5 s (the site "
+            "clear) than by 0.3–1.5 s",
+            "the likelihood of going back up (green region)",
+        ),
+    ):
+        d = compare_ratios(regions[x], regions[y], stack.shift, same_runs=True)
+        out.append(
+            Claim(
+                claim_id,
+                "Exp. 3, fig. 5",
+                f"{words_claim} (interaction window, %)",
+                paper_words,
+                f"{words}; {x} − {y} {_ci(d)}",
+                better(d),
+            )
+        )
+    return out
+
+
+def _episode_sums(
+    episode: NDArray[np.int64], counted: NDArray[np.bool_], values: NDArray[Any], count: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per episode (``count`` of them): the sum of ``values`` over its counted steps, and how
+    many steps it counted."""
+    e = episode[counted]
+    weights = np.asarray(values, np.float64)[counted]
+    return (
+        np.asarray(np.bincount(e, weights=weights, minlength=count), np.float64),
+        np.asarray(np.bincount(e, minlength=count), np.float64),
+    )
+
+
+def _traced_test(result: Mapping[str, Any]) -> tuple[int, NDArray[np.int8]]:
+    """How many test episodes a run task traced (trial 0 of block ``test``: the first ones of
+    its per-episode arrays) and their kinds."""
+    keep = (result["block"] == result["blocks"].index("test")) & (result["trial"] == 0)
+    return int(keep.sum()), np.asarray(result["kind"][keep])
+
+
+def _small_ttc_go(runs: Sequence[Mapping[str, Any]]) -> tuple[Any, Any, Any]:
+    """(go steps, steps) (S, E) per run and test episode with an agent in range and τ₁₁ below
+    :data:`SMALL_TTC_S`, and the episodes' kinds."""
+    count, kinds = _traced_test(runs[0])
+    num, den = [], []
+    for r in runs:
+        counted = (r["in_range"] > 0) & (r["tau11"] < SMALL_TTC_S)
+        go, steps = _episode_sums(r["episode"], counted, r["action"] == 1, count)
+        num.append(go[:count])
+        den.append(steps[:count])
+    return 100.0 * np.stack(num), np.stack(den), kinds
+
+
+def ttc_claims(data: _Data) -> list[Claim]:
+    """Experiment 3, fig. 6: at the smallest both-go TTC MIDAS goes less often than the MLP."""
+    subject = data.runs(_SUBJECT, "run/{label}/noise=0")
+    rival = data.runs("mlp", "run/{label}/noise=0")
+    if not subject or not rival or any("episode" not in r for r in (*subject, *rival)):
+        return []
+    x, y = _small_ttc_go(subject), _small_ttc_go(rival)
+    if (x[1].sum(axis=1) == 0).any() or (y[1].sum(axis=1) == 0).any():
+        return []
+    d = compare_ratios(x[:2], y[:2], x[2])
+    return [
+        Claim(
+            "ttc-less-than-mlp",
+            "Exp. 3, fig. 6",
+            f"where τ₁₁ < {SMALL_TTC_S:g} s with an agent in range, MIDAS goes less often than "
+            "the MLP (test, % of steps)",
+            "MIDAS less likely to proceed than MLP",
+            f"MIDAS {_ci(bootstrap_ratio(*x))}; MLP {_ci(bootstrap_ratio(*y))}; "
+            f"MIDAS − MLP {_ci(d)}",
+            better(d),
+        )
+    ]
+
+
+def _agreement_sums(result: Mapping[str, Any]) -> tuple[Any, Any, Any]:
+    """(agreeing steps, steps) (S, E) per seed and test episode with τ₁₀ below
+    :data:`INTERACTIVE_TAU10_S` (the Oracle drives), and the episodes' kinds."""
+    count = len(result["episode_ids"])
+    counted = result["tau10"] < INTERACTIVE_TAU10_S
+    num, den = [], []
+    for row in result["shadow_actions"]:
+        agree, steps = _episode_sums(result["episode"], counted, row == result["action"], count)
+        num.append(agree)
+        den.append(steps)
+    kinds = np.unique(np.asarray(result["episode_kinds"]), return_inverse=True)[1]
+    return 100.0 * np.stack(num), np.stack(den), kinds
+
+
+def agreement_claims(data: _Data) -> list[Claim]:
+    """Experiment 4: in highly interactive situations MIDAS decides as the Oracle does more
+    often than the other learned models."""
+    shadows = {m: data.results.get(f"shadow/{m}") for m in MODELS}
+    if any(r is None for r in shadows.values()):
+        return []
+    sums = {m: _agreement_sums(r) for m, r in shadows.items() if r is not None}
+    if any((den.sum(axis=1) == 0).any() for _, den, _ in sums.values()):
+        return []
+    subject = sums[_SUBJECT]
+    parts = []
+    words = [f"MIDAS {_ci(bootstrap_ratio(*subject))}"]
+    for model in MODELS:
+        if model == _SUBJECT:
+            continue
+        d = compare_ratios(subject[:2], sums[model][:2], subject[2])
+        parts.append(better(d, lower_is_better=False))
+        words.append(
+            f"{display_name(model)} {_ci(bootstrap_ratio(*sums[model]))} "
+            f"(MIDAS − {display_name(model)} [{d.low:.2f}, {d.high:.2f}])"
+        )
+    return [
+        Claim(
+            "agreement-interactive",
+            "Exp. 4",
+            f"at τ₁₀ < {INTERACTIVE_TAU10_S:g} s (the Oracle drives the test set) MIDAS takes the "
+            "Oracle's action more often than the other learned models (% of steps)",
+            "decisions made properly in highly interactive situations (figs. 9–10: two "
+            "episodes, no rate)",
+            "; ".join(words),
+            all_of(parts),
+        )
+    ]
+
+
+def reward_claims(data: _Data, largest: int = 5) -> list[Claim]:
+    """Appendix A.1: MIDAS's reward per step is consistent across the number of agents in the
+    ego's observation range (each count's mean reward per step in one band)."""
+    runs = data.runs(_SUBJECT, "run/{label}/noise=0")
+    if not runs or any("episode" not in r for r in runs):
+        return []
+    count, kinds = _traced_test(runs[0])
+    cis, labels = [], []
+    for k in range(largest + 1):
+        sums = []
+        for r in runs:
+            counted = np.minimum(r["in_range"], largest) == k
+            total, steps = _episode_sums(r["episode"], counted, r["reward"], count)
+            sums.append((total[:count], steps[:count]))
+        num, den = np.stack([a for a, _ in sums]), np.stack([b for _, b in sums])
+        if (den.sum(axis=1) == 0).any():
+            continue
+        cis.append(bootstrap_ratio(num, den, kinds))
+        labels.append(f"{k}+" if k == largest else str(k))
+    if len(cis) < 2:
+        return []
+    return [
+        Claim(
+            "reward-by-density",
+            "App. A.1, fig. 11",
+            "MIDAS's mean reward per step is consistent across the agents in its range (all "
+            f"counts in a band {REWARD_FLAT_WIDTH:g} wide; test)",
+            "consistent across situations of different difficulty (box plot)",
+            "; ".join(f"{k} agents {_ci(ci)}" for k, ci in zip(labels, cis, strict=True)),
+            flat(cis, REWARD_FLAT_WIDTH),
+        )
+    ]
+
+
+def claims(
+    policies: Sequence[Policy], results: Mapping[str, Any], sim: SimConfig | None = None
+) -> list[dict[str, str]]:
     """Every claim that the jobs' results allow checking, as plain rows (:class:`Claim`); a
     claim whose jobs have not all finished is left out."""
     data = _Data(policies, results)
     found = (
         table1_claims(data)
         + noise_claims(data)
+        + influence_claims(data, (sim or SimConfig()).dt)
+        + ttc_claims(data)
+        + agreement_claims(data)
         + driver_type_claims(data)
         + intersection_claims(data)
+        + reward_claims(data)
     )
     return [asdict(c) for c in found]

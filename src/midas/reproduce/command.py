@@ -20,6 +20,7 @@ from midas.provenance import PACKAGES, versions
 from midas.reproduce.claims import claims
 from midas.reproduce.jobs import Job, JobReport, run_jobs
 from midas.reproduce.pipeline import (
+    MAP_IMAGE_KEY,
     TABLE_SETS,
     TASKS,
     Policy,
@@ -175,29 +176,47 @@ def reproduce(
         report.failures.update(train_report.failures)
     data = assemble(every, report.results)
     data["claims"] = claims(every, report.results)
+    data[MAP_IMAGE_KEY] = _map_image(map_path)
     extra: dict[str, str] = {}
-    if _plot_training_curves(runs_dir, out_dir / "training-curves"):
+    curves_source = _plot_training_curves(runs_dir, out_dir / "training-curves")
+    if curves_source is not None:
         extra["training-curves"] = (
-            "Training curves: validation success, collision and timeout of the evaluated policy "
-            "and the training return, against environment steps (mean ± std over seeds)"
+            "Appendix D.1, training curves: validation success, collision and timeout of the "
+            "evaluated policy and the training return, against environment steps (mean ± std "
+            f"over seeds), {curves_source}"
         )
     provenance = _provenance(argv, every, hashes, report, time.perf_counter() - start)
     provenance["code_sha256"] = code["code"]
     provenance["budget"] = budget
     # Where the policies came from; provenance["policies"] keeps each one's hash.
     provenance["policy_source"] = policies if budget is None else f"trained: {budget}"
+    provenance["training_curves_source"] = curves_source
     write_report(out_dir, data, provenance, extra)
     return out_dir, report
 
 
-def _plot_training_curves(runs_dir: Path | None, out: Path) -> bool:
-    """The training curves of the runs under ``runs_dir``, or (None) of the shipped policies,
-    from the histories on their cards; False where there is none."""
+def _map_image(map_path: str | None) -> Any:
+    """The map of the experiments as ``midas map show`` draws it (RGB, 1,400 px wide)."""
+    from midas.roads.resolve import resolve_map
+    from midas.viz.mapview import draw_map
+
+    return draw_map(resolve_map(map_path), width_px=MAP_FIGURE_PX)
+
+
+#: Width of the report's map figure, pixels.
+MAP_FIGURE_PX = 1400
+
+
+def _plot_training_curves(runs_dir: Path | None, out: Path) -> str | None:
+    """The training curves of the runs under ``runs_dir`` (from their logs, ``run.json``), or
+    (None) of the shipped policies (from the histories on their cards); where they came from,
+    or None where there is none."""
     from midas.viz.curves import Histories, plot_histories, read_histories
 
     by_model: Histories
     if runs_dir is not None:
         by_model = read_histories(sorted(p.parent for p in runs_dir.glob("*/run.json")))
+        source = f"recomputed from the runs' logs ({runs_dir}/*/run.json)"
     else:
         from midas.learn.pretrained import list_policies
 
@@ -205,10 +224,11 @@ def _plot_training_curves(runs_dir: Path | None, out: Path) -> bool:
         for card in list_policies():
             if card.get("history"):
                 by_model.setdefault(card["model"], []).append(card["history"])
+        source = "read from the shipped policies' cards (the histories of their training runs)"
     if not by_model:
-        return False
+        return None
     plot_histories(by_model, out)
-    return True
+    return source
 
 
 def _provenance(

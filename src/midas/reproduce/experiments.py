@@ -15,7 +15,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from midas.evaluate.metrics import METRICS
-from midas.viz.curves import mean_std_over_runs
 
 #: The paper's regions of the influence figure (fig. 5), by how long x the agent precedes the
 #: ego (seconds): ambiguous (|x| < 0.3), the agent first and a collision likely (0.3 ≤ x ≤ 1.5),
@@ -53,10 +52,44 @@ def go_percentage(actions: ArrayLike) -> float:
     return float(100.0 * np.mean(a == 1)) if a.size else float("nan")
 
 
+def interaction_window(
+    episode: ArrayLike,
+    t: ArrayLike,
+    in_range: ArrayLike,
+    ego_s: ArrayLike,
+    opens_t: ArrayLike,
+    site_s: ArrayLike,
+) -> NDArray[np.bool_]:
+    """Which steps of experiment 3's episodes lie in their interaction window: from the first
+    step at which the agent is in the ego's observation range, or step ``opens_t`` if that comes
+    first, to the last step before the ego reaches the site point (arc length < ``site_s``; an
+    ego that never reaches it: to the episode's end).
+
+    Args:
+        episode: (S,) each step's episode (rows ordered by episode, then time, as in
+            :class:`midas.evaluate.trace.StepTrace`).
+        t: (S,) the step.
+        in_range: (S,) agents in the ego's observation range at the step.
+        ego_s: (S,) the ego's arc length along its route before the step, metres.
+        opens_t: (E,) per episode, the step at which the window opens at the latest.
+        site_s: (E,) per episode, the site point's arc length along the ego's route.
+    """
+    e = np.asarray(episode, np.int64)
+    step = np.asarray(t, np.int64)
+    opens = np.asarray(opens_t, np.int64).copy()
+    near = np.asarray(in_range) > 0
+    np.minimum.at(opens, e[near], step[near])
+    return np.asarray(
+        (step >= opens[e]) & (np.asarray(ego_s, np.float64) < np.asarray(site_s)[e]), np.bool_
+    )
+
+
 def influence_curve(
     shift: ArrayLike, go_steps: ArrayLike, length: ArrayLike, dt: float
-) -> dict[str, list[float]]:
-    """The influence curve (fig. 5): % of ego steps that go, per arrival shift of the agent.
+) -> dict[str, list[Any]]:
+    """The influence curve (fig. 5): per arrival shift of the agent, the mean over its episodes
+    of the % of each episode's steps (all of them, or those of a window) at which the ego went;
+    an episode with no such step is left out.
 
     Args:
         shift: (E,) each episode's arrival shift of the agent (steps; negative: the agent first).
@@ -65,26 +98,23 @@ def influence_curve(
         dt: Step length, seconds.
 
     Returns:
-        ``precedes_s``: by how long the agent precedes the ego (−shift·dt, ascending), and
-        ``go_pct``: the % of the steps of those episodes at which the ego went.
+        ``precedes_s``: by how long the agent precedes the ego (−shift·dt, ascending),
+        ``go_pct``: the mean % per shift (NaN where no episode has a step), and ``episodes``:
+        how many episodes it is the mean of.
     """
     shift = np.asarray(shift)
     go = np.asarray(go_steps, np.float64)
     n = np.asarray(length, np.float64)
     values = np.unique(shift)[::-1]  # descending shift = ascending precedence
-    pct = []
+    pct, counted = [], []
     for k in values:
-        total = n[shift == k].sum()
-        pct.append(float(100.0 * go[shift == k].sum() / total) if total else float("nan"))
-    return {"precedes_s": [round(float(-k * dt), 10) for k in values], "go_pct": pct}
-
-
-def influence_regions(curve: Mapping[str, Sequence[float]]) -> dict[str, float]:
-    """Mean of the curve's go % over each of :data:`INFLUENCE_REGIONS`."""
-    y = np.asarray(curve["go_pct"], np.float64)
+        keep = (shift == k) & (n > 0)
+        pct.append(float(100.0 * np.mean(go[keep] / n[keep])) if keep.any() else float("nan"))
+        counted.append(int(keep.sum()))
     return {
-        name: mean_std_over_runs(y[inside][:, None])[0][0] if inside.any() else float("nan")
-        for name, inside in influence_region_masks(curve["precedes_s"]).items()
+        "precedes_s": [round(float(-k * dt), 10) for k in values],
+        "go_pct": pct,
+        "episodes": counted,
     }
 
 
@@ -129,11 +159,18 @@ def agreement(
     return {"threshold_s": [float(x) for x in thresholds], "agree_pct": pct, "steps": steps}
 
 
+#: Appendix A.1's whiskers: the 0.5th and 99.5th percentiles, as the paper draws them.
+REWARD_WHISKERS: tuple[float, float] = (0.5, 99.5)
+
+
 def reward_by_agents(
-    in_range: ArrayLike, reward: ArrayLike, largest: int = 6
+    in_range: ArrayLike,
+    reward: ArrayLike,
+    largest: int = 6,
+    whiskers: tuple[float, float] = REWARD_WHISKERS,
 ) -> dict[str, dict[str, float]]:
     """Appendix A.1: the reward per step grouped by the number of agents in range (the last
-    group holds ``largest`` and more): quartiles, whiskers (5th and 95th percentiles), mean
+    group holds ``largest`` and more): quartiles, whiskers (the ``whiskers`` percentiles), mean
     and count."""
     n = np.minimum(np.asarray(in_range), largest)
     r = np.asarray(reward, np.float64)
@@ -143,13 +180,13 @@ def reward_by_agents(
         label = f"{k}+" if k == largest else str(k)
         if values.size == 0:
             continue
-        q = np.percentile(values, [5, 25, 50, 75, 95])
+        q = np.percentile(values, [whiskers[0], 25, 50, 75, whiskers[1]])
         out[label] = {
-            "p5": float(q[0]),
+            "whisker_low": float(q[0]),
             "q1": float(q[1]),
             "median": float(q[2]),
             "q3": float(q[3]),
-            "p95": float(q[4]),
+            "whisker_high": float(q[4]),
             "mean": float(values.mean()),
             "steps": int(values.size),
         }
@@ -182,10 +219,12 @@ def rule_row(result: Mapping[str, Any]) -> dict[str, Any]:
 ILLUSTRATIONS: tuple[str, ...] = ("car-following", "left-turn")
 #: τ₁₀ below which a step counts as highly interactive for the illustrations, seconds.
 ILLUSTRATION_TAU10_S = 2.0
-#: Frames rendered of each illustration.
-ILLUSTRATION_FRAMES = 3
-#: Steps shown before the first and after the last disagreement of an illustration's frames.
-ILLUSTRATION_MARGIN_STEPS = 5
+#: Frames of an illustration: a sequence around its decisive moment (appendix D.2's strips).
+ILLUSTRATION_FRAMES = 6
+#: Steps between two frames of the sequence (0.5 s at dt = 0.1 s).
+ILLUSTRATION_STRIDE_STEPS = 5
+#: Frames of the sequence drawn before the decisive moment.
+ILLUSTRATION_FRAMES_BEFORE = 2
 
 
 def illustrative_episodes(
@@ -241,15 +280,21 @@ def illustrative_episodes(
 def illustration_steps(
     t: ArrayLike, tau10: ArrayLike, reference: ArrayLike, other: ArrayLike
 ) -> list[int]:
-    """The steps at which an illustration's frames are drawn: :data:`ILLUSTRATION_FRAMES`
-    steps evenly spread from :data:`ILLUSTRATION_MARGIN_STEPS` before its first disagreeing
-    step to as many after its last (within the episode), given the episode's per-step ``t``,
-    ``tau10`` and actions."""
+    """The steps at which an illustration's frames are drawn, given the episode's per-step
+    ``t``, ``tau10`` and actions: :data:`ILLUSTRATION_FRAMES` steps
+    :data:`ILLUSTRATION_STRIDE_STEPS` apart around its decisive moment (the first step at which
+    the model would not take the Oracle's action while τ₁₀ is below
+    :data:`ILLUSTRATION_TAU10_S`; the episode's first step where there is none),
+    :data:`ILLUSTRATION_FRAMES_BEFORE` of them before it; moved to lie within the episode, and
+    closer together where the episode is shorter than the sequence (always
+    :data:`ILLUSTRATION_FRAMES` steps, repeated only in an episode of fewer steps)."""
     steps = np.asarray(t, np.int64)
     disagree = (np.asarray(reference) != np.asarray(other)) & (
         np.asarray(tau10, np.float64) < ILLUSTRATION_TAU10_S
     )
-    marked = steps[disagree] if disagree.any() else steps
-    lo = max(int(steps.min()), int(marked.min()) - ILLUSTRATION_MARGIN_STEPS)
-    hi = min(int(steps.max()), int(marked.max()) + ILLUSTRATION_MARGIN_STEPS)
-    return [round(float(x)) for x in np.linspace(lo, hi, ILLUSTRATION_FRAMES)]
+    first, last = int(steps.min()), int(steps.max())
+    moment = int(steps[disagree].min()) if disagree.any() else first
+    stride = max(1, min(ILLUSTRATION_STRIDE_STEPS, (last - first) // (ILLUSTRATION_FRAMES - 1)))
+    start = moment - ILLUSTRATION_FRAMES_BEFORE * stride
+    start = max(first, min(start, last - (ILLUSTRATION_FRAMES - 1) * stride))
+    return [min(start + k * stride, last) for k in range(ILLUSTRATION_FRAMES)]

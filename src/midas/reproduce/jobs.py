@@ -43,8 +43,9 @@ from midas.io import write_atomic
 from midas.names import JOB_BACKENDS
 
 #: Bump when the layout of cached results changes: older entries are then ignored.
-#: Version 2: entries carry the checksum of their result.
-CACHE_VERSION = 2
+#: Version 2: entries carry the checksum of their result. Version 3: run tasks record
+#: experiment 3's interaction window.
+CACHE_VERSION = 3
 #: Backends of :func:`run_jobs`: ``auto`` is Ray where it is installed, else the local pool.
 BACKENDS = JOB_BACKENDS
 

@@ -28,6 +28,7 @@ from midas.evaluate.metrics import (
     per_episode_metrics,
     with_intervals,
 )
+from midas.evaluate.stats import bootstrap_ratio
 from midas.names import INTERSECTION_KINDS, MODELS, RULE_PLANNERS, TIE_BREAKS
 from midas.reproduce import experiments as X
 from midas.reproduce.jobs import Job
@@ -43,10 +44,18 @@ BETA_SWEEP: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
 RULE_TRIALS = 4
 #: Seed of the influence episodes.
 INFLUENCE_SEED = 0
-#: Key of :func:`assemble`'s output that holds images, not plain data.
+#: Key of :func:`assemble`'s output that holds images, not plain data: the illustrations' frames.
 FRAMES_KEY = "illustration_frames"
+#: The same for appendix B.1's interaction settings, and for the map of §4.1.
+SETTINGS_FRAMES_KEY = "settings_frames"
+MAP_IMAGE_KEY = "map_image"
+#: The keys of images, kept out of ``results.json``.
+IMAGE_KEYS: tuple[str, ...] = (FRAMES_KEY, SETTINGS_FRAMES_KEY, MAP_IMAGE_KEY)
 #: The data sets of Table 1.
 TABLE_SETS: tuple[str, ...] = ("test", "test-interaction")
+#: The exploration of the authors' evaluation (a random action at 1 % of the steps): Table 1's
+#: learned rows are given under it too, beside the greedy ones.
+PAPER_EPSILON = 0.01
 
 
 @dataclass(frozen=True)
@@ -164,6 +173,21 @@ def plan(
             jobs.append(
                 Job(f"run/{policy.label}/noise={noise:g}", f"{TASKS}:run_task", config, own)
             )
+        if policy.seed is not None:
+            config = {
+                **base,
+                "action_noise": 0.0,
+                "epsilon": PAPER_EPSILON,
+                "blocks": [block("test", trials), block("test-interaction", trials)],
+            }
+            jobs.append(
+                Job(
+                    f"run/{policy.label}/noise=0/epsilon={PAPER_EPSILON:g}",
+                    f"{TASKS}:run_task",
+                    config,
+                    own,
+                )
+            )
         if policy.seed is None:
             for noise in (0.0, 0.1):
                 config = {
@@ -180,6 +204,14 @@ def plan(
                         own,
                     )
                 )
+    jobs.append(
+        Job(
+            "settings",
+            f"{TASKS}:settings_task",
+            {**common, "dataset": sets["test-interaction"]},
+            {f"dataset:{sets['test-interaction']}": dataset_hashes[sets["test-interaction"]]},
+        )
+    )
     learned = [p for p in policies if p.seed is not None]
     for model in MODELS:
         seeds = [p for p in learned if p.model == model]
@@ -313,6 +345,84 @@ def _row(
     return with_intervals(row, metric_intervals(stack.values, stack.strata))
 
 
+#: Experiment 3's protocols, the figure's default first: which steps of each influence episode
+#: count (the per-episode fields of the go steps and the steps of a run task's result).
+INFLUENCE_PROTOCOLS: dict[str, tuple[str, str]] = {
+    "window": ("window_go_steps", "window_length"),
+    "all steps": ("go_steps", "length"),
+}
+
+
+@dataclass(frozen=True)
+class InfluenceStack:
+    """One planner's influence episodes under one protocol: ``go`` and ``steps`` (S, E) the
+    steps counted and those at which the ego went, per run and episode; ``shift`` (E,) each
+    episode's arrival shift of the agent, steps of ``dt`` seconds."""
+
+    go: NDArray[np.float64]
+    steps: NDArray[np.float64]
+    shift: NDArray[np.int64]
+    dt: float
+
+    @property
+    def precedes_s(self) -> NDArray[np.float64]:
+        """(E,) how long the agent precedes the ego in each episode, seconds."""
+        return np.asarray(np.round(-self.shift * self.dt, 10), np.float64)
+
+    def region(self, name: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(numerators, denominators) of the region's go % (:func:`bootstrap_ratio`, strata
+        ``shift``): the mean over the region's counted episodes of each one's go %."""
+        inside = X.influence_region_masks(self.precedes_s)[name][None, :]
+        counted = (self.steps > 0) & inside
+        share = np.divide(self.go, self.steps, out=np.zeros_like(self.go), where=counted)
+        return 100.0 * share, counted.astype(np.float64)
+
+
+def influence_stack(
+    policies: Sequence[Policy], results: Mapping[str, Any], protocol: str, dt: float
+) -> InfluenceStack | None:
+    """The influence episodes of a planner's runs (``policies``: its seeds) under ``protocol``
+    (:data:`INFLUENCE_PROTOCOLS`), or None where no run has finished."""
+    go_key, steps_key = INFLUENCE_PROTOCOLS[protocol]
+    found = [r for _, r in _found(policies, results, "run/{label}/noise=0")]
+    found = [r for r in found if "influence" in r["blocks"]]
+    if not found:
+        return None
+    keeps = [r["block"] == r["blocks"].index("influence") for r in found]
+    return InfluenceStack(
+        np.stack([r[go_key][k] for r, k in zip(found, keeps, strict=True)]).astype(np.float64),
+        np.stack([r[steps_key][k] for r, k in zip(found, keeps, strict=True)]).astype(np.float64),
+        np.asarray(found[0]["shift"][keeps[0]], np.int64),
+        dt,
+    )
+
+
+def influence_entry(stack: InfluenceStack) -> dict[str, Any]:
+    """Fig. 5 of one planner and protocol: the curve (mean ± std over runs of each run's mean
+    per shift of its episodes' go %) and each region's go % with its 95 % interval (runs and
+    episodes resampled, stratified by shift; None where the region has no counted episode)."""
+    curves = [
+        X.influence_curve(stack.shift, go, steps, stack.dt)
+        for go, steps in zip(stack.go, stack.steps, strict=True)
+    ]
+    mean, std = mean_std_over_runs([c["go_pct"] for c in curves])
+    regions: dict[str, Any] = {}
+    for name in X.INFLUENCE_REGIONS:
+        num, den = stack.region(name)
+        if (den.sum(axis=1) == 0).any():
+            regions[name] = None
+            continue
+        ci = bootstrap_ratio(num, den, stack.shift)
+        regions[name] = {"mean": ci.estimate, "interval": [ci.low, ci.high]}
+    return {
+        "precedes_s": curves[0]["precedes_s"],
+        "go_pct": mean,
+        "go_pct_std": std,
+        "episodes": int((stack.steps > 0).all(axis=0).sum()),
+        "regions": regions,
+    }
+
+
 def model_groups(policies: Sequence[Policy]) -> dict[str, list[Policy]]:
     """Planner name → its policies (one for a rule-based planner, the seeds of a model), rule
     planners first, then the models in the paper's order."""
@@ -331,8 +441,10 @@ def assemble(
     policies: Sequence[Policy], results: Mapping[str, Any], sim: SimConfig | None = None
 ) -> dict[str, Any]:
     """Every table and series of the report from the jobs' results (missing jobs leave gaps):
-    plain data, but for :data:`FRAMES_KEY` (model → the rendered frames of its illustrations,
-    (K, F, H, W, 3) uint8, drawn into the figures and kept out of ``results.json``)."""
+    plain data, but for :data:`IMAGE_KEYS` (drawn into the figures and kept out of
+    ``results.json``): :data:`FRAMES_KEY` (model → the rendered frames of its illustrations,
+    (K, F, H, W, 3) uint8) and :data:`SETTINGS_FRAMES_KEY` (the settings' frames, (K, 2, H, W,
+    3)); the caller adds :data:`MAP_IMAGE_KEY`."""
     sim = sim or SimConfig()
     groups = model_groups(policies)
     out: dict[str, Any] = {}
@@ -345,6 +457,15 @@ def assemble(
                 if row is not None:
                     table.setdefault(name, {}).setdefault(f"noise={noise:g}", {})[role] = row
     out["table1"] = table
+    # Table 1's learned rows under the authors' evaluation protocol (ε = 0.01).
+    explored: dict[str, Any] = {}
+    for name, members in groups.items():
+        for role in TABLE_SETS:
+            job = f"run/{{label}}/noise=0/epsilon={PAPER_EPSILON:g}"
+            row = _row(members, results, job, role)
+            if row is not None:
+                explored.setdefault(name, {})[role] = row
+    out["table1_epsilon"] = explored
     # The tie-break modes of the rule-based planners.
     ties: dict[str, Any] = {}
     for name, members in groups.items():
@@ -390,41 +511,39 @@ def assemble(
             if row is not None:
                 per_kind.setdefault(name, {})[kind] = row
     out["per_intersection"] = per_kind
-    # Experiment 3: influence (fig. 5) and go against τ₁₁ (fig. 6); appendix A.1 rewards.
+    # Experiment 3: influence (fig. 5, under each protocol) and go against τ₁₁ (fig. 6);
+    # appendix A.1 rewards.
     influence: dict[str, Any] = {}
     go_ttc: dict[str, Any] = {}
     rewards: dict[str, Any] = {}
     for name, members in groups.items():
-        curves, ttc_rows, reward_in, reward_r = [], [], [], []
+        for protocol in INFLUENCE_PROTOCOLS:
+            stack = influence_stack(members, results, protocol, sim.dt)
+            if stack is not None:
+                influence.setdefault(name, {})[protocol] = influence_entry(stack)
+        ttc_rows, reward_in, reward_r, traced = [], [], [], []
         for p in members:
             r = results.get(f"run/{p.label}/noise=0")
-            if r is None:
+            if r is None or "episode" not in r:
                 continue
-            keep = r["block"] == r["blocks"].index("influence")
-            curves.append(
-                X.influence_curve(r["shift"][keep], r["go_steps"][keep], r["length"][keep], sim.dt)
-            )
-            if "episode" in r:
-                near = r["in_range"] > 0
-                ttc_rows.append(X.go_by_ttc(r["tau11"][near], r["action"][near]))
-                reward_in.append(r["in_range"])
-                reward_r.append(r["reward"])
-        if curves:
-            mean, std = mean_std_over_runs([c["go_pct"] for c in curves])
-            entry: dict[str, Any] = {
-                "precedes_s": curves[0]["precedes_s"],
-                "go_pct": mean,
-                "go_pct_std": std,
-            }
-            entry["regions"] = X.influence_regions(entry)
-            influence[name] = entry
+            traced.append(p.label)
+            near = r["in_range"] > 0
+            ttc_rows.append(X.go_by_ttc(r["tau11"][near], r["action"][near]))
+            reward_in.append(r["in_range"])
+            reward_r.append(r["reward"])
         if ttc_rows:
             go_ttc[name] = {
                 **ttc_rows[0],
                 "go_pct": mean_std_over_runs([t["go_pct"] for t in ttc_rows])[0],
                 "steps": np.sum([t["steps"] for t in ttc_rows], axis=0).tolist(),
             }
-            rewards[name] = X.reward_by_agents(np.concatenate(reward_in), np.concatenate(reward_r))
+            # The paper's box plot is of one seed (the first); beside it, all seeds pooled.
+            rewards[name] = {
+                "one seed": X.reward_by_agents(reward_in[0], reward_r[0]),
+                "pooled": X.reward_by_agents(np.concatenate(reward_in), np.concatenate(reward_r)),
+                "seed": traced[0],
+                "runs": len(traced),
+            }
     out["influence"] = influence
     out["go_by_ttc"] = go_ttc
     out["reward_by_agents"] = rewards
@@ -463,4 +582,8 @@ def assemble(
     out["agreement"] = agree
     out["typical_episodes"] = typical
     out[FRAMES_KEY] = frames
+    # Appendix B.1: the interaction settings.
+    drawn = results.get("settings")
+    out["interaction_settings"] = [] if drawn is None else list(drawn["settings"])
+    out[SETTINGS_FRAMES_KEY] = None if drawn is None else np.asarray(drawn["frames"], np.uint8)
     return out

@@ -18,28 +18,11 @@ from typing import Any
 import numpy as np
 
 from midas.io import write_atomic
-from midas.names import (
-    INTERSECTION_KINDS,
-    MODEL_DISPLAY_NAMES,
-    RULE_PLANNER_DISPLAY_NAMES,
-    RULE_PLANNERS,
-    TIE_BREAKS,
-)
+from midas.names import INTERSECTION_KINDS, RULE_PLANNERS, TIE_BREAKS, display_name
 from midas.reproduce import paper
-from midas.reproduce.experiments import INFLUENCE_REGION_BOUNDS, INFLUENCE_REGIONS
-from midas.reproduce.pipeline import BETA_SWEEP, FRAMES_KEY, NOISE_SWEEP, TABLE_SETS
-
-_METRIC_TITLES = {
-    "time_to_finish": "Time-to-finish (steps)",
-    "collision": "Collision (%)",
-    "timeout": "Timeout (%)",
-    "success": "Success (%)",
-}
-
-
-def display(name: str) -> str:
-    """How tables and figures name a planner."""
-    return MODEL_DISPLAY_NAMES.get(name, RULE_PLANNER_DISPLAY_NAMES.get(name, name))
+from midas.reproduce.experiments import INFLUENCE_REGIONS
+from midas.reproduce.figures import METRIC_TITLES, figures
+from midas.reproduce.pipeline import IMAGE_KEYS, PAPER_EPSILON, TABLE_SETS
 
 
 def _cell(entry: Mapping[str, Any] | tuple[float, float] | None) -> str:
@@ -101,15 +84,21 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
     """Every table of the report from :func:`midas.reproduce.pipeline.assemble`'s data (with
     the claims table first where ``data["claims"]`` holds its rows)."""
     out = [claims_table(data["claims"])] if data.get("claims") else []
-    metrics = list(_METRIC_TITLES)
+    metrics = list(METRIC_TITLES)
     for noise in ("0", "0.1"):
         t = Table(
             f"table1-noise-{noise}",
             f"Table 1{'' if noise == '0' else ', experiment 2'}: test and test-interaction, "
             f"action noise {noise} on the other agents (rule-based: mean ± std over 4 trials; "
-            "learned: over seeds)",
+            "learned: over seeds, greedy"
+            + (
+                f"; rows ε = {PAPER_EPSILON:g}: a random action at 1 % of the steps, as the "
+                "authors evaluated)"
+                if noise == "0"
+                else ")"
+            ),
             ["Planner", "Source"]
-            + [f"{s}: {_METRIC_TITLES[m]}" for s in TABLE_SETS for m in metrics],
+            + [f"{s}: {METRIC_TITLES[m]}" for s in TABLE_SETS for m in metrics],
         )
         for name, rows in data["table1"].items():
             row = rows.get(f"noise={noise}")
@@ -119,16 +108,25 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
             runs = max(row[s]["runs"] for s in TABLE_SETS if s in row)
             t.add(
                 [
-                    display(name),
+                    display_name(name),
                     f"ours ({runs} {'seeds' if name not in RULE_PLANNERS else 'trials'})",
                     *cells,
                 ]
             )
+            explored = data.get("table1_epsilon", {}).get(name)
+            if noise == "0" and explored:
+                t.add(
+                    [
+                        display_name(name),
+                        f"ours, ε = {PAPER_EPSILON:g}",
+                        *(_cell(explored.get(s, {}).get(m)) for s in TABLE_SETS for m in metrics),
+                    ]
+                )
             if noise == "0" and name in paper.TABLE1:
                 ref = paper.TABLE1[name]
                 t.add(
                     [
-                        display(name),
+                        display_name(name),
                         "paper",
                         *(_cell(ref[s][m]) for s in TABLE_SETS for m in metrics),
                     ]
@@ -138,19 +136,19 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
         "tie-break",
         "Rule-based planners under both tie-breaks between the ego and an agent (4 trials)",
         ["Planner", "Tie-break", "Noise"]
-        + [f"{s}: {_METRIC_TITLES[m]}" for s in TABLE_SETS for m in metrics],
+        + [f"{s}: {METRIC_TITLES[m]}" for s in TABLE_SETS for m in metrics],
     )
     for name, modes in data["tie_break"].items():
         for mode in TIE_BREAKS:
             for noise, row in modes.get(mode, {}).items():
                 t.add(
-                    [display(name), mode, noise.split("=")[1]]
+                    [display_name(name), mode, noise.split("=")[1]]
                     + [_cell(row.get(s, {}).get(m)) for s in TABLE_SETS for m in metrics]
                 )
         if name in paper.TABLE1:
             ref = paper.TABLE1[name]
             t.add(
-                [display(name), "paper", "?"]
+                [display_name(name), "paper", "?"]
                 + [_cell(ref[s][m]) for s in TABLE_SETS for m in metrics]
             )
     out.append(t)
@@ -166,7 +164,7 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
             row = kinds[kind]
             t.add(
                 [
-                    display(name),
+                    display_name(name),
                     kind,
                     "ours",
                     *(_cell(row[m]) for m in ("collision", "timeout", "success")),
@@ -176,7 +174,7 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
             if paper_row:
                 t.add(
                     [
-                        display(name),
+                        display_name(name),
                         kind,
                         "paper",
                         *(_cell(paper_row[m]) for m in ("collision", "timeout", "success")),
@@ -186,28 +184,37 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
     t = Table(
         "noise-sweep",
         "Robustness beyond the paper: test set, action noise p on the other agents",
-        ["Planner", "Noise", *(_METRIC_TITLES[m] for m in metrics)],
+        ["Planner", "Noise", *(METRIC_TITLES[m] for m in metrics)],
     )
     for name, by_noise in data["noise_sweep"].items():
         for noise, row in by_noise.items():
-            t.add([display(name), noise, *(_cell(row[m]) for m in metrics)])
+            t.add([display_name(name), noise, *(_cell(row[m]) for m in metrics)])
     out.append(t)
     t = Table(
         "driver-type",
         "Experiment 5: test set with the ego's driver type β fixed",
-        ["Planner", "β", *(_METRIC_TITLES[m] for m in metrics)],
+        ["Planner", "β", *(METRIC_TITLES[m] for m in metrics)],
     )
     for name, by_beta in data["driver_type"].items():
         for beta, row in by_beta.items():
-            t.add([display(name), beta, *(_cell(row[m]) for m in metrics)])
+            t.add([display_name(name), beta, *(_cell(row[m]) for m in metrics)])
     out.append(t)
     t = Table(
         "influence",
-        "Experiment 3: % of steps the ego goes, by the paper's regions of the agent's lead",
-        ["Planner", *INFLUENCE_REGIONS],
+        "Experiment 3: % of the steps the ego goes, by the paper's regions of the agent's lead "
+        "(each episode's steps in its interaction window, or all of them; mean over the "
+        "region's episodes [95 % interval, seeds and episodes resampled])",
+        ["Planner", "Steps", *INFLUENCE_REGIONS],
     )
-    for name, entry in data["influence"].items():
-        t.add([display(name), *(f"{entry['regions'][r]:.1f}" for r in INFLUENCE_REGIONS)])
+    for name, protocols in data["influence"].items():
+        for protocol, entry in protocols.items():
+            t.add(
+                [
+                    display_name(name),
+                    protocol,
+                    *(_region_cell(entry["regions"].get(r)) for r in INFLUENCE_REGIONS),
+                ]
+            )
     out.append(t)
     t = Table(
         "agreement",
@@ -220,7 +227,7 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
     )
     for model, entry in data["agreement"].items():
         t.add(
-            [display(model)]
+            [display_name(model)]
             + [
                 f"{m:.1f} ± {s:.1f} ({n})"
                 for m, s, n in zip(
@@ -232,259 +239,17 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
     return out
 
 
+def _region_cell(region: Mapping[str, Any] | None) -> str:
+    if region is None:
+        return "no episode"
+    low, high = region["interval"]
+    return f"{region['mean']:.1f} [{low:.1f}, {high:.1f}]"
+
+
 def _thresholds(data: Mapping[str, Any]) -> list[float]:
     for entry in data["agreement"].values():
         return list(entry["threshold_s"])
     return []
-
-
-# ---------------------------------------------------------------------------------- figures
-def _style(ax: Any) -> None:
-    ax.grid(alpha=0.3)
-    ax.spines[["top", "right"]].set_visible(False)
-
-
-def _box_figure(data: Mapping[str, Any], noise: str) -> Any:
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7), constrained_layout=True)
-    names = [n for n, rows in data["table1"].items() if f"noise={noise}" in rows]
-    for i, role in enumerate(TABLE_SETS):
-        for j, metric in enumerate(("collision", "timeout", "time_to_finish")):
-            ax = axes[i, j]
-            values = []
-            for n in names:
-                entry = data["table1"][n][f"noise={noise}"].get(role, {}).get(metric)
-                v = entry.get("values") if entry else None
-                values.append(v if v else [entry["mean"]] if entry else [math.nan])
-            ax.boxplot(values, tick_labels=[display(n) for n in names], showmeans=True)
-            ax.set_title(f"{role}: {_METRIC_TITLES[metric]}")
-            ax.tick_params(axis="x", rotation=30)
-            _style(ax)
-    fig.suptitle(f"Per-seed spread, action noise {noise} (rule-based: one box of its mean)")
-    return fig
-
-
-def _sweep_figure(
-    series: Mapping[str, Mapping[str, Any]], xs: Sequence[float], xlabel: str, title: str
-) -> Any:
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
-    for ax, metric in zip(axes, ("collision", "timeout", "time_to_finish"), strict=True):
-        for name, by_x in series.items():
-            keys = [f"{x:g}" for x in xs if f"{x:g}" in by_x]
-            if not keys:
-                continue
-            m = [by_x[k][metric]["mean"] for k in keys]
-            s = [by_x[k][metric]["std"] for k in keys]
-            ax.errorbar(
-                [float(k) for k in keys], m, yerr=s, marker="o", capsize=3, label=display(name)
-            )
-        ax.set_xlabel(xlabel)
-        ax.set_title(_METRIC_TITLES[metric])
-        _style(ax)
-    axes[0].legend(fontsize=8)
-    fig.suptitle(title)
-    return fig
-
-
-def _influence_figure(data: Mapping[str, Any]) -> Any:
-    import matplotlib.pyplot as plt
-
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4), constrained_layout=True)
-    colors = {"ambiguous": "gold", "agent first": "tomato", "site clear": "mediumseagreen"}
-    for name, entry in data["influence"].items():
-        x = np.asarray(entry["precedes_s"])
-        ax.plot(x, entry["go_pct"], label=display(name))
-    if data["influence"]:
-        x = np.asarray(next(iter(data["influence"].values()))["precedes_s"])
-        for region, (lo, hi) in INFLUENCE_REGION_BOUNDS.items():
-            lo, hi = max(lo, float(x.min())), min(hi, float(x.max()))
-            if lo < hi:
-                ax.axvspan(lo, hi, color=colors[region], alpha=0.2, label=region)
-    ax.set_xlabel("agent precedes the ego by (s)")
-    ax.set_ylabel("ego goes (% of steps)")
-    ax.set_title("Experiment 3: influence (fig. 5)")
-    ax.legend(fontsize=7)
-    _style(ax)
-    for name, entry in data["go_by_ttc"].items():
-        centers = [
-            (lo + hi) / 2 if math.isfinite(hi) else lo + 0.125
-            for lo, hi in zip(entry["lower"], entry["upper"], strict=True)
-        ]
-        bx.plot(centers, entry["go_pct"], marker="o", label=display(name))
-    bx.set_xlabel("smallest τ₁₁ with an agent in range (s; last point: none within 2 s)")
-    bx.set_ylabel("ego goes (% of steps)")
-    bx.set_title("Go against the both-go TTC (fig. 6)")
-    bx.legend(fontsize=7)
-    _style(bx)
-    return fig
-
-
-def _agreement_figure(data: Mapping[str, Any]) -> Any:
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
-    for model, entry in data["agreement"].items():
-        finite = [i for i, x in enumerate(entry["threshold_s"]) if math.isfinite(x)]
-        every = [i for i, x in enumerate(entry["threshold_s"]) if not math.isfinite(x)]
-        (line, *_) = ax.errorbar(
-            [entry["threshold_s"][i] for i in finite],
-            [entry["agree_pct"][i] for i in finite],
-            yerr=[entry["agree_pct_std"][i] for i in finite],
-            marker="o",
-            capsize=3,
-            label=display(model),
-        )
-        if every:  # all steps: a point of its own, not a threshold on the same curve
-            ax.errorbar(
-                [4.0] * len(every),
-                [entry["agree_pct"][i] for i in every],
-                yerr=[entry["agree_pct_std"][i] for i in every],
-                marker="s",
-                linestyle="none",
-                capsize=3,
-                color=line.get_color(),
-            )
-    ax.set_xlabel("τ₁₀ threshold (s; the squares at 4: all steps)")
-    ax.set_ylabel("agrees with the Oracle (% of steps)")
-    ax.set_title("Experiment 4: highly interactive situations")
-    ax.legend(fontsize=8)
-    _style(ax)
-    return fig
-
-
-def _illustrated_model(data: Mapping[str, Any]) -> str | None:
-    """The model whose typical episodes are drawn: MIDAS, else the first one with any."""
-    typical: Mapping[str, list[Any]] = data["typical_episodes"]
-    if typical.get("midas"):
-        return "midas"
-    return next((m for m, episodes in typical.items() if episodes), None)
-
-
-def _episodes_figure(data: Mapping[str, Any], model: str) -> Any:
-    """Fig. 7 / appendix D.2: per typical episode, frames of the ego's view (the Oracle drives)
-    and the Oracle's and the model's actions with τ₁₀ over time, the frames' times marked."""
-    import matplotlib.pyplot as plt
-
-    episodes: list[dict[str, Any]] = data["typical_episodes"][model]
-    frames = data.get(FRAMES_KEY, {}).get(model)
-    count = 0 if frames is None or frames.ndim != 5 else frames.shape[1]
-    fig = plt.figure(figsize=(2.6 * count + 6.5, 3.2 * len(episodes)), constrained_layout=True)
-    grid = fig.add_gridspec(len(episodes), count + 1, width_ratios=[1.0] * count + [2.5])
-    dt = 0.1
-    for row, ep in enumerate(episodes):
-        for col in range(count):
-            ax = fig.add_subplot(grid[row, col])
-            ax.imshow(frames[row, col])
-            ax.set_axis_off()
-            ax.set_title(f"t = {ep['frame_steps'][col] * dt:.1f} s", fontsize=9)
-        ax = fig.add_subplot(grid[row, count])
-        t = np.asarray(ep["t"]) * dt
-        ax.step(t, np.asarray(ep["oracle"]) + 0.04, where="post", color="tab:blue", label="Oracle")
-        ax.step(
-            t, np.asarray(ep["model"]) - 0.04, where="post", color="tab:red", label=display(model)
-        )
-        tau = np.asarray(ep["tau10"], np.float64)
-        ax.plot(t, np.where(np.isfinite(tau), tau, np.nan), color="tab:green", label="τ₁₀ (s)")
-        for step in ep["frame_steps"][:count]:
-            ax.axvline(step * dt, color="0.6", linestyle=":", linewidth=1)
-        ax.set_xlabel("time (s)")
-        ax.set_title(f"{ep['role']}, episode {ep['episode']}: actions (0 stop, 1 go) and τ₁₀")
-        ax.legend(fontsize=7)
-        _style(ax)
-    fig.suptitle(
-        f"Typical episodes where {display(model)} differs from the Oracle (the Oracle drives; "
-        "ego cyan, agents blue)"
-    )
-    return fig
-
-
-def _reward_figure(data: Mapping[str, Any]) -> Any:
-    import matplotlib.pyplot as plt
-
-    names = list(data["reward_by_agents"])
-    fig, axes = plt.subplots(
-        1,
-        max(1, len(names)),
-        figsize=(3.2 * max(1, len(names)), 3.6),
-        sharey=True,
-        constrained_layout=True,
-    )
-    for ax, name in zip(np.atleast_1d(axes), names, strict=False):
-        groups = data["reward_by_agents"][name]
-        stats = [
-            {
-                "label": k,
-                "whislo": g["p5"],
-                "q1": g["q1"],
-                "med": g["median"],
-                "q3": g["q3"],
-                "whishi": g["p95"],
-                "mean": g["mean"],
-                "fliers": [],
-            }
-            for k, g in groups.items()
-        ]
-        ax.bxp(stats, showmeans=True)
-        ax.set_title(display(name))
-        ax.set_xlabel("agents in range")
-        _style(ax)
-    np.atleast_1d(axes)[0].set_ylabel("reward per step")
-    fig.suptitle("Appendix A.1: reward per step against the agents in range (test, noise 0)")
-    return fig
-
-
-def figures(data: Mapping[str, Any]) -> dict[str, tuple[str, Any]]:
-    """Figure name → (caption, matplotlib figure)."""
-    out: dict[str, tuple[str, Any]] = {}
-    if data["table1"]:
-        out["fig3-boxplots"] = (
-            "Fig. 3: collision, timeout and time-to-finish, per seed (test, test-interaction)",
-            _box_figure(data, "0"),
-        )
-        out["fig4-boxplots-noise"] = (
-            "Fig. 4: the same with action noise 0.1 on the other agents",
-            _box_figure(data, "0.1"),
-        )
-    if data["noise_sweep"]:
-        out["noise-sweep"] = (
-            "Robustness: test set against the action noise of the other agents",
-            _sweep_figure(
-                data["noise_sweep"], NOISE_SWEEP, "action noise p", "Action-noise sweep (test)"
-            ),
-        )
-    if data["driver_type"]:
-        out["fig8-driver-type"] = (
-            "Fig. 8 / appendix D.3: test set against the ego's driver type β",
-            _sweep_figure(
-                data["driver_type"], BETA_SWEEP, "ego driver type β", "Driver-type sweep (test)"
-            ),
-        )
-    if data["influence"]:
-        out["fig5-6-influence"] = (
-            "Figs. 5 and 6: how the ego answers the agent's lead and the both-go TTC",
-            _influence_figure(data),
-        )
-    if data["agreement"]:
-        out["fig7-interactive"] = (
-            "Experiment 4: agreement with the Oracle in highly interactive situations",
-            _agreement_figure(data),
-        )
-    model = _illustrated_model(data)
-    if model is not None:
-        out["fig7-episodes"] = (
-            "Fig. 7 / appendix D.2: a car-following and a left-turn episode where "
-            f"{display(model)} differs from the Oracle",
-            _episodes_figure(data, model),
-        )
-    if data["reward_by_agents"]:
-        out["a1-reward-by-agents"] = (
-            "Appendix A.1: reward per step against the agents in range",
-            _reward_figure(data),
-        )
-    return out
 
 
 # ---------------------------------------------------------------------------------- writing
@@ -519,7 +284,7 @@ def write_report(
         write_atomic(out / name, data_bytes)
         written.append(out / name)
 
-    plain = {k: v for k, v in data.items() if k != FRAMES_KEY}
+    plain = {k: v for k, v in data.items() if k not in IMAGE_KEYS}
 
     put(
         "results.json",

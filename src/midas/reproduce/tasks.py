@@ -52,6 +52,22 @@ class _Episodes:
     kind: list[int] = dataclasses.field(default_factory=list)
     intersection_kind: list[int] = dataclasses.field(default_factory=list)
     shift: list[int] = dataclasses.field(default_factory=list)
+    opens_t: list[int] = dataclasses.field(default_factory=list)
+    site_s: list[float] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Listed:
+    """An episode of a block, before trials: an influence episode carries the bounds of its
+    interaction window (the step it opens at the latest, the site point's arc length along the
+    ego's route; NaN elsewhere)."""
+
+    spec: EpisodeSpec
+    kind: str
+    intersection_kind: str
+    shift: int = NO_SHIFT
+    opens_t: int = 0
+    site_s: float = float("nan")
 
 
 def _block_episodes(
@@ -59,15 +75,22 @@ def _block_episodes(
     network: RoadNetwork,
     sim: SimConfig,
     datasets_dir: str,
-) -> list[tuple[EpisodeSpec, str, str, int]]:
-    """(spec, episode kind, intersection kind, shift) of one block, before trials."""
+) -> list[_Listed]:
+    """The episodes of one block, before trials."""
     if block.get("influence") is not None:
         from midas.scenarios.interaction import INFLUENCE_SHIFTS, InteractionEpisodes
 
         rng = np.random.default_rng(int(block["influence"]))
         shifts = tuple(block.get("shifts", INFLUENCE_SHIFTS))
         return [
-            (ep.spec, "interaction", ep.intersection_kind, ep.shift)
+            _Listed(
+                ep.spec,
+                "interaction",
+                ep.intersection_kind,
+                ep.shift,
+                max(0, ep.ego_arrival - sim.horizon_steps),
+                ep.ego_site_s,
+            )
             for ep in InteractionEpisodes(network, sim).influence(rng, shifts)
         ]
     from midas.scenarios.suite import load_suite_dataset
@@ -79,13 +102,14 @@ def _block_episodes(
         spec = ep.spec
         if beta is not None:
             spec = dataclasses.replace(spec, ego=dataclasses.replace(spec.ego, beta=float(beta)))
-        out.append((spec, ep.kind, ep.intersection_kind, NO_SHIFT))
+        out.append(_Listed(spec, ep.kind, ep.intersection_kind))
     return out
 
 
 def run_task(config: dict[str, Any]) -> dict[str, Any]:
     """``planner`` as the ego of every episode of ``blocks``, ``trials`` times, under action noise
-    ``action_noise`` on the other agents, in one batched rollout.
+    ``action_noise`` on the other agents, in one batched rollout (the ego exploring with
+    probability ``epsilon``, default 0: greedy).
 
     A block is a data set of the suite (``{"name", "dataset"}``, optionally ``ego_beta``: the
     ego's driver type fixed) or the influence episodes (``{"name", "influence": SEED}``,
@@ -94,7 +118,9 @@ def run_task(config: dict[str, Any]) -> dict[str, Any]:
 
     Returns per episode (trial-major within each block, blocks in order): ``block``, ``trial``,
     ``outcome``, ``length``, ``go_steps``, ``kind`` (index into :data:`EPISODE_KINDS`),
-    ``intersection_kind`` (into :data:`midas.names.INTERSECTION_KINDS`) and ``shift``; and per
+    ``intersection_kind`` (into :data:`midas.names.INTERSECTION_KINDS`), ``shift``,
+    ``window_length`` and ``window_go_steps`` (experiment 3's interaction window; 0 outside
+    influence blocks); and per
     step of trial 0 of the block named ``trace_block`` (if any): ``episode`` (index into the
     per-episode arrays), ``action``, ``tau10``, ``tau11``, ``in_range`` and ``reward``.
     """
@@ -112,20 +138,23 @@ def run_task(config: dict[str, Any]) -> dict[str, Any]:
             block, network, sim, config.get("datasets_dir", DEFAULT_DATASETS_DIR)
         )
         for t in range(int(block.get("trials", trials))):
-            for spec, kind, ikind, shift in listed:
-                spec = with_tie_break(spec, mode)
+            for ep in listed:
+                spec = with_tie_break(ep.spec, mode)
                 episodes.specs.append(dataclasses.replace(spec, seed=trial_seed(spec.seed, t)))
                 episodes.block.append(b)
                 episodes.trial.append(t)
-                episodes.kind.append(EPISODE_KINDS.index(kind))
-                episodes.intersection_kind.append(INTERSECTION_KINDS.index(ikind))
-                episodes.shift.append(shift)
+                episodes.kind.append(EPISODE_KINDS.index(ep.kind))
+                episodes.intersection_kind.append(INTERSECTION_KINDS.index(ep.intersection_kind))
+                episodes.shift.append(ep.shift)
+                episodes.opens_t.append(ep.opens_t)
+                episodes.site_s.append(ep.site_s)
     tr = trace(
         network,
         sim,
         _planner(config["planner"], sim),
         episodes.specs,
         num_worlds=int(config.get("num_worlds", 2048)),
+        epsilon=float(config.get("epsilon", 0.0)),
     )
     out: dict[str, Any] = {
         "blocks": names,
@@ -135,6 +164,7 @@ def run_task(config: dict[str, Any]) -> dict[str, Any]:
         "intersection_kind": np.array(episodes.intersection_kind, np.int8),
         "shift": np.array(episodes.shift, np.int64),
         **_per_episode(tr, len(episodes.specs)),
+        **_windows(tr, episodes),
     }
     traced = config.get("trace_block")
     if traced is not None:
@@ -150,6 +180,35 @@ def _per_episode(tr: StepTrace, count: int) -> dict[str, Any]:
         "go_steps": np.bincount(tr.episode, weights=tr.action == 1, minlength=count).astype(
             np.int64
         ),
+    }
+
+
+def _windows(tr: StepTrace, episodes: _Episodes) -> dict[str, Any]:
+    """Per episode, the steps of its interaction window and those of them at which the ego
+    went (:func:`midas.reproduce.experiments.interaction_window`; 0 outside influence blocks)."""
+    from midas.reproduce.experiments import interaction_window
+
+    count = len(episodes.specs)
+    site = np.asarray(episodes.site_s, np.float64)
+    influence = np.isfinite(site)
+    if not influence.any():
+        zeros = np.zeros(count, np.int64)
+        return {"window_length": zeros, "window_go_steps": zeros.copy()}
+    rows = influence[tr.episode]
+    window = np.zeros(tr.episode.size, np.bool_)
+    window[rows] = interaction_window(
+        tr.episode[rows],
+        tr.t[rows],
+        tr.in_range[rows],
+        tr.ego_s[rows],
+        episodes.opens_t,
+        np.nan_to_num(site, nan=-np.inf),
+    )
+    return {
+        "window_length": np.bincount(tr.episode, weights=window, minlength=count).astype(np.int64),
+        "window_go_steps": np.bincount(
+            tr.episode, weights=window & (tr.action == 1), minlength=count
+        ).astype(np.int64),
     }
 
 
@@ -227,6 +286,69 @@ def shadow_task(config: dict[str, Any]) -> dict[str, Any]:
         "illustrations": illustrations,
         "frames": np.stack(frames) if frames else np.zeros((0, 0, 0, 0, 3), np.uint8),
     }
+
+
+def settings_task(config: dict[str, Any]) -> dict[str, Any]:
+    """Appendix B.1: one episode of each interaction setting of ``dataset`` (the first without
+    add-on agents, at a T-intersection where there is one), drawn in the ego's view at its start
+    and at the step where the ego, always going, comes closest to another vehicle (where they
+    meet).
+
+    Returns: ``settings`` (each: ``setting``, ``episode`` id, ``frame_steps``) and ``frames``
+    ((K, 2, H, W, 3) uint8).
+    """
+    from midas.scenarios.suite import load_suite_dataset
+    from midas.sim.world import World
+    from midas.viz.render import Renderer
+
+    network, sim = _network(config), SimConfig()
+    dataset = load_suite_dataset(
+        config["dataset"], network, config.get("datasets_dir", DEFAULT_DATASETS_DIR), sim
+    )
+    renderer = Renderer(network, sim, size_px=ILLUSTRATION_FRAME_PX, view="ego")
+    settings: list[dict[str, Any]] = []
+    frames = []
+    for setting in (1, 2, 3):
+        found = [ep for ep in dataset.episodes if ep.setting == setting and not ep.addon]
+        if not found:
+            continue
+        ep = next((e for e in found if e.intersection_kind == "t-intersection"), found[0])
+        spec = dataclasses.replace(ep.spec, seed=trial_seed(ep.spec.seed, 0))
+        meeting = _closest_approach(network, sim, spec)
+        world = World(network, sim, num_worlds=1)
+        world.reset([spec])
+        images = [renderer.frame(world)]
+        for _ in range(meeting):
+            world.step(np.ones(1, np.int64), observe=False)
+        images.append(renderer.frame(world))
+        settings.append({"setting": setting, "episode": ep.id, "frame_steps": [0, meeting]})
+        frames.append(np.stack(images))
+    return {
+        "settings": settings,
+        "frames": np.stack(frames) if frames else np.zeros((0, 0, 0, 0, 3), np.uint8),
+    }
+
+
+def _closest_approach(network: RoadNetwork, sim: SimConfig, spec: EpisodeSpec) -> int:
+    """The step, before the episode ends, at which the ego (always going) is closest to another
+    vehicle (centre to centre)."""
+    from midas.sim import kernels as K
+    from midas.sim.world import World
+
+    world = World(network, sim, num_worlds=1)
+    world.reset([spec])
+    st = world.state
+    best, best_t = np.inf, 0
+    while st.outcome[0] == K.RUNNING:
+        xy = st.horizon[0, :, 0, :2]
+        others = st.active[0].copy()
+        others[0] = False
+        if others.any():
+            gap = float(np.min(np.linalg.norm(xy[others] - xy[0], axis=1)))
+            if gap < best:
+                best, best_t = gap, int(st.t[0])
+        world.step(np.ones(1, np.int64), observe=False)
+    return best_t
 
 
 #: Side of an illustration's frames, pixels (the ego's view, :data:`midas.viz.render.EGO_VIEW_M`).

@@ -148,6 +148,10 @@ class InfluenceEpisode:
         lanes: The site lanes of the ego and of B.
         shift: B's arrival step at the site minus the ego's, each driving alone and always
             going (negative: B arrives first).
+        ego_site_s: The site point's arc length along the ego's route, metres (the ego has
+            arrived once its arc length reaches it).
+        ego_arrival: The step at which the ego reaches the site point driving alone, always
+            going.
     """
 
     spec: EpisodeSpec
@@ -156,6 +160,8 @@ class InfluenceEpisode:
     intersection_kind: IntersectionKind
     lanes: tuple[str, str]
     shift: int
+    ego_site_s: float
+    ego_arrival: int
 
 
 @dataclass(frozen=True)
@@ -552,6 +558,7 @@ class InteractionEpisodes:
                     rng, site, ego_lane, ego_arrival * speed * self.sim.dt
                 )
                 ego = AgentSpec(ego_route, ego_s, beta, 0)
+                ego_site_s = self._site_arc_length(site, ego_route, len(drafts))
                 base = self._route_through(rng, site, b_lane, 0.0)[0]
                 template = self.generic.populate(rng, ego, [AgentSpec(base, 0.0, beta, -1)], 0)
                 # One route for every shift: long enough for the latest arrival.
@@ -568,6 +575,8 @@ class InteractionEpisodes:
                             intersection_kind=site.intersection_kind,
                             lanes=(ego_lane, b_lane),
                             shift=int(k),
+                            ego_site_s=ego_site_s,
+                            ego_arrival=ego_arrival,
                         )
                     )
         arrivals = self.nominal_arrivals(
