@@ -15,7 +15,7 @@ TORCH_INDEX ?=
 UV_VERSION := 0.13.15
 LOCK_VENV := .venv-lock
 
-.PHONY: setup run learned test test-setup test-latest test-lowest lint lock upgrade check-lock bench clean
+.PHONY: setup run learned test test-setup test-latest test-lowest lint lock upgrade check-lock bench docs clean
 
 check-lock:
 	@$(PYTHON) tools/lock.py check
@@ -71,7 +71,7 @@ run: $(STAMP)
 # every run's best policy is evaluated (one thread too: validation, test, test-interaction;
 # action noise 0 and 0.1) and written into the package (src/midas/learn/pretrained/) as soon as
 # its run is done, with the table of all shipped policies and the training curves in out/.
-# Builds the suite first where `make run` has not (about 20 s; the same files, seed 0).
+# Builds the suite first where `make run` has not (the same files, seed 0).
 SEEDS ?= 0 1 2 3
 MODELS ?= midas social-attention deepset mlp
 RUNS ?= runs
@@ -146,6 +146,12 @@ lock: $(LOCK_VENV)/bin/uv
 upgrade: $(LOCK_VENV)/bin/uv
 	$(PYTHON) tools/lock.py compile --uv $(LOCK_VENV)/bin/uv --upgrade
 	$(MAKE) test
+
+# The measured tables of README.md and docs/results.md, written from docs/results/results.json
+# and the shipped policies' cards; `make docs RESULTS=results` first takes the results.json and
+# figures of a new `midas reproduce --out results`. The test suite fails where they differ.
+docs: $(STAMP)
+	$(PY) -m midas.reproduce.docs $(if $(RESULTS),--from $(RESULTS))
 
 bench: $(STAMP)
 	$(VENV)/bin/midas bench sim --json

@@ -21,9 +21,9 @@ Variants, each on the same batches and from the same initial weights:
   reuse (:mod:`midas.learn.memory`). The same function: the same weights give the same Q-values.
 - ``compiled``: ``optimized`` with the two forwards on s′ (no gradient) through
   :func:`torch.compile`; the forward on s and its backward stay eager, because on CPUs inductor's
-  code for them is slower than eager (MIDAS, measured: 73–77 ms compiled against 72 ms). Each
-  row count is compiled on its own (``dynamic=False``; the dynamic-shape code that a recompile
-  would otherwise switch to measured 106 against 100 ms). If compiling fails or takes longer than
+  code for them is slower than eager (``benchmarks/RESULTS.md`` has the measurement). Each row
+  count is compiled on its own (``dynamic=False``; the dynamic-shape code that a recompile would
+  otherwise switch to was slower still). If compiling fails or takes longer than
   the limit, the row carries a ``note``.
 
 FLOPs are those :class:`torch.utils.flop_counter.FlopCounterMode` counts in one update of the

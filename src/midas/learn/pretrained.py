@@ -344,11 +344,12 @@ def export_policy(
     return written
 
 
-def results_table(cards: list[dict[str, Any]]) -> str:
+def results_table(cards: list[dict[str, Any]], datasets: tuple[str, ...] | None = None) -> str:
     """Table-1 rows of the given cards: mean ± sample std over each model's seeds, per data set
-    and action noise, and the 95 % interval that resamples the seeds and, within each, the
-    episodes (:func:`midas.evaluate.metrics.metric_intervals`; where every card of the row holds
-    its per-episode outcomes). The learned rows of docs/results.md are this table of the shipped
+    (``datasets``; None: every one of :data:`CARD_ROWS`) and action noise, and the 95 % interval
+    that resamples the seeds and, within each, the episodes
+    (:func:`midas.evaluate.metrics.metric_intervals`; where every card of the row holds its
+    per-episode outcomes). The validation rows of docs/results.md are this table of the shipped
     policies."""
     import statistics
 
@@ -373,6 +374,8 @@ def results_table(cards: list[dict[str, Any]]) -> str:
         if not group:
             continue
         for name, noise in CARD_ROWS:
+            if datasets is not None and name not in datasets:
+                continue
             key = f"{name}@{noise}"
             found = [c for c in group if key in c["scores"]]
             if not found:

@@ -17,8 +17,8 @@ Forward = Callable[[Tensor, Tensor, Tensor], Tensor]
 
 
 def make_optimizer(parameters: Iterable[Tensor], lr: float) -> torch.optim.Adam:
-    """The learners' Adam: the fused implementation (one kernel for all parameters; on 2 CPU
-    cores 2 ms per MIDAS step instead of the for-loop's 12 ms)."""
+    """The learners' Adam: the fused implementation (one kernel for all parameters, several
+    times faster than the for-loop on CPUs: ``benchmarks/RESULTS.md``)."""
     return torch.optim.Adam(parameters, lr=lr, fused=True)
 
 

@@ -40,12 +40,14 @@ from midas.evaluate.stats import (
     compare_ratios,
 )
 from midas.names import INTERSECTION_KINDS, MODELS, display_name
+from midas.reproduce import experiments as X
 from midas.reproduce import paper
 from midas.reproduce.pipeline import (
     BETA_SWEEP,
     TABLE_SETS,
     EpisodeStack,
     Policy,
+    agreement_sums,
     episode_stack,
     influence_stack,
     model_groups,
@@ -402,19 +404,6 @@ def influence_claims(data: _Data, dt: float) -> list[Claim]:
     return out
 
 
-def _episode_sums(
-    episode: NDArray[np.int64], counted: NDArray[np.bool_], values: NDArray[Any], count: int
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per episode (``count`` of them): the sum of ``values`` over its counted steps, and how
-    many steps it counted."""
-    e = episode[counted]
-    weights = np.asarray(values, np.float64)[counted]
-    return (
-        np.asarray(np.bincount(e, weights=weights, minlength=count), np.float64),
-        np.asarray(np.bincount(e, minlength=count), np.float64),
-    )
-
-
 def _traced_test(result: Mapping[str, Any]) -> tuple[int, NDArray[np.int8]]:
     """How many test episodes a run task traced (trial 0 of block ``test``: the first ones of
     its per-episode arrays) and their kinds."""
@@ -429,7 +418,7 @@ def _small_ttc_go(runs: Sequence[Mapping[str, Any]]) -> tuple[Any, Any, Any]:
     num, den = [], []
     for r in runs:
         counted = (r["in_range"] > 0) & (r["tau11"] < SMALL_TTC_S)
-        go, steps = _episode_sums(r["episode"], counted, r["action"] == 1, count)
+        go, steps = X.episode_sums(r["episode"], counted, r["action"] == 1, count)
         num.append(go[:count])
         den.append(steps[:count])
     return 100.0 * np.stack(num), np.stack(den), kinds
@@ -459,27 +448,13 @@ def ttc_claims(data: _Data) -> list[Claim]:
     ]
 
 
-def _agreement_sums(result: Mapping[str, Any]) -> tuple[Any, Any, Any]:
-    """(agreeing steps, steps) (S, E) per seed and test episode with τ₁₀ below
-    :data:`INTERACTIVE_TAU10_S` (the Oracle drives), and the episodes' kinds."""
-    count = len(result["episode_ids"])
-    counted = result["tau10"] < INTERACTIVE_TAU10_S
-    num, den = [], []
-    for row in result["shadow_actions"]:
-        agree, steps = _episode_sums(result["episode"], counted, row == result["action"], count)
-        num.append(agree)
-        den.append(steps)
-    kinds = np.unique(np.asarray(result["episode_kinds"]), return_inverse=True)[1]
-    return 100.0 * np.stack(num), np.stack(den), kinds
-
-
 def agreement_claims(data: _Data) -> list[Claim]:
     """Experiment 4: in highly interactive situations MIDAS decides as the Oracle does more
     often than the other learned models."""
     shadows = {m: data.results.get(f"shadow/{m}") for m in MODELS}
     if any(r is None for r in shadows.values()):
         return []
-    sums = {m: _agreement_sums(r) for m, r in shadows.items() if r is not None}
+    sums = {m: agreement_sums(r, INTERACTIVE_TAU10_S) for m, r in shadows.items() if r is not None}
     if any((den.sum(axis=1) == 0).any() for _, den, _ in sums.values()):
         return []
     subject = sums[_SUBJECT]
@@ -520,7 +495,7 @@ def reward_claims(data: _Data, largest: int = 5) -> list[Claim]:
         sums = []
         for r in runs:
             counted = np.minimum(r["in_range"], largest) == k
-            total, steps = _episode_sums(r["episode"], counted, r["reward"], count)
+            total, steps = X.episode_sums(r["episode"], counted, r["reward"], count)
             sums.append((total[:count], steps[:count]))
         num, den = np.stack([a for a, _ in sums]), np.stack([b for _, b in sums])
         if (den.sum(axis=1) == 0).any():

@@ -141,6 +141,21 @@ def go_by_ttc(
     return {"lower": lower, "upper": upper, "go_pct": pct, "steps": steps}
 
 
+def episode_sums(
+    episode: ArrayLike, counted: ArrayLike, values: ArrayLike, count: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per episode (``count`` of them; ``episode`` (S,) each step's): the sum of ``values`` over
+    its ``counted`` steps, and how many steps it counted (the numerators and denominators of a
+    rate of steps pooled per episode, :func:`midas.evaluate.stats.bootstrap_ratio`)."""
+    keep = np.asarray(counted, np.bool_)
+    e = np.asarray(episode, np.int64)[keep]
+    weights = np.asarray(values, np.float64)[keep]
+    return (
+        np.asarray(np.bincount(e, weights=weights, minlength=count), np.float64),
+        np.asarray(np.bincount(e, minlength=count), np.float64),
+    )
+
+
 def agreement(
     tau10: ArrayLike,
     reference: ArrayLike,

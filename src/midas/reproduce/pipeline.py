@@ -423,6 +423,25 @@ def influence_entry(stack: InfluenceStack) -> dict[str, Any]:
     }
 
 
+def agreement_sums(result: Mapping[str, Any], below_s: float) -> tuple[Any, Any, Any]:
+    """Of a shadow job's result (the Oracle drives the test set): (agreeing steps, steps) (S, E)
+    per seed and episode over the steps with τ₁₀ below ``below_s`` (inf: every step), the
+    numerators ×100 (a % once divided), and the episodes' kinds (the strata)."""
+    count = len(result["episode_ids"])
+    counted = (
+        result["tau10"] < below_s
+        if np.isfinite(below_s)
+        else np.ones_like(result["tau10"], np.bool_)
+    )
+    num, den = [], []
+    for row in result["shadow_actions"]:
+        agree, steps = X.episode_sums(result["episode"], counted, row == result["action"], count)
+        num.append(100.0 * agree)
+        den.append(steps)
+    kinds = np.unique(np.asarray(result["episode_kinds"]), return_inverse=True)[1]
+    return np.stack(num), np.stack(den), kinds
+
+
 def model_groups(policies: Sequence[Policy]) -> dict[str, list[Policy]]:
     """Planner name → its policies (one for a rule-based planner, the seeds of a model), rule
     planners first, then the models in the paper's order."""
@@ -557,10 +576,19 @@ def assemble(
             continue
         per_seed = [X.agreement(r["tau10"], r["action"], row) for row in r["shadow_actions"]]
         mean, std = mean_std_over_runs([a["agree_pct"] for a in per_seed])
+        intervals: list[list[float] | None] = []
+        for below in per_seed[0]["threshold_s"]:
+            num, den, kinds = agreement_sums(r, below)
+            if (den.sum(axis=1) == 0).any():
+                intervals.append(None)
+                continue
+            ci = bootstrap_ratio(num, den, kinds)
+            intervals.append([ci.low, ci.high])
         agree[model] = {
             "threshold_s": per_seed[0]["threshold_s"],
             "agree_pct": mean,
             "agree_pct_std": std,
+            "agree_pct_interval": intervals,
             "steps": per_seed[0]["steps"],
         }
         typical[model] = []

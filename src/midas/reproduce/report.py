@@ -219,7 +219,8 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
     t = Table(
         "agreement",
         "Experiment 4: % of the Oracle ego's steps with τ₁₀ below a threshold at which the model "
-        "would take the Oracle's action (mean ± std over seeds; steps in brackets)",
+        "would take the Oracle's action (mean ± std over seeds [95 % interval, seeds and "
+        "episodes resampled]; the steps in parentheses)",
         [
             "Model",
             *(f"τ₁₀ < {x:g} s" if math.isfinite(x) else "all steps" for x in _thresholds(data)),
@@ -229,14 +230,22 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
         t.add(
             [display_name(model)]
             + [
-                f"{m:.1f} ± {s:.1f} ({n})"
-                for m, s, n in zip(
-                    entry["agree_pct"], entry["agree_pct_std"], entry["steps"], strict=True
+                f"{m:.1f} ± {s:.1f}{_bracket(ci)} ({n})"
+                for m, s, ci, n in zip(
+                    entry["agree_pct"],
+                    entry["agree_pct_std"],
+                    entry.get("agree_pct_interval") or [None] * len(entry["steps"]),
+                    entry["steps"],
+                    strict=True,
                 )
             ]
         )
     out.append(t)
     return out
+
+
+def _bracket(interval: Sequence[float] | None) -> str:
+    return "" if interval is None else f" [{interval[0]:.1f}, {interval[1]:.1f}]"
 
 
 def _region_cell(region: Mapping[str, Any] | None) -> str:

@@ -44,9 +44,8 @@ def set_simulator_threads(threads: int) -> None:
     """Threads of the parallel kernels in this thread (at most numba's ``NUMBA_NUM_THREADS``,
     by default one per core). A process that shares the cores with others should keep to its
     share: the kernels' workers wait for each other at every step, and beside a busy core that
-    wait adds a third or more to the work (``make learned``'s one-thread runs, two on two
-    cores: a MIDAS run's 48 validations took 129–146 s on one thread, 213–248 s on two;
-    ``benchmarks/RESULTS.md``, "Sharing the cores"). Results do not depend on it: worlds never
+    wait adds to the work (``benchmarks/RESULTS.md``, "Sharing the cores", has the
+    measurement). Results do not depend on it: worlds never
     read each other's state.
     """
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:

@@ -350,7 +350,7 @@ class Renderer:
             [], closed=True, facecolors=[(1.0, 1.0, 1.0, 0.7)], linewidths=0.0, zorder=6
         )
         # Labels are glyph outlines in pixels (cached per string) placed at data offsets: one
-        # collection draw per frame instead of a text layout per label, which cost ~1 ms each.
+        # collection draw per frame instead of a text layout per label, which cost more per label.
         self._label_paths: dict[str, TextPath] = {}
         self._label_font = FontProperties(size=_LABEL_PX)
         label_kw: dict[str, Any] = {
