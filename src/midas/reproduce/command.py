@@ -133,11 +133,9 @@ def reproduce(
     hashes = suite_hashes(datasets_dir, wanted)
     code = {"code": code_hash()}
     if map_path is not None:
-        from midas.roads.resolve import resolve_map
-
         # A bad map fails here, naming the problem, not in every job. The jobs' cache key holds
         # the map's content hash, so a built-in map and a file copy of it share results.
-        code["map"] = resolve_map(map_path).content_hash()
+        code["map"] = _network(map_path).content_hash()
     if budget is not None and policies != "pretrained":
         raise ConfigError("--budget trains the policies itself: leave --policies out")
     chosen: list[Policy] = []
@@ -176,7 +174,9 @@ def reproduce(
         report.failures.update(train_report.failures)
     data = assemble(every, report.results)
     data["claims"] = claims(every, report.results)
-    data[MAP_IMAGE_KEY] = _map_image(map_path)
+    network = _network(map_path)
+    data["map"] = network.name
+    data[MAP_IMAGE_KEY] = _map_image(network)
     extra: dict[str, str] = {}
     curves_source = _plot_training_curves(runs_dir, out_dir / "training-curves")
     if curves_source is not None:
@@ -195,12 +195,18 @@ def reproduce(
     return out_dir, report
 
 
-def _map_image(map_path: str | None) -> Any:
-    """The map of the experiments as ``midas map show`` draws it (RGB, 1,400 px wide)."""
+def _network(map_path: str | None) -> Any:
+    """The map of the experiments (:func:`midas.roads.resolve.resolve_map`)."""
     from midas.roads.resolve import resolve_map
+
+    return resolve_map(map_path)
+
+
+def _map_image(network: Any) -> Any:
+    """The map as ``midas map show`` draws it (RGB, :data:`MAP_FIGURE_PX` wide)."""
     from midas.viz.mapview import draw_map
 
-    return draw_map(resolve_map(map_path), width_px=MAP_FIGURE_PX)
+    return draw_map(network, width_px=MAP_FIGURE_PX)
 
 
 #: Width of the report's map figure, pixels.

@@ -13,7 +13,9 @@ policies' cards. ``python -m midas.reproduce.docs --from DIR`` first copies a ne
 a committed table differs from what it would write (the test suite runs it).
 
 The names: ``report:TABLE`` is the report's own table ``TABLE`` (the ``TABLE.md`` that ``midas
-reproduce`` writes, :func:`midas.reproduce.report.tables`), and :data:`BLOCKS` the others.
+reproduce`` writes, :func:`midas.reproduce.report.tables`); ``NAME/report:TABLE`` the same of a
+report kept in ``docs/results/NAME/`` (``--from DIR --name NAME``: e.g. the run on another
+map); and :data:`BLOCKS` the others.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[3]
 #: The committed results of the last full ``midas reproduce``.
 RESULTS_PATH = Path("docs/results/results.json")
 #: The files whose tables are generated.
-FILES: tuple[Path, ...] = (Path("README.md"), Path("docs/results.md"))
+FILES: tuple[Path, ...] = (Path("README.md"), Path("docs/results.md"), Path("docs/maps.md"))
 #: The figures of a report copied into ``docs/results/`` with its results.
 FIGURES: tuple[str, ...] = (
     "fig1-map",
@@ -52,7 +54,8 @@ FIGURES: tuple[str, ...] = (
     "b1-interaction-settings",
 )
 _MARKED = re.compile(
-    r"(?P<open><!-- generated: (?P<name>[a-z0-9:.-]+) -->\n)(?P<body>.*?)(?P<close><!-- end: (?P=name) -->)",
+    r"(?P<open><!-- generated: (?P<name>[a-z0-9:./-]+) -->\n)(?P<body>.*?)"
+    r"(?P<close><!-- end: (?P=name) -->)",
     re.S,
 )
 _CARDS = Callable[[], list[dict[str, Any]]]
@@ -193,26 +196,39 @@ BLOCKS: dict[str, tuple[str, Callable[..., str]]] = {
 
 
 class Sources:
-    """The results and the cards, each read once when first asked for."""
+    """The results and the cards, each read once when first asked for.
+
+    Args:
+        results_path: The main report's ``results.json``; a named report's lies in the
+            directory of that name beside it.
+        cards: Reads the cards (default: the shipped policies').
+    """
 
     def __init__(self, results_path: Path, cards: _CARDS | None = None) -> None:
         self.results_path = results_path
         self._cards_reader = cards
-        self._results: dict[str, Any] | None = None
+        self._results: dict[str | None, dict[str, Any]] = {}
         self._cards: list[dict[str, Any]] | None = None
-        self._tables: dict[str, Table] | None = None
+        self._tables: dict[str | None, dict[str, Table]] = {}
+
+    def results_of(self, name: str | None = None) -> dict[str, Any]:
+        """The results of the main report (None) or of the report kept as ``name``."""
+        if name not in self._results:
+            path = self.results_path
+            if name is not None:
+                path = path.parent / name / path.name
+            try:
+                record = json.loads(path.read_text())
+                self._results[name] = dict(record["results"])
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise ConfigError(
+                    f"{path}: not the results.json of midas reproduce ({exc})"
+                ) from None
+        return self._results[name]
 
     @property
     def results(self) -> dict[str, Any]:
-        if self._results is None:
-            try:
-                record = json.loads(self.results_path.read_text())
-                self._results = dict(record["results"])
-            except (OSError, ValueError, KeyError, TypeError) as exc:
-                raise ConfigError(
-                    f"{self.results_path}: not the results.json of midas reproduce ({exc})"
-                ) from None
-        return self._results
+        return self.results_of(None)
 
     @property
     def cards(self) -> list[dict[str, Any]]:
@@ -227,17 +243,19 @@ class Sources:
 
     def block(self, name: str) -> str:
         """The Markdown of block ``name``."""
-        if name.startswith("report:"):
-            if self._tables is None:
-                self._tables = {t.name: t for t in tables(self.results)}
-            table = self._tables.get(name.removeprefix("report:"))
+        prefix, marker, table_name = name.rpartition("report:")
+        if marker:
+            report = prefix.removesuffix("/") or None
+            if report not in self._tables:
+                self._tables[report] = {t.name: t for t in tables(self.results_of(report))}
+            table = self._tables[report].get(table_name)
             if table is None:
-                raise ConfigError(f"no report table {name.removeprefix('report:')!r}")
+                raise ConfigError(f"no report table {table_name!r}")
             return f"*{table.title}*\n\n{table.markdown()}"
         if name not in BLOCKS:
             raise ConfigError(f"unknown generated block {name!r}")
-        source, writer = BLOCKS[name]
-        return writer(self.results if source == "results" else self.cards)
+        reads, writer = BLOCKS[name]
+        return writer(self.results if reads == "results" else self.cards)
 
 
 def render(text: str, sources: Sources) -> str:
@@ -255,13 +273,22 @@ def block_names(text: str) -> list[str]:
     return [m["name"] for m in _MARKED.finditer(text)]
 
 
-def copy_report(report_dir: Path, root: Path = ROOT) -> None:
-    """Copy a report's ``results.json`` and :data:`FIGURES` into ``docs/results/``."""
+def copy_report(report_dir: Path, root: Path = ROOT, name: str | None = None) -> None:
+    """Copy a report's ``results.json`` and :data:`FIGURES` into ``docs/results/`` (into
+    ``docs/results/NAME/`` for a named one)."""
     source = report_dir / "results.json"
     if not source.is_file():
         raise ConfigError(f"--from {str(report_dir)!r}: no results.json (run midas reproduce)")
-    json.loads(source.read_text())  # a readable report, or the error of a damaged one
+    if name is not None and not re.fullmatch(r"[a-z0-9][a-z0-9-]*", name):
+        raise ConfigError(f"--name {name!r}: lower-case letters, digits and hyphens only")
+    try:
+        json.loads(source.read_text())["results"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{source}: not the results.json of midas reproduce ({exc})") from None
     target = root / RESULTS_PATH
+    if name is not None:
+        target = target.parent / name / target.name
+        target.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(target, source.read_bytes())
     for name in FIGURES:
         png = report_dir / f"{name}.png"
@@ -277,13 +304,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--from", dest="report", help="a midas reproduce output directory to take first"
     )
+    parser.add_argument(
+        "--name", help="keep the report of --from as docs/results/NAME/ (e.g. another map's)"
+    )
     parser.add_argument("--check", action="store_true", help="write nothing; fail on a difference")
     args = parser.parse_args(argv)
     try:
         if args.report is not None:
             if args.check:
                 raise ConfigError("--check reads the committed results: leave --from out")
-            copy_report(Path(args.report))
+            copy_report(Path(args.report), name=args.name)
+        elif args.name is not None:
+            raise ConfigError("--name names the report of --from")
         sources = Sources(ROOT / RESULTS_PATH)
         stale = []
         for relative in FILES:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from midas.io import write_atomic
-from midas.names import INTERSECTION_KINDS, RULE_PLANNERS, TIE_BREAKS, display_name
+from midas.names import DEFAULT_MAP, INTERSECTION_KINDS, RULE_PLANNERS, TIE_BREAKS, display_name
 from midas.reproduce import paper
 from midas.reproduce.experiments import INFLUENCE_REGIONS
 from midas.reproduce.figures import METRIC_TITLES, figures
@@ -85,6 +85,8 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
     the claims table first where ``data["claims"]`` holds its rows)."""
     out = [claims_table(data["claims"])] if data.get("claims") else []
     metrics = list(METRIC_TITLES)
+    # The paper's rows are of its own map: on another one they are left out.
+    with_paper = data.get("map", DEFAULT_MAP) == DEFAULT_MAP
     for noise in ("0", "0.1"):
         t = Table(
             f"table1-noise-{noise}",
@@ -122,7 +124,7 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
                         *(_cell(explored.get(s, {}).get(m)) for s in TABLE_SETS for m in metrics),
                     ]
                 )
-            if noise == "0" and name in paper.TABLE1:
+            if noise == "0" and with_paper and name in paper.TABLE1:
                 ref = paper.TABLE1[name]
                 t.add(
                     [
@@ -145,7 +147,7 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
                     [display_name(name), mode, noise.split("=")[1]]
                     + [_cell(row.get(s, {}).get(m)) for s in TABLE_SETS for m in metrics]
                 )
-        if name in paper.TABLE1:
+        if with_paper and name in paper.TABLE1:
             ref = paper.TABLE1[name]
             t.add(
                 [display_name(name), "paper", "?"]
@@ -170,7 +172,7 @@ def tables(data: Mapping[str, Any]) -> list[Table]:
                     *(_cell(row[m]) for m in ("collision", "timeout", "success")),
                 ]
             )
-            paper_row = paper.TABLE2.get(name, {}).get(kind, {})
+            paper_row = paper.TABLE2.get(name, {}).get(kind, {}) if with_paper else {}
             if paper_row:
                 t.add(
                     [
