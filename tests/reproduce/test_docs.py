@@ -20,6 +20,7 @@ NOT_COPIES = {
         "| Ego | Action noise | Time-to-finish | Collision | Timeout | Success | "
         "Background collisions |",
     ): "the one record of midas simulate --episodes 1000, with its command",
+    ("docs/maps.md", "| Field | Required | Meaning |"): "the map file's fields: no measurement",
 }
 
 
