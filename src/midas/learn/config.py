@@ -293,22 +293,15 @@ def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfi
     - ``paper``: the appendix hyper-parameters: 200k environment steps, batch 128, Adam 2e-5,
       buffer 200k, soft target updates τ = 0.2 every 100 updates, ε from 1 to 0.01 over the first
       500 steps, validation every 10k steps. A GPU job.
-    - ``cpu``: a budget for 2 CPU cores (a MIDAS run: about 23 minutes on one core of a 2-core
-      Xeon beside another run; 2–3 minutes for the others): 192k environment steps with a tenth
-      of an update per step (19.2k updates), batch 64, Adam 3e-4 (a larger step to learn in fewer
-      updates), buffer 200k (every transition of the run kept), ε decaying over 2k steps; the
-      consistent Bellman operator on repeated observations (greedy policies stalled for good
-      where standing still leaves the view unchanged) and a Polyak average of the online weights
-      (decay 0.995) as the evaluated policy; εz-greedy exploration (runs of mean 5 steps);
-      validation on all 200 validation episodes every 4k steps, the best kept. Chosen on the
-      validation set from the ablation rows in ``benchmarks/ABLATIONS.md``
-      (``benchmarks/ablation.py``): 24k instead of 12k steps raised every model's validation
-      success (3.8–5.8 points for the MLP, DeepSet and MIDAS, 1.9 for SocialAttention),
-      εz-greedy exploration then raised SocialAttention's (91.4 → 97.8 %), twice, then four
-      times the environment steps for as many updates raised the four models' mean validation
-      success − collision again (91.3 → 95.2, 2 seeds each; then 95.3 → 96.1, MIDAS 95.9 → 98.0,
-      4 seeds each) at about the same cost, and eight times the steps for a fifth fewer updates
-      kept it (96.1 → 96.3, MIDAS 98.0 → 98.25) in a fifth less time.
+    - ``cpu``: a budget for 2 CPU cores (its cost: docs/results.md): 192k environment steps
+      with a tenth of an update per step (19.2k updates), batch 64, Adam 3e-4 (a larger step to
+      learn in fewer updates), buffer 200k (every transition of the run kept), ε decaying over
+      2k steps; the consistent Bellman operator on repeated observations (greedy policies
+      stalled for good where standing still leaves the view unchanged) and a Polyak average of
+      the online weights (decay 0.995) as the evaluated policy; εz-greedy exploration (runs of
+      mean 5 steps); validation on all 200 validation episodes every 4k steps, the best kept.
+      Chosen on the validation set from the ablation rows in ``benchmarks/ABLATIONS.md``
+      (``benchmarks/ablation.py``), which record what each change measured.
     - ``smoke``: seconds, for tests: 600 steps, batch 16, 4 worlds, no validation until the end.
     """
     if name == "paper":
