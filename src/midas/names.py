@@ -23,6 +23,12 @@ RULE_PLANNERS: tuple[str, ...] = ("oracle", "car-follower")
 RULE_PLANNER_DISPLAY_NAMES: dict[str, str] = {"oracle": "Oracle", "car-follower": "Car Follower"}
 
 
+#: What ``midas reproduce --on`` runs the experiments on: the test sets (the paper's), or their
+#: validation twins (the validation set, and an influence set of its own seed), on which a
+#: learner's choices are made.
+REPRODUCE_SPLITS: tuple[str, ...] = ("test", "validation")
+
+
 def display_name(planner: str) -> str:
     """How tables, figures and claims name a planner (a model or a rule-based planner; any
     other name as it is)."""

@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 
 from midas.cli import main
+from midas.errors import ConfigError
 from midas.names import MODELS
 from midas.reproduce.command import reproduce
 
@@ -192,3 +193,44 @@ def test_reproduce_refuses_bad_input_before_any_work(
     with pytest.raises(SystemExit):
         main([*base, "--backend", "dask"])
     assert "invalid choice: 'dask'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*base, "--on", "train"])
+    assert "invalid choice: 'train'" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="--on must be one of test, validation"):
+        reproduce(tmp_path / "o", datasets_dir=str(tiny_suite), on="train", progress=False)
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_validation_twin_runs_on_the_validation_set(tiny_suite: Path) -> None:
+    from midas.reproduce.pipeline import SPLITS, plan, rule_policies
+    from midas.reproduce.tasks import load_block_dataset, run_task
+    from midas.roads import builtin_map
+    from midas.scenarios.datasets import EPISODE_KINDS
+    from midas.sim.config import SimConfig
+
+    network, sim = builtin_map(), SimConfig()
+    every = load_block_dataset("validation", network, str(tiny_suite), sim)
+    interaction = load_block_dataset("validation:interaction", network, str(tiny_suite), sim)
+    assert interaction == [ep for ep in every if ep.kind == "interaction"] and interaction
+    with pytest.raises(ConfigError, match="unknown episode kind 'crash'"):
+        load_block_dataset("validation:crash", network, str(tiny_suite), sim)
+    sets, seed = SPLITS["validation"]
+    assert seed != SPLITS["test"][1]  # influence episodes of their own seed
+    jobs = plan(rule_policies(), {"validation": "h"}, str(tiny_suite), None, sets, (0,), seed)
+    datasets = {b.get("dataset") for j in jobs for b in j.config.get("blocks", [])}
+    assert datasets == {None, "validation", "validation:interaction"}  # None: the influence block
+    influence = [b for j in jobs for b in j.config.get("blocks", []) if "influence" in b]
+    assert influence and {b["influence"] for b in influence} == {seed}
+    # the settings job (the rule-based planners have no shadow job)
+    assert {j.config.get("dataset") for j in jobs if "dataset" in j.config} == {
+        "validation:interaction"
+    }
+    result = run_task(
+        {
+            "planner": "oracle",
+            "datasets_dir": str(tiny_suite),
+            "blocks": [{"name": "test-interaction", "dataset": "validation:interaction"}],
+        }
+    )
+    assert set(result["kind"].tolist()) == {EPISODE_KINDS.index("interaction")}
+    assert len(result["outcome"]) == len(interaction)

@@ -21,7 +21,7 @@ from midas.cli.options import (
     threads_option,
     world_counts,
 )
-from midas.names import JOB_BACKENDS, MODELS, PRESETS
+from midas.names import JOB_BACKENDS, MODELS, PRESETS, REPRODUCE_SPLITS
 
 
 def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -41,6 +41,13 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         help="the shipped policies (default) or a directory of `midas train` runs",
     )
     p.add_argument("--out", default="results", help="report directory (default: %(default)s)")
+    p.add_argument(
+        "--on",
+        choices=REPRODUCE_SPLITS,
+        default="test",
+        help="the test sets (the paper's experiments, default) or their validation twins "
+        "(the validation set and influence episodes of their own seed: where to choose)",
+    )
     datasets_dir_option(p)
     map_option(p)
     p.add_argument(
@@ -124,6 +131,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         backend=args.backend,
         ray_address=args.ray_address,
         progress=not args.quiet,
+        on=args.on,
         argv=args.argv,
     )
     print(

@@ -21,11 +21,12 @@ from midas.reproduce.claims import claims
 from midas.reproduce.jobs import Job, JobReport, run_jobs
 from midas.reproduce.pipeline import (
     MAP_IMAGE_KEY,
-    TABLE_SETS,
+    SPLITS,
     TASKS,
     Policy,
     assemble,
     by_cost,
+    dataset_name,
     plan,
     pretrained_policies,
     rule_policies,
@@ -104,6 +105,7 @@ def reproduce(
     progress: bool = True,
     sets: dict[str, str] | None = None,
     influence_shifts: Sequence[int] | None = None,
+    on: str = "test",
     argv: Sequence[str] | None = None,
 ) -> tuple[Path, JobReport]:
     """Write the report of the paper's section 4 into ``out``; returns it and the job report.
@@ -118,16 +120,21 @@ def reproduce(
         map_path: A built-in map's name or a map file (None: the built-in neighborhood).
         workers, backend, ray_address: How the jobs run (:func:`midas.reproduce.jobs.run_jobs`).
         progress: Show the jobs' progress on stderr.
-        sets: Role → data set, for smaller suites in tests.
+        sets: Role → data set, for smaller suites in tests (default: those of ``on``).
         influence_shifts: Experiment 3's shifts (steps; default: −3 s … 3 s by 0.1 s).
+        on: ``test`` (the paper's experiments) or ``validation``: their validation twins
+            (:data:`midas.reproduce.pipeline.SPLITS`), where a learner's choices are made.
         argv: The command line, recorded in the report.
     """
     start = time.perf_counter()
     out_dir = Path(out)
     if out_dir.exists() and not out_dir.is_dir():
         raise ConfigError(f"--out {str(out_dir)!r} exists and is not a directory")
-    roles = dict(sets or {r: r for r in TABLE_SETS})
-    wanted = sorted(set(roles.values()))
+    if on not in SPLITS:
+        raise ConfigError(f"--on must be one of {', '.join(SPLITS)}, got {on!r}")
+    split_sets, influence_seed = SPLITS[on]
+    roles = dict(sets or split_sets)
+    wanted = sorted({dataset_name(r) for r in roles.values()})
     if budget is not None:
         wanted = sorted({*wanted, "train-collision", "train-interaction", "validation"})
     hashes = suite_hashes(datasets_dir, wanted)
@@ -164,7 +171,9 @@ def reproduce(
     jobs = by_cost(
         [
             dataclasses.replace(job, inputs={**job.inputs, **code})
-            for job in plan(every, hashes, datasets_dir, map_path, roles, influence_shifts)
+            for job in plan(
+                every, hashes, datasets_dir, map_path, roles, influence_shifts, influence_seed
+            )
         ]
     )
     report = run_jobs(
@@ -176,6 +185,7 @@ def reproduce(
     data["claims"] = claims(every, report.results)
     network = _network(map_path)
     data["map"] = network.name
+    data["split"] = on
     data[MAP_IMAGE_KEY] = _map_image(network)
     extra: dict[str, str] = {}
     curves_source = _plot_training_curves(runs_dir, out_dir / "training-curves")
@@ -191,6 +201,7 @@ def reproduce(
     # Where the policies came from; provenance["policies"] keeps each one's hash.
     provenance["policy_source"] = policies if budget is None else f"trained: {budget}"
     provenance["training_curves_source"] = curves_source
+    provenance["split"] = {"on": on, "sets": roles, "influence_seed": influence_seed}
     write_report(out_dir, data, provenance, extra)
     return out_dir, report
 

@@ -42,7 +42,7 @@ NOISE_SWEEP: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.3)
 BETA_SWEEP: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
 #: Trials of the rule-based planners (the paper's 4); a learned policy runs once per seed.
 RULE_TRIALS = 4
-#: Seed of the influence episodes.
+#: Seed of the influence episodes (of their validation twin: :data:`SPLITS`).
 INFLUENCE_SEED = 0
 #: Key of :func:`assemble`'s output that holds images, not plain data: the illustrations' frames.
 FRAMES_KEY = "illustration_frames"
@@ -53,9 +53,25 @@ MAP_IMAGE_KEY = "map_image"
 IMAGE_KEYS: tuple[str, ...] = (FRAMES_KEY, SETTINGS_FRAMES_KEY, MAP_IMAGE_KEY)
 #: The data sets of Table 1.
 TABLE_SETS: tuple[str, ...] = ("test", "test-interaction")
+#: Per ``--on`` split (:data:`midas.names.REPRODUCE_SPLITS`): the data set of each role of
+#: :data:`TABLE_SETS` (``NAME:KIND``: only that kind of its episodes) and the seed of the
+#: influence episodes. The validation twin: the validation set for ``test``, its interaction
+#: episodes for ``test-interaction``, influence episodes of their own seed.
+SPLITS: dict[str, tuple[dict[str, str], int]] = {
+    "test": ({"test": "test", "test-interaction": "test-interaction"}, INFLUENCE_SEED),
+    "validation": (
+        {"test": "validation", "test-interaction": "validation:interaction"},
+        INFLUENCE_SEED + 1,
+    ),
+}
 #: The exploration of the authors' evaluation (a random action at 1 % of the steps): Table 1's
 #: learned rows are given under it too, beside the greedy ones.
 PAPER_EPSILON = 0.01
+
+
+def dataset_name(spec: str) -> str:
+    """The suite's data set of a role's ``NAME`` or ``NAME:KIND`` (:data:`SPLITS`)."""
+    return spec.partition(":")[0]
 
 
 @dataclass(frozen=True)
@@ -128,6 +144,7 @@ def plan(
     map_path: str | None = None,
     sets: Mapping[str, str] | None = None,
     influence_shifts: Sequence[int] | None = None,
+    influence_seed: int = INFLUENCE_SEED,
 ) -> list[Job]:
     """Every job of the experiments for ``policies`` (rule-based and learned).
 
@@ -136,17 +153,18 @@ def plan(
         dataset_hashes: Content hash of every data set read (keys of the cache).
         datasets_dir: Where the suite lies.
         map_path: A built-in map's name or a map file (None: the built-in neighborhood).
-        sets: Role → data set name: ``test``, ``test-interaction`` (default: the suite's names;
-            tests give smaller ones).
+        sets: Role → data set (``NAME`` or ``NAME:KIND``, :data:`SPLITS`): ``test``,
+            ``test-interaction`` (default: the suite's names; tests give smaller ones).
         influence_shifts: The agent's arrival shifts of experiment 3, steps (default:
             :data:`midas.scenarios.interaction.INFLUENCE_SHIFTS`, −3 s … 3 s by 0.1 s).
+        influence_seed: Their seed.
     """
-    influence: dict[str, Any] = {"name": "influence", "influence": INFLUENCE_SEED, "trials": 1}
+    influence: dict[str, Any] = {"name": "influence", "influence": influence_seed, "trials": 1}
     if influence_shifts is not None:
         influence["shifts"] = [int(k) for k in influence_shifts]
     sets = dict(sets or {"test": "test", "test-interaction": "test-interaction"})
     common = {"datasets_dir": datasets_dir, "map": map_path}
-    inputs = {f"dataset:{sets[r]}": dataset_hashes[sets[r]] for r in TABLE_SETS}
+    inputs = {f"dataset:{sets[r]}": dataset_hashes[dataset_name(sets[r])] for r in TABLE_SETS}
     jobs: list[Job] = []
 
     def block(role: str, trials: int, **extra: Any) -> dict[str, Any]:
@@ -209,7 +227,7 @@ def plan(
             "settings",
             f"{TASKS}:settings_task",
             {**common, "dataset": sets["test-interaction"]},
-            {f"dataset:{sets['test-interaction']}": dataset_hashes[sets["test-interaction"]]},
+            {"dataset:" + sets["test-interaction"]: inputs["dataset:" + sets["test-interaction"]]},
         )
     )
     learned = [p for p in policies if p.seed is not None]

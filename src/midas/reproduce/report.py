@@ -82,7 +82,23 @@ def claims_table(rows: Sequence[Mapping[str, str]]) -> Table:
 
 def tables(data: Mapping[str, Any]) -> list[Table]:
     """Every table of the report from :func:`midas.reproduce.pipeline.assemble`'s data (with
-    the claims table first where ``data["claims"]`` holds its rows)."""
+    the claims table first where ``data["claims"]`` holds its rows); on the validation twins
+    (``data["split"]``) every title says so."""
+    out = _tables(data)
+    if data.get("split") == "validation":
+        for t in out:
+            t.title += VALIDATION_TWIN_NOTE
+    return out
+
+
+#: What a table on the validation twins says of its roles.
+VALIDATION_TWIN_NOTE = (
+    " — VALIDATION TWIN: 'test' is the validation set, 'test-interaction' its interaction "
+    "episodes, the influence episodes of their own seed"
+)
+
+
+def _tables(data: Mapping[str, Any]) -> list[Table]:
     out = [claims_table(data["claims"])] if data.get("claims") else []
     metrics = list(METRIC_TITLES)
     # The paper's rows are of its own map: on another one they are left out.

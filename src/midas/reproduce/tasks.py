@@ -32,6 +32,22 @@ def _network(config: dict[str, Any]) -> RoadNetwork:
     return resolve_map(config.get("map"))
 
 
+def load_block_dataset(
+    spec: str, network: RoadNetwork, datasets_dir: str, sim: SimConfig
+) -> list[Any]:
+    """The episodes of a data set of the suite named ``NAME`` or ``NAME:KIND`` (only its
+    episodes of that kind, :data:`midas.scenarios.datasets.EPISODE_KINDS`), in order."""
+    from midas.scenarios.suite import load_suite_dataset
+
+    name, _, kind = spec.partition(":")
+    if kind and kind not in EPISODE_KINDS:
+        raise ConfigError(
+            f"data set {spec!r}: unknown episode kind {kind!r} (one of {', '.join(EPISODE_KINDS)})"
+        )
+    episodes = list(load_suite_dataset(name, network, datasets_dir, sim).episodes)
+    return [ep for ep in episodes if ep.kind == kind] if kind else episodes
+
+
 def _planner(name: str, sim: SimConfig) -> Any:
     if name.startswith(LEARNED_PLANNER_PREFIXES):
         from midas.learn.pretrained import planner_by_name
@@ -93,12 +109,9 @@ def _block_episodes(
             )
             for ep in InteractionEpisodes(network, sim).influence(rng, shifts)
         ]
-    from midas.scenarios.suite import load_suite_dataset
-
-    dataset = load_suite_dataset(block["dataset"], network, datasets_dir, sim)
     beta = block.get("ego_beta")
     out = []
-    for ep in dataset.episodes:
+    for ep in load_block_dataset(block["dataset"], network, datasets_dir, sim):
         spec = ep.spec
         if beta is not None:
             spec = dataclasses.replace(spec, ego=dataclasses.replace(spec.ego, beta=float(beta)))
@@ -111,7 +124,8 @@ def run_task(config: dict[str, Any]) -> dict[str, Any]:
     ``action_noise`` on the other agents, in one batched rollout (the ego exploring with
     probability ``epsilon``, default 0: greedy).
 
-    A block is a data set of the suite (``{"name", "dataset"}``, optionally ``ego_beta``: the
+    A block is a data set of the suite (``{"name", "dataset"}``, the data set ``NAME`` or
+    ``NAME:KIND`` as :func:`load_block_dataset` reads it, optionally ``ego_beta``: the
     ego's driver type fixed) or the influence episodes (``{"name", "influence": SEED}``,
     optionally ``shifts``); either may have ``trials`` of its own. Trial t of an episode draws its in-episode randomness from ``trial_seed(seed, t)``, as
     :func:`midas.evaluate.evaluate` does.
@@ -236,19 +250,20 @@ def shadow_task(config: dict[str, Any]) -> dict[str, Any]:
     the K illustrations, the ego's view, replayed with the driver).
     """
     from midas.reproduce import experiments as X
-    from midas.scenarios.suite import load_suite_dataset
 
     network, sim = _network(config), SimConfig()
-    dataset = load_suite_dataset(
+    listed = load_block_dataset(
         config["dataset"], network, config.get("datasets_dir", DEFAULT_DATASETS_DIR), sim
-    ).with_tie_break(config.get("tie_break", "uniform"))
+    )
+    mode = config.get("tie_break", "uniform")
     specs = [
-        dataclasses.replace(ep.spec, seed=trial_seed(ep.spec.seed, 0)) for ep in dataset.episodes
+        dataclasses.replace(with_tie_break(ep.spec, mode), seed=trial_seed(ep.spec.seed, 0))
+        for ep in listed
     ]
     shadows = [_planner(name, sim) for name in config["shadows"]]
     driver = _planner(config["driver"], sim)
     tr = trace(network, sim, driver, specs, shadows, num_worlds=2048)
-    kinds = [ep.kind for ep in dataset.episodes]
+    kinds = [ep.kind for ep in listed]
     left_turn = [_turns_left_at_t_intersection(network, spec.ego.route) for spec in specs]
     picks = X.illustrative_episodes(
         tr.episode,
@@ -280,7 +295,7 @@ def shadow_task(config: dict[str, Any]) -> dict[str, Any]:
         "tau10": tr.tau10.astype(np.float32),
         "front_gap": tr.front_gap.astype(np.float32),
         "outcome": tr.outcome,
-        "episode_ids": [ep.id for ep in dataset.episodes],
+        "episode_ids": [ep.id for ep in listed],
         "episode_kinds": kinds,
         "left_turn": left_turn,
         "illustrations": illustrations,
@@ -297,19 +312,18 @@ def settings_task(config: dict[str, Any]) -> dict[str, Any]:
     Returns: ``settings`` (each: ``setting``, ``episode`` id, ``frame_steps``) and ``frames``
     ((K, 2, H, W, 3) uint8).
     """
-    from midas.scenarios.suite import load_suite_dataset
     from midas.sim.world import World
     from midas.viz.render import Renderer
 
     network, sim = _network(config), SimConfig()
-    dataset = load_suite_dataset(
+    listed = load_block_dataset(
         config["dataset"], network, config.get("datasets_dir", DEFAULT_DATASETS_DIR), sim
     )
     renderer = Renderer(network, sim, size_px=ILLUSTRATION_FRAME_PX, view="ego")
     settings: list[dict[str, Any]] = []
     frames = []
     for setting in (1, 2, 3):
-        found = [ep for ep in dataset.episodes if ep.setting == setting and not ep.addon]
+        found = [ep for ep in listed if ep.setting == setting and not ep.addon]
         if not found:
             continue
         ep = next((e for e in found if e.intersection_kind == "t-intersection"), found[0])
