@@ -149,9 +149,10 @@ upgrade: $(LOCK_VENV)/bin/uv
 
 # The measured tables of README.md and docs/results.md, written from docs/results/results.json
 # and the shipped policies' cards; `make docs RESULTS=results` first takes the results.json and
-# figures of a new `midas reproduce --out results`. The test suite fails where they differ.
+# figures of a new `midas reproduce --out results` (with NAME=twin-roundabouts, a report kept
+# apart in docs/results/NAME/). The test suite fails where they differ.
 docs: $(STAMP)
-	$(PY) -m midas.reproduce.docs $(if $(RESULTS),--from $(RESULTS))
+	$(PY) -m midas.reproduce.docs $(if $(RESULTS),--from $(RESULTS)) $(if $(NAME),--name $(NAME))
 
 bench: $(STAMP)
 	$(VENV)/bin/midas bench sim --json

@@ -23,6 +23,10 @@ RULE_PLANNERS: tuple[str, ...] = ("oracle", "car-follower")
 RULE_PLANNER_DISPLAY_NAMES: dict[str, str] = {"oracle": "Oracle", "car-follower": "Car Follower"}
 
 
+#: How a Q-network with two heads chooses its action (``TrainConfig.action_heads``): ``mean``,
+#: the paper's eq. 7 (the action of the heads' average), or ``min``, pessimistic (the action of
+#: the heads' minimum, per action: go only where both heads value it).
+HEAD_RULES: tuple[str, ...] = ("mean", "min")
 #: What ``midas reproduce --on`` runs the experiments on: the test sets (the paper's), or their
 #: validation twins (the validation set, and an influence set of its own seed), on which a
 #: learner's choices are made.

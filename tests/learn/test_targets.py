@@ -249,3 +249,21 @@ def test_advantage_learning_widens_the_gap_by_one_over_one_minus_alpha() -> None
         q = new
     assert_close(q[0, :, 1], torch.ones(2))
     assert_close(q[0, :, 0], torch.full((2,), -alpha / (1 - alpha)), atol=1e-5, rtol=0)
+
+
+def test_the_pessimistic_rule_acts_on_the_heads_minimum() -> None:
+    # b0: head 0 values going far above stopping (5 > 1), head 1 below (0 < 2): the mean
+    #     [1.5, 2.5] goes; the minimum per action [1, 0] stops.
+    # b1: both heads value going more (4 > 1, 3 > 2): the minimum [1, 3] goes too.
+    # b2: both prefer stop: both rules stop.
+    q = torch.tensor(
+        [
+            [[1.0, 5.0], [2.0, 0.0]],
+            [[1.0, 4.0], [2.0, 3.0]],
+            [[2.0, 1.0], [5.0, -1.0]],
+        ]
+    )
+    assert greedy_actions(q, "mean").tolist() == [1, 1, 0]
+    assert greedy_actions(q, "min").tolist() == [0, 1, 0]
+    with pytest.raises(ConfigError, match="action_heads must be one of mean, min"):
+        greedy_actions(q, "max")

@@ -325,6 +325,7 @@ EVERY_OPTION = {
     "action_noise": 0.1,
     "priority_alpha": 0.6,
     "validation_noise": 0.1,
+    "action_heads": "min",
 }
 
 
@@ -837,3 +838,18 @@ def test_every_restored_part_of_a_checkpoint_is_checked(tmp_path: Path, suite: P
     torch.save({"format": "midas-checkpoint", "version": True}, text)
     with pytest.raises(CheckpointError, match="checkpoint version True"):
         load_checkpoint(text)
+
+
+def test_the_head_rule_is_the_trained_policys(tmp_path: Path, suite: Path) -> None:
+    """``action_heads`` ``min`` acts on the heads' minimum in training and travels with the
+    checkpoint into the planner; an unknown rule is refused."""
+    from midas.learn.planner import QNetworkPlanner
+    from midas.sim.config import SimConfig
+
+    _train(tmp_path / "run", suite, action_heads="min")
+    planner = QNetworkPlanner.from_checkpoint(tmp_path / "run" / "best.pt", SimConfig())
+    assert planner.action_heads == "min"
+    with pytest.raises(ConfigError, match="action_heads must be one of mean, min"):
+        _config(action_heads="max")
+    with pytest.raises(ConfigError, match="action_heads must be one of mean, min"):
+        QNetworkPlanner(planner.network, action_heads="max")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from midas.errors import ConfigError
-from midas.names import MODELS, PRESETS, TD_VARIANTS
+from midas.names import HEAD_RULES, MODELS, PRESETS, TD_VARIANTS
 from midas.validate import (
     is_finite_number,
     require_bool,
@@ -95,6 +95,9 @@ class TrainConfig:
             random action and keeps it for a geometric number of steps with this mean, so that
             exploration stands still or drives on for a while instead of flickering between the
             two (1: one step, the paper's ε-greedy).
+        action_heads: How the two heads choose the action, in training and in the trained
+            policy (:data:`midas.names.HEAD_RULES`): ``mean`` (the paper's eq. 7) or ``min``
+            (the action of the heads' minimum: go only where both heads value going).
         action_noise: Probability that each other agent's action is flipped at each step of a
             training episode (the simulator's ``action_noise``), so that the ego learns beside
             drivers that do not always follow the Oracle; every training episode then draws
@@ -152,6 +155,7 @@ class TrainConfig:
     policy_ema: float = 0.0
     policy_worlds: int = 0
     explore_repeat: float = 1.0
+    action_heads: str = "mean"
     action_noise: float = 0.0
     priority_alpha: float = 0.0
     priority_beta: float = 0.4
@@ -213,6 +217,10 @@ class TrainConfig:
             raise ConfigError(
                 f"update_schedule must be one of {', '.join(SCHEDULES)}, "
                 f"got {self.update_schedule!r}"
+            )
+        if self.action_heads not in HEAD_RULES:
+            raise ConfigError(
+                f"action_heads must be one of {', '.join(HEAD_RULES)}, got {self.action_heads!r}"
             )
         if self.loss not in LOSSES:
             raise ConfigError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")

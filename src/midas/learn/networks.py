@@ -25,7 +25,7 @@ from midas.errors import ConfigError
 from midas.learn import attention_fast as fast
 from midas.learn.attention import ISAB, PMA, SAB, EgoAttention
 from midas.learn.attention_fast import EVALUATION_ORDERS, EvaluationOrder
-from midas.names import MODELS
+from midas.names import HEAD_RULES, MODELS
 
 NUM_ACTIONS = 2
 NUM_HEADS = 2
@@ -260,6 +260,13 @@ def make_network(
     return network
 
 
-def greedy_actions(q: Tensor) -> Tensor:
-    """Action of the average of the two heads (paper eq. 7): q (B, 2, 2) → (B,) int64."""
-    return q.mean(dim=1).argmax(dim=1)
+def greedy_actions(q: Tensor, rule: str = "mean") -> Tensor:
+    """q (B, 2 heads, 2 actions) → (B,) int64: the action of the average of the two heads (the
+    paper's eq. 7, ``rule`` ``mean``), or of their minimum per action (``min``:
+    argmaxₐ minₕ Qₕ(s, a), a pessimistic choice where the heads disagree;
+    :data:`midas.names.HEAD_RULES`)."""
+    if rule == "mean":
+        return q.mean(dim=1).argmax(dim=1)
+    if rule == "min":
+        return q.min(dim=1).values.argmax(dim=1)
+    raise ConfigError(f"action_heads must be one of {', '.join(HEAD_RULES)}, got {rule!r}")

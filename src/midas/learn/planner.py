@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from midas.errors import CheckpointError, ConfigError
 from midas.learn.checkpoint import check_finite, load_checkpoint
 from midas.learn.networks import NUM_ACTIONS, NUM_HEADS, QNetwork, greedy_actions, make_network
-from midas.names import MODELS
+from midas.names import HEAD_RULES, MODELS
 from midas.sim import kernels as K
 from midas.sim.config import OBSERVATION_FIELDS, SimConfig
 from midas.sim.world import World
@@ -45,7 +45,8 @@ def require_device(device: str) -> None:
 
 
 class QNetworkPlanner:
-    """Greedy in the average of the two heads (paper eq. 7).
+    """Greedy in the average of the two heads (paper eq. 7), or in their minimum
+    (``action_heads`` ``min``, :func:`midas.learn.networks.greedy_actions`).
 
     A :class:`midas.planners.base.QValuedPlanner`: after each :meth:`act`,
     :attr:`last_q_values` holds the network's (B, 2 heads, 2 actions) Q-values of that call.
@@ -53,8 +54,16 @@ class QNetworkPlanner:
 
     needs_observation = True
 
-    def __init__(self, network: QNetwork, name: str = "q-network", device: str = "cpu") -> None:
+    def __init__(
+        self,
+        network: QNetwork,
+        name: str = "q-network",
+        device: str = "cpu",
+        action_heads: str = "mean",
+    ) -> None:
         require_device(device)
+        greedy_actions(torch.zeros(1, NUM_HEADS, NUM_ACTIONS), action_heads)  # a known rule
+        self.action_heads = action_heads
         self.network = network.eval()
         self.name = name
         self.device = torch.device(device)
@@ -115,7 +124,10 @@ class QNetworkPlanner:
             raise CheckpointError(
                 f"{path}: parameters do not fit a {model} network ({reason})"
             ) from None
-        return cls(network.to(device), name=f"checkpoint:{path}", device=device)
+        heads = data["train_config"].get("action_heads", "mean")
+        if heads not in HEAD_RULES:
+            raise CheckpointError(f"{path}: field 'train_config.action_heads' is {heads!r}")
+        return cls(network.to(device), name=f"checkpoint:{path}", device=device, action_heads=heads)
 
     def act(self, world: World) -> NDArray[np.int8]:
         """(B,) greedy ego actions; the network runs on the worlds whose episode is still
@@ -125,7 +137,7 @@ class QNetworkPlanner:
         scores = np.full((world.num_worlds, NUM_HEADS, NUM_ACTIONS), np.nan, np.float32)
         if running.size:
             q = q_values(self.network, world, self.device, running)
-            actions[running] = greedy_actions(q).cpu().numpy()
+            actions[running] = greedy_actions(q, self.action_heads).cpu().numpy()
             scores[running] = q.float().cpu().numpy()
         self.last_q_values = scores
         return actions

@@ -31,7 +31,7 @@ from midas.io import write_atomic
 from midas.learn.checkpoint import load_checkpoint
 from midas.learn.networks import QNetwork, make_network
 from midas.learn.planner import QNetworkPlanner, require_device
-from midas.names import DEFAULT_DATASETS_DIR, MODEL_DISPLAY_NAMES, MODELS
+from midas.names import DEFAULT_DATASETS_DIR, HEAD_RULES, MODEL_DISPLAY_NAMES, MODELS
 from midas.planners.base import Planner, make_planner
 from midas.sim.config import SimConfig
 from midas.validate import is_version
@@ -144,7 +144,28 @@ def pretrained_planner(name: str, sim: SimConfig, device: str = "cpu") -> QNetwo
             f"pretrained:{name} takes observations of {shape[0]} rows × {shape[1]} features, "
             f"the simulator gives {sim.max_agents} × {sim.num_features}"
         )
-    return QNetworkPlanner(network.to(device), name=f"pretrained:{model}/{seed}", device=device)
+    return QNetworkPlanner(
+        network.to(device),
+        name=f"pretrained:{model}/{seed}",
+        device=device,
+        action_heads=card_action_heads(card),
+    )
+
+
+def card_action_heads(card: dict[str, Any]) -> str:
+    """How a shipped policy chooses between its heads (its run's ``action_heads``; cards of
+    runs from before the field: the paper's mean).
+
+    Raises:
+        CheckpointError: for a rule that is not one of :data:`midas.names.HEAD_RULES`.
+    """
+    heads = card.get("train_config", {}).get("action_heads", "mean")
+    if heads not in HEAD_RULES:
+        raise CheckpointError(
+            f"card of {card.get('model')}/{card.get('seed')}: action_heads {heads!r} is not one "
+            f"of {', '.join(HEAD_RULES)}"
+        )
+    return str(heads)
 
 
 def planner_by_name(name: str, sim: SimConfig, device: str = "cpu") -> Planner:
@@ -244,7 +265,11 @@ def rescore_policies(
             continue
         network, _ = load_policy(card["model"], card["seed"], directory)
         sim = SimConfig.from_dict(card["sim_config"])
-        planner = QNetworkPlanner(network, name=f"pretrained:{card['model']}/{card['seed']}")
+        planner = QNetworkPlanner(
+            network,
+            name=f"pretrained:{card['model']}/{card['seed']}",
+            action_heads=card_action_heads(card),
+        )
         road = builtin_map()
         datasets = {n: load_suite_dataset(n, road, datasets_dir, sim) for n, _ in CARD_ROWS}
         scores = card_scores(planner, sim, datasets)
@@ -297,7 +322,11 @@ def export_policy(
         raise CheckpointError(
             f"{run / 'best.pt'}: parameters do not fit a {model} network"
         ) from exc
-    planner = QNetworkPlanner(network, name=f"checkpoint:{run / 'best.pt'}")
+    planner = QNetworkPlanner(
+        network,
+        name=f"checkpoint:{run / 'best.pt'}",
+        action_heads=str(config.get("action_heads", "mean")),
+    )
     sim = SimConfig.from_dict(data["sim_config"])
     road = builtin_map()
     datasets = {name: load_suite_dataset(name, road, datasets_dir, sim) for name, _ in CARD_ROWS}
@@ -413,5 +442,7 @@ def check_policy(
     road = builtin_map()
     stem = Path(directory) / policy_stem(model, seed)
     episodes = load_dataset(Path(f"{stem}.check.json.gz"), road, sim)
-    rec = rollout(road, sim, QNetworkPlanner(network), episodes.specs)
+    rec = rollout(
+        road, sim, QNetworkPlanner(network, action_heads=card_action_heads(card)), episodes.specs
+    )
     return [int(v) for v in rec.outcome], [int(v) for v in rec.steps], card

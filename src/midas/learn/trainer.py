@@ -237,7 +237,8 @@ class Trainer:
         B = cfg.num_worlds
         net, policy = self.learner.net, self.learner.policy
         net.eval()
-        greedy = greedy_actions(q_values(net, world, self.device)).cpu().numpy()
+        rule = cfg.action_heads
+        greedy = greedy_actions(q_values(net, world, self.device), rule).cpu().numpy()
         net.train()
         eps = cfg.epsilon(self.counters["env_steps"])
         rng = self.rngs["exploration"]
@@ -247,7 +248,7 @@ class Trainer:
             own = slice(B - cfg.policy_worlds, B)
             if policy is not net:
                 q = q_values(policy, world, self.device)
-                greedy[own] = greedy_actions(q).cpu().numpy()[own]
+                greedy[own] = greedy_actions(q, rule).cpu().numpy()[own]
             explore[own] = False
         random_action = rng.integers(0, 2, size=B)
         if cfg.explore_repeat > 1.0:
@@ -318,7 +319,12 @@ class Trainer:
         """Metrics of the evaluated greedy policy on the validation episodes; with
         ``action_noise``, the other agents' actions flipped with that probability, as ``midas
         eval --trials 1 --action-noise`` runs them."""
-        planner = QNetworkPlanner(self.learner.policy, name="training", device=str(self.device))
+        planner = QNetworkPlanner(
+            self.learner.policy,
+            name="training",
+            device=str(self.device),
+            action_heads=self.config.action_heads,
+        )
         sim, specs = self.sim, self.validation.specs
         if action_noise:
             options = EvalOptions(trials=1, action_noise=action_noise)
