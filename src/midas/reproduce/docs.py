@@ -274,8 +274,8 @@ def block_names(text: str) -> list[str]:
 
 
 def copy_report(report_dir: Path, root: Path = ROOT, name: str | None = None) -> None:
-    """Copy a report's ``results.json`` and :data:`FIGURES` into ``docs/results/`` (into
-    ``docs/results/NAME/`` for a named one)."""
+    """Copy a report's ``results.json`` and :data:`FIGURES` into ``docs/results/``; of a named
+    one its ``results.json`` alone into ``docs/results/NAME/`` (the docs draw only its tables)."""
     source = report_dir / "results.json"
     if not source.is_file():
         raise ConfigError(f"--from {str(report_dir)!r}: no results.json (run midas reproduce)")
@@ -290,8 +290,10 @@ def copy_report(report_dir: Path, root: Path = ROOT, name: str | None = None) ->
         target = target.parent / name / target.name
         target.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(target, source.read_bytes())
-    for name in FIGURES:
-        png = report_dir / f"{name}.png"
+    if name is not None:
+        return
+    for figure in FIGURES:
+        png = report_dir / f"{figure}.png"
         if png.is_file():
             shutil.copyfile(png, target.parent / png.name)
 
