@@ -27,6 +27,8 @@ RULE_PLANNER_DISPLAY_NAMES: dict[str, str] = {"oracle": "Oracle", "car-follower"
 #: the paper's eq. 7 (the action of the heads' average), or ``min``, pessimistic (the action of
 #: the heads' minimum, per action: go only where both heads value it).
 HEAD_RULES: tuple[str, ...] = ("mean", "min")
+#: The verdicts of the claims table (:mod:`midas.reproduce.claims`).
+CLAIM_VERDICTS: tuple[str, ...] = ("holds", "does not hold", "not resolved")
 #: What ``midas reproduce --on`` runs the experiments on: the test sets (the paper's), or their
 #: validation twins (the validation set, and an influence set of its own seed), on which a
 #: learner's choices are made.

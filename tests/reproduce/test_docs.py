@@ -123,3 +123,14 @@ def test_validation_timeouts_read_the_cards_histories() -> None:
     }
     out = D.validation_timeouts([card])
     assert "| SocialAttention | 1 | 2 | 93.5 (4000) | 1.0 |" in out
+
+
+def test_the_reproduce_command_counts_its_claims(tmp_path: Path) -> None:
+    from midas.cli.experiments import _claims_count
+
+    results = tmp_path / "results.json"
+    claims = [{"verdict": v} for v in ("holds", "not resolved", "not resolved")]
+    results.write_text(json.dumps({"results": {"claims": claims}}))
+    assert _claims_count(results) == "1 holds, 0 does not hold, 2 not resolved"
+    results.write_text("{")
+    assert _claims_count(results) == ""

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from midas.cli import common
 from midas.cli.options import (
@@ -21,7 +22,7 @@ from midas.cli.options import (
     threads_option,
     world_counts,
 )
-from midas.names import JOB_BACKENDS, MODELS, PRESETS, REPRODUCE_SPLITS
+from midas.names import CLAIM_VERDICTS, JOB_BACKENDS, MODELS, PRESETS, REPRODUCE_SPLITS
 
 
 def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -117,6 +118,18 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     b.set_defaults(func=_cmd_bench_train)
 
 
+def _claims_count(results: Path) -> str:
+    """How many of the report's claims hold, do not hold, are not resolved ("" without any)."""
+    try:
+        rows = json.loads(results.read_text())["results"].get("claims") or []
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return ""
+    if not rows:
+        return ""
+    counts = {v: sum(r.get("verdict") == v for r in rows) for v in CLAIM_VERDICTS}
+    return ", ".join(f"{n} {v}" for v, n in counts.items())
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from midas.reproduce.command import reproduce
 
@@ -138,6 +151,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         f"wrote {out / 'index.html'}: {len(report.results)} jobs "
         f"({len(report.cached)} from the cache), {len(report.failures)} failed"
     )
+    verdicts = _claims_count(out / "results.json")
+    if verdicts:
+        print(f"the paper's claims ({out / 'claims.md'}): {verdicts}")
     for name in report.rejected:
         print(
             f"  cache entry failed its checksum, set aside and run again: {name}", file=sys.stderr

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,7 +39,7 @@ from midas.evaluate.stats import (
     compare,
     compare_ratios,
 )
-from midas.names import INTERSECTION_KINDS, MODELS, display_name
+from midas.names import CLAIM_VERDICTS, INTERSECTION_KINDS, MODELS, display_name
 from midas.reproduce import experiments as X
 from midas.reproduce import paper
 from midas.reproduce.pipeline import (
@@ -55,7 +55,7 @@ from midas.reproduce.pipeline import (
 from midas.sim.config import SimConfig
 
 Verdict = Literal["holds", "does not hold", "not resolved"]
-VERDICTS: tuple[Verdict, ...] = ("holds", "does not hold", "not resolved")
+VERDICTS = cast(tuple[Verdict, ...], CLAIM_VERDICTS)
 #: A rate counts as unchanged within this many percentage points (about the paper's own std of
 #: MIDAS's test collision rate, 0.66).
 UNCHANGED_MARGIN = 0.5
