@@ -326,6 +326,7 @@ EVERY_OPTION = {
     "priority_alpha": 0.6,
     "validation_noise": 0.1,
     "action_heads": "min",
+    "junction_stop_penalty": 0.5,
 }
 
 
@@ -851,5 +852,34 @@ def test_the_head_rule_is_the_trained_policys(tmp_path: Path, suite: Path) -> No
     assert planner.action_heads == "min"
     with pytest.raises(ConfigError, match="action_heads must be one of mean, min"):
         _config(action_heads="max")
+    with pytest.raises(ConfigError, match="junction_stop_penalty"):
+        _config(junction_stop_penalty=-1.0)
     with pytest.raises(ConfigError, match="action_heads must be one of mean, min"):
         QNetworkPlanner(planner.network, action_heads="max")
+
+
+def test_the_junction_stop_penalty_reaches_the_replay_buffer(tmp_path: Path, suite: Path) -> None:
+    """A training step's stored reward is the simulator's plus the junction-stop term of the
+    state before the step."""
+    from midas.learn.shaping import ego_in_junction, junction_stop_penalty
+
+    trainer = Trainer(
+        _config(junction_stop_penalty=0.75, eps_start=1.0, eps_end=1.0),  # type: ignore[arg-type]
+        tmp_path / "run",
+        datasets_dir=suite,
+        progress=False,
+        tensorboard=False,
+    )
+    seen = 0
+    for _ in range(60):
+        st = trainer.world.state
+        inside = ego_in_junction(st.route_lane, st.lane_slot, trainer.junction).copy()
+        trainer._act()
+        rows = slice(trainer.buffer.cursor - 4, trainer.buffer.cursor)
+        actions = trainer.buffer.action[rows]
+        term = junction_stop_penalty(inside, actions, 0.75)
+        np.testing.assert_allclose(trainer.buffer.reward[rows], trainer.world.reward + term)
+        seen += int((term != 0).sum())
+        if trainer.world.done.any():
+            break
+    assert seen > 0, "some exploratory stop inside a junction"

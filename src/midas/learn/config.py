@@ -98,6 +98,9 @@ class TrainConfig:
         action_heads: How the two heads choose the action, in training and in the trained
             policy (:data:`midas.names.HEAD_RULES`): ``mean`` (the paper's eq. 7) or ``min``
             (the action of the heads' minimum: go only where both heads value going).
+        junction_stop_penalty: A training-only reward term: each step at which the ego, inside a
+            junction, stops costs this much (:mod:`midas.learn.shaping`; 0: none, the paper's
+            reward). Validation and evaluation keep the paper's reward.
         action_noise: Probability that each other agent's action is flipped at each step of a
             training episode (the simulator's ``action_noise``), so that the ego learns beside
             drivers that do not always follow the Oracle; every training episode then draws
@@ -156,6 +159,7 @@ class TrainConfig:
     policy_worlds: int = 0
     explore_repeat: float = 1.0
     action_heads: str = "mean"
+    junction_stop_penalty: float = 0.0
     action_noise: float = 0.0
     priority_alpha: float = 0.0
     priority_beta: float = 0.4
@@ -206,6 +210,7 @@ class TrainConfig:
             if require_number(name, getattr(self, name), 0.0) >= 1.0:
                 raise ConfigError(f"{name} must lie in [0, 1), got {getattr(self, name)!r}")
         require_number("explore_repeat", self.explore_repeat, 1.0)
+        require_number("junction_stop_penalty", self.junction_stop_penalty, 0.0)
         if self.policy_worlds > self.num_worlds:
             raise ConfigError(
                 f"policy_worlds must be at most num_worlds ({self.num_worlds}), "

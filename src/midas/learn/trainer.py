@@ -50,6 +50,7 @@ from midas.learn.networks import greedy_actions
 from midas.learn.nstep import NStepWindows
 from midas.learn.planner import QNetworkPlanner, q_values
 from midas.learn.replay import Batch, PrioritizedReplayBuffer, ReplayBuffer
+from midas.learn.shaping import ego_in_junction, junction_lanes, junction_stop_penalty
 from midas.names import DEFAULT_DATASETS_DIR, DEVICES
 from midas.provenance import git_commit, versions
 from midas.roads.network import RoadNetwork
@@ -137,6 +138,7 @@ class Trainer:
         if config.action_noise:  # TrainConfig.action_noise: training episodes only, not validation
             training_sim = dataclasses.replace(self.sim, action_noise=config.action_noise)
         self.world = World(self.road, training_sim, num_worlds=config.num_worlds, parallel=False)
+        self.junction = junction_lanes(self.road)
         B = config.num_worlds
         self.ep_len = np.zeros(B, np.int64)
         self.ep_return = np.zeros(B)
@@ -263,8 +265,12 @@ class Trainer:
         actions = np.where(explore, random_action, greedy).astype(np.int64)
         obs, mask = world.obs.copy(), world.mask.copy()
         beta = world.ego_beta.astype(np.float32)
+        st = world.state
+        in_junction = ego_in_junction(st.route_lane, st.lane_slot, self.junction)
         world.step(actions)
         reward = world.reward
+        if cfg.junction_stop_penalty:
+            reward = reward + junction_stop_penalty(in_junction, actions, cfg.junction_stop_penalty)
         done = world.done
         completed = self.windows.push(
             obs, mask, beta, actions, reward, world.obs, world.mask, world.terminated, done
