@@ -24,6 +24,7 @@ OPTION_NAMES = {
     "--planner": names.RULE_PLANNERS,
     "--ego": names.RULE_PLANNERS,
     "--intersection-kind": names.INTERSECTION_KINDS,
+    "--on": names.REPRODUCE_SPLITS,
 }
 _CHOICES = re.compile(r"(--[a-z-]+) ([a-z][a-z0-9-]*(?:\|[a-z][a-z0-9-]*)+)")
 
