@@ -23,8 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from midas.names import TIE_BREAKS
-    from midas.reproduce.experiments import INFLUENCE_REGIONS
-    from midas.reproduce.pipeline import InfluenceStack, influence_entry
+    from midas.reproduce.experiments import INFLUENCE_REGIONS, InfluenceStack, influence_entry
     from midas.reproduce.tasks import run_task
     from midas.sim.config import SimConfig
 

@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from midas.evaluate.metrics import METRICS
+from midas.evaluate.stats import bootstrap_ratio
+from midas.viz.curves import mean_std_over_runs
 
 #: The paper's regions of the influence figure (fig. 5), by how long x the agent precedes the
 #: ego (seconds): ambiguous (|x| < 0.3), the agent first and a collision likely (0.3 ≤ x ≤ 1.5),
@@ -36,6 +39,57 @@ def influence_region_masks(precedes_s: ArrayLike) -> dict[str, NDArray[np.bool_]
         "ambiguous": np.abs(x) < 0.3,
         "agent first": (x >= 0.3) & (x <= 1.5),
         "site clear": x > 1.5,
+    }
+
+
+@dataclass(frozen=True)
+class InfluenceStack:
+    """One planner's influence episodes under one protocol: ``go`` and ``steps`` (S, E) the
+    steps counted and those at which the ego went, per run and episode; ``shift`` (E,) each
+    episode's arrival shift of the agent, steps of ``dt`` seconds."""
+
+    go: NDArray[np.float64]
+    steps: NDArray[np.float64]
+    shift: NDArray[np.int64]
+    dt: float
+
+    @property
+    def precedes_s(self) -> NDArray[np.float64]:
+        """(E,) how long the agent precedes the ego in each episode, seconds."""
+        return np.asarray(np.round(-self.shift * self.dt, 10), np.float64)
+
+    def region(self, name: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(numerators, denominators) of the region's go % (:func:`midas.evaluate.stats.bootstrap_ratio`, strata
+        ``shift``): the mean over the region's counted episodes of each one's go %."""
+        inside = influence_region_masks(self.precedes_s)[name][None, :]
+        counted = (self.steps > 0) & inside
+        share = np.divide(self.go, self.steps, out=np.zeros_like(self.go), where=counted)
+        return 100.0 * share, counted.astype(np.float64)
+
+
+def influence_entry(stack: InfluenceStack) -> dict[str, Any]:
+    """Fig. 5 of one planner and protocol: the curve (mean ± std over runs of each run's mean
+    per shift of its episodes' go %) and each region's go % with its 95 % interval (runs and
+    episodes resampled, stratified by shift; None where the region has no counted episode)."""
+    curves = [
+        influence_curve(stack.shift, go, steps, stack.dt)
+        for go, steps in zip(stack.go, stack.steps, strict=True)
+    ]
+    mean, std = mean_std_over_runs([c["go_pct"] for c in curves])
+    regions: dict[str, Any] = {}
+    for name in INFLUENCE_REGIONS:
+        num, den = stack.region(name)
+        if (den.sum(axis=1) == 0).any():
+            regions[name] = None
+            continue
+        ci = bootstrap_ratio(num, den, stack.shift)
+        regions[name] = {"mean": ci.estimate, "interval": [ci.low, ci.high]}
+    return {
+        "precedes_s": curves[0]["precedes_s"],
+        "go_pct": mean,
+        "go_pct_std": std,
+        "episodes": int((stack.steps > 0).all(axis=0).sum()),
+        "regions": regions,
     }
 
 

@@ -371,34 +371,9 @@ INFLUENCE_PROTOCOLS: dict[str, tuple[str, str]] = {
 }
 
 
-@dataclass(frozen=True)
-class InfluenceStack:
-    """One planner's influence episodes under one protocol: ``go`` and ``steps`` (S, E) the
-    steps counted and those at which the ego went, per run and episode; ``shift`` (E,) each
-    episode's arrival shift of the agent, steps of ``dt`` seconds."""
-
-    go: NDArray[np.float64]
-    steps: NDArray[np.float64]
-    shift: NDArray[np.int64]
-    dt: float
-
-    @property
-    def precedes_s(self) -> NDArray[np.float64]:
-        """(E,) how long the agent precedes the ego in each episode, seconds."""
-        return np.asarray(np.round(-self.shift * self.dt, 10), np.float64)
-
-    def region(self, name: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(numerators, denominators) of the region's go % (:func:`bootstrap_ratio`, strata
-        ``shift``): the mean over the region's counted episodes of each one's go %."""
-        inside = X.influence_region_masks(self.precedes_s)[name][None, :]
-        counted = (self.steps > 0) & inside
-        share = np.divide(self.go, self.steps, out=np.zeros_like(self.go), where=counted)
-        return 100.0 * share, counted.astype(np.float64)
-
-
 def influence_stack(
     policies: Sequence[Policy], results: Mapping[str, Any], protocol: str, dt: float
-) -> InfluenceStack | None:
+) -> X.InfluenceStack | None:
     """The influence episodes of a planner's runs (``policies``: its seeds) under ``protocol``
     (:data:`INFLUENCE_PROTOCOLS`), or None where no run has finished."""
     go_key, steps_key = INFLUENCE_PROTOCOLS[protocol]
@@ -407,38 +382,12 @@ def influence_stack(
     if not found:
         return None
     keeps = [r["block"] == r["blocks"].index("influence") for r in found]
-    return InfluenceStack(
+    return X.InfluenceStack(
         np.stack([r[go_key][k] for r, k in zip(found, keeps, strict=True)]).astype(np.float64),
         np.stack([r[steps_key][k] for r, k in zip(found, keeps, strict=True)]).astype(np.float64),
         np.asarray(found[0]["shift"][keeps[0]], np.int64),
         dt,
     )
-
-
-def influence_entry(stack: InfluenceStack) -> dict[str, Any]:
-    """Fig. 5 of one planner and protocol: the curve (mean ± std over runs of each run's mean
-    per shift of its episodes' go %) and each region's go % with its 95 % interval (runs and
-    episodes resampled, stratified by shift; None where the region has no counted episode)."""
-    curves = [
-        X.influence_curve(stack.shift, go, steps, stack.dt)
-        for go, steps in zip(stack.go, stack.steps, strict=True)
-    ]
-    mean, std = mean_std_over_runs([c["go_pct"] for c in curves])
-    regions: dict[str, Any] = {}
-    for name in X.INFLUENCE_REGIONS:
-        num, den = stack.region(name)
-        if (den.sum(axis=1) == 0).any():
-            regions[name] = None
-            continue
-        ci = bootstrap_ratio(num, den, stack.shift)
-        regions[name] = {"mean": ci.estimate, "interval": [ci.low, ci.high]}
-    return {
-        "precedes_s": curves[0]["precedes_s"],
-        "go_pct": mean,
-        "go_pct_std": std,
-        "episodes": int((stack.steps > 0).all(axis=0).sum()),
-        "regions": regions,
-    }
 
 
 def agreement_sums(result: Mapping[str, Any], below_s: float) -> tuple[Any, Any, Any]:
@@ -557,7 +506,7 @@ def assemble(
         for protocol in INFLUENCE_PROTOCOLS:
             stack = influence_stack(members, results, protocol, sim.dt)
             if stack is not None:
-                influence.setdefault(name, {})[protocol] = influence_entry(stack)
+                influence.setdefault(name, {})[protocol] = X.influence_entry(stack)
         ttc_rows, reward_in, reward_r, traced = [], [], [], []
         for p in members:
             r = results.get(f"run/{p.label}/noise=0")
