@@ -327,6 +327,9 @@ EVERY_OPTION = {
     "validation_noise": 0.1,
     "action_heads": "min",
     "junction_stop_penalty": 0.5,
+    "car_follower_agents": 0.2,
+    "agent_ttc_scale": (0.5, 2.0),
+    "mix": (0.5, 0.0, 0.5),  # generic episodes have agents for the varied traffic
 }
 
 
@@ -883,3 +886,54 @@ def test_the_junction_stop_penalty_reaches_the_replay_buffer(tmp_path: Path, sui
         if trainer.world.done.any():
             break
     assert seen > 0, "some exploratory stop inside a junction"
+
+
+def test_varied_traffic_redraws_the_agents_of_the_same_training_episodes(
+    tmp_path: Path, suite: Path
+) -> None:
+    """``car_follower_agents`` and ``agent_ttc_scale`` draw each training episode's agents from a
+    stream of their own (the last of the run's seed sequence), world by world as the episodes
+    start: the episodes are those of the paper's traffic, their agents redrawn as hand-derived
+    here; the paper's traffic has no such stream."""
+    from midas.scenarios.traffic import TrafficVariety
+
+    generic = {"mix": (1.0, 0.0, 0.0)}  # generic episodes, drawn with agents
+    plain = Trainer(
+        _config(**generic),  # type: ignore[arg-type]
+        tmp_path / "plain",
+        datasets_dir=suite,
+        progress=False,
+        tensorboard=False,
+    )
+    varied = Trainer(
+        _config(car_follower_agents=0.4, agent_ttc_scale=(0.5, 2.0), **generic),  # type: ignore[arg-type]
+        tmp_path / "varied",
+        datasets_dir=suite,
+        progress=False,
+        tensorboard=False,
+    )
+    assert "traffic" not in plain.rngs and "traffic" in varied.rngs
+    a, b = plain.world.state, varied.world.state
+    for name in ("route_lane", "s", "beta", "agent_id", "active", "priority"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert not a.driver.any()
+    sim = plain.sim
+    rng = np.random.default_rng(np.random.SeedSequence(3).spawn(5)[4])
+    followers = 0
+    for w in range(varied.config.num_worlds):
+        n = int(b.num_agents[w])
+        if n == 0:
+            continue
+        draws = rng.random((n, 2))
+        follower = draws[:, 0] < 0.4
+        followers += int(follower.sum())
+        np.testing.assert_array_equal(b.driver[w, 1 : n + 1], follower.astype(np.int8))
+        scale = 0.5 + 1.5 * draws[:, 1]
+        expected = np.where(follower, -1.0, scale * sim.ttc_travel / b.speed[w, 1 : n + 1])
+        np.testing.assert_allclose(b.ttc_threshold[w, 1 : n + 1], expected, rtol=1e-12)
+    assert followers > 0
+    assert varied.traffic == TrafficVariety(0.4, (0.5, 2.0))
+    with pytest.raises(ConfigError, match="agent_ttc_scale must be a pair"):
+        _config(agent_ttc_scale=(2.0, 1.0))
+    with pytest.raises(ConfigError, match="car_follower_agents"):
+        _config(car_follower_agents=-0.1)

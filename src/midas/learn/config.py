@@ -9,6 +9,7 @@ from typing import Any
 
 from midas.errors import ConfigError
 from midas.names import HEAD_RULES, MODELS, PRESETS, TD_VARIANTS
+from midas.scenarios.traffic import TrafficVariety, require_scale_range
 from midas.validate import (
     is_finite_number,
     require_bool,
@@ -101,6 +102,14 @@ class TrainConfig:
         junction_stop_penalty: A training-only reward term: each step at which the ego, inside a
             junction, stops costs this much (:mod:`midas.learn.shaping`; 0: none, the paper's
             reward). Validation and evaluation keep the paper's reward.
+        car_follower_agents: Varied traffic in training (:mod:`midas.scenarios.traffic`): the
+            probability that each other agent of a training episode is a Car Follower, which
+            yields to no one and stops only for the car ahead on its route. Validation keeps
+            the data set's Oracle drivers. 0: the paper's traffic.
+        agent_ttc_scale: Varied traffic in training: (low, high), each Oracle agent of a training
+            episode has its TTC threshold scaled by a factor drawn uniformly in it (above 1 more
+            cautious, below 1 bolder). The draws come from a stream of their own, so the
+            training episodes themselves are the same as without. (1, 1): the paper's traffic.
         action_noise: Probability that each other agent's action is flipped at each step of a
             training episode (the simulator's ``action_noise``), so that the ego learns beside
             drivers that do not always follow the Oracle; every training episode then draws
@@ -160,6 +169,8 @@ class TrainConfig:
     explore_repeat: float = 1.0
     action_heads: str = "mean"
     junction_stop_penalty: float = 0.0
+    car_follower_agents: float = 0.0
+    agent_ttc_scale: tuple[float, float] = (1.0, 1.0)
     action_noise: float = 0.0
     priority_alpha: float = 0.0
     priority_beta: float = 0.4
@@ -200,6 +211,7 @@ class TrainConfig:
             ("eps_end", 0.0, 1.0),
             ("lr_end", 0.0, 1.0),
             ("action_noise", 0.0, 1.0),
+            ("car_follower_agents", 0.0, 1.0),
             ("priority_alpha", 0.0, 1.0),
             ("priority_beta", 0.0, 1.0),
             ("validation_noise", 0.0, 1.0),
@@ -242,6 +254,12 @@ class TrainConfig:
             or abs(sum(mix) - 1) > 1e-9
         ):
             raise ConfigError(f"mix must be three fractions ≥ 0 that sum to 1, got {mix!r}")
+        require_scale_range("agent_ttc_scale", self.agent_ttc_scale)
+
+    def traffic_variety(self) -> TrafficVariety:
+        """The varied traffic of the training episodes (``car_follower_agents``,
+        ``agent_ttc_scale``)."""
+        return TrafficVariety(self.car_follower_agents, self.agent_ttc_scale)
 
     def epsilon(self, step: int) -> float:
         """Exploration rate after ``step`` environment steps."""
@@ -270,7 +288,8 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (for run records and checkpoints)."""
         d = dataclasses.asdict(self)
-        d["mix"] = list(self.mix)
+        for name in _TUPLE_FIELDS:
+            d[name] = list(getattr(self, name))
         return d
 
     def with_settings(self, settings: dict[str, Any]) -> TrainConfig:
@@ -282,10 +301,7 @@ class TrainConfig:
             raise ConfigError(
                 f"unknown training setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
             )
-        values = dict(settings)
-        if isinstance(values.get("mix"), list):
-            values["mix"] = tuple(values["mix"])
-        return dataclasses.replace(self, **values)
+        return dataclasses.replace(self, **_tuples(settings))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
@@ -294,10 +310,20 @@ class TrainConfig:
         unknown = sorted(set(data) - names)
         if unknown:
             raise ConfigError(f"unknown training setting(s): {', '.join(unknown)}")
-        values = dict(data)
-        if isinstance(values.get("mix"), list):
-            values["mix"] = tuple(values["mix"])
-        return cls(**values)
+        return cls(**_tuples(data))
+
+
+#: The fields held as tuples, written as lists in files and settings.
+_TUPLE_FIELDS: tuple[str, ...] = ("mix", "agent_ttc_scale")
+
+
+def _tuples(values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` with the lists of ``_TUPLE_FIELDS`` as tuples."""
+    out = dict(values)
+    for name in _TUPLE_FIELDS:
+        if isinstance(out.get(name), list):
+            out[name] = tuple(out[name])
+    return out
 
 
 def preset(name: str, model: str, seed: int = 0, **overrides: Any) -> TrainConfig:

@@ -116,11 +116,17 @@ class Trainer:
             GenericEpisodes(self.road, self.sim), collision, interaction, config.mix
         )
 
-        seeds = np.random.SeedSequence(config.seed).spawn(len(_STREAMS) + 1)
+        seeds = np.random.SeedSequence(config.seed).spawn(len(_STREAMS) + 2)
         self.rngs = {
             name: np.random.default_rng(s) for name, s in zip(_STREAMS, seeds, strict=False)
         }
-        torch.manual_seed(int(seeds[-1].generate_state(1)[0]))
+        torch.manual_seed(int(seeds[len(_STREAMS)].generate_state(1)[0]))
+        #: The training episodes' varied traffic (TrainConfig.car_follower_agents,
+        #: agent_ttc_scale), drawn from a stream of its own, there only when it varies anything
+        #: (so that a run of the paper's traffic keeps the streams it always had).
+        self.traffic = config.traffic_variety()
+        if self.traffic.varies:
+            self.rngs["traffic"] = np.random.default_rng(seeds[len(_STREAMS) + 1])
         N, Fdim = self.sim.max_agents, self.sim.num_features
         keep_freed_memory()
         self.learner = Learner(config, N, Fdim, self.device)
@@ -179,6 +185,8 @@ class Trainer:
             # other flips.
             seed = int(self.rngs["episodes"].integers(0, MAX_SEED, dtype=np.uint64, endpoint=True))
             spec = dataclasses.replace(spec, seed=seed)
+        if self.traffic.varies:
+            spec = self.traffic.apply(spec, self.rngs["traffic"])
         self.world.load(b, spec, validate=False)
         self.ep_len[b] = 0
         self.ep_return[b] = 0.0

@@ -11,6 +11,11 @@ from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
 from midas.validate import require_int, require_number, short_repr
 
+#: How a non-ego agent decides, in the order of the kernels' codes: ``oracle`` by the TTC rule
+#: (with its ``ttc_scale``), ``car-follower`` as the Car Follower baseline (it stops only while
+#: the car ahead on its route is within ``SimConfig.follow_distance``, and yields to no one).
+AGENT_DRIVERS: tuple[str, ...] = ("oracle", "car-follower")
+
 
 @dataclass(frozen=True)
 class AgentSpec:
@@ -22,21 +27,34 @@ class AgentSpec:
         beta: Driver type β ∈ [−1, 1] (speed 2.7β + 8.3 m/s by default).
         agent_id: Identifier; the ego has id 0, other agents ids ≥ 1. Among agents, the smaller id
             has priority in a tie.
+        driver: How the agent decides (``AGENT_DRIVERS``); the ego's is ``oracle`` (it is driven
+            from outside; the world still evaluates the Oracle's rule for it).
+        ttc_scale: Scale of the agent's Oracle threshold, ``ttc_scale · ttc_travel / v`` seconds:
+            above 1 it yields to vehicles farther away, below 1 only to nearer ones, 0 to none.
+            The ego's is 1. The paper's traffic (every data set) is ``oracle`` at 1.
     """
 
     route: tuple[str, ...]
     start_s: float
     beta: float
     agent_id: int
+    driver: str = "oracle"
+    ttc_scale: float = 1.0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form (for files)."""
-        return {
+        """Plain-data form (for files); ``driver`` and ``ttc_scale`` only where not the default,
+        so that the paper's episodes are written as before."""
+        data: dict[str, Any] = {
             "route": list(self.route),
             "start_s": self.start_s,
             "beta": self.beta,
             "agent_id": self.agent_id,
         }
+        if self.driver != "oracle":
+            data["driver"] = self.driver
+        if self.ttc_scale != 1.0:
+            data["ttc_scale"] = self.ttc_scale
+        return data
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> AgentSpec:
@@ -46,11 +64,16 @@ class AgentSpec:
         route = data["route"]
         if not isinstance(route, list | tuple) or not all(isinstance(r, str) for r in route):
             raise TypeError(f"'route' must be a list of lane ids, got {repr(route)[:80]}")
+        driver = data.get("driver", "oracle")
+        if not isinstance(driver, str):
+            raise TypeError(f"'driver' must be a string, got {short_repr(driver)}")
         return cls(
             tuple(route),
             require_number("start_s", data["start_s"]),
             require_number("beta", data["beta"]),
             require_int("agent_id", data["agent_id"], 0, MAX_AGENT_ID),
+            driver,
+            require_number("ttc_scale", data.get("ttc_scale", 1.0)),
         )
 
 
@@ -133,6 +156,21 @@ class EpisodeSpec:
                 )
             if not (math.isfinite(vehicle.beta) and -1.0 <= vehicle.beta <= 1.0):
                 raise SpecError(f"{who}: field 'beta' = {vehicle.beta} must lie in [−1, 1]")
+            if vehicle.driver not in AGENT_DRIVERS:
+                raise SpecError(
+                    f"{who}: field 'driver' = {short_repr(vehicle.driver)} must be one of "
+                    f"{', '.join(map(repr, AGENT_DRIVERS))}"
+                )
+            scale = vehicle.ttc_scale
+            if isinstance(scale, bool) or not isinstance(scale, int | float):
+                raise SpecError(f"{who}: field 'ttc_scale' must be a number, got {scale!r}")
+            if not (math.isfinite(scale) and scale >= 0.0):
+                raise SpecError(f"{who}: field 'ttc_scale' = {scale} must be finite and ≥ 0")
+            if k == 0 and (vehicle.driver != "oracle" or scale != 1.0):
+                raise SpecError(
+                    "ego: it is driven from outside; its 'driver' must be 'oracle' and its "
+                    f"'ttc_scale' 1 (got {vehicle.driver!r}, {scale})"
+                )
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (for files)."""

@@ -41,7 +41,9 @@ class WorldState(NamedTuple):
         agent_id: (B, N) int32 (−1 for empty slots).
         active: (B, N) bool: the vehicle is in the world.
         moving: (B, N) bool: its last action was go (it starts moving).
-        ttc_threshold: (B, N) float64, seconds: ttc_travel / v.
+        ttc_threshold: (B, N) float64, seconds: ttc_scale · ttc_travel / v (−1 for a Car
+            Follower: its rule never makes it stop).
+        driver: (B, N) int8: each agent's driver code (``midas.sim.spec.AGENT_DRIVERS``).
         horizon: (B, N, H + 1, 3) float64: x, y (metres), heading (radians) at s + k·v·dt for
             k = 0..H (the go hypothesis; k = 0 is the current pose).
         ttc: (B, 4, N, N) float64, seconds (inf = none within the horizon): TTC tables, hypotheses
@@ -69,6 +71,7 @@ class WorldState(NamedTuple):
     active: NDArray[np.bool_]
     moving: NDArray[np.bool_]
     ttc_threshold: NDArray[np.float64]
+    driver: NDArray[np.int8]
     horizon: NDArray[np.float64]
     ttc: NDArray[np.float64]
     oracle_stop: NDArray[np.bool_]
@@ -117,6 +120,7 @@ def _empty_episodes(count: int, config: SimConfig) -> dict[str, NDArray[Any]]:
         "agent_id": np.full((E, N), -1, np.int32),
         "active": np.zeros((E, N), np.bool_),
         "ttc_threshold": np.zeros((E, N), np.float64),
+        "driver": np.zeros((E, N), np.int8),
         "seed": np.zeros(E, np.uint64),
         "num_agents": np.zeros(E, np.int32),
     }
@@ -140,6 +144,7 @@ class EpisodePack(NamedTuple):
     agent_id: NDArray[np.int32]
     active: NDArray[np.bool_]
     ttc_threshold: NDArray[np.float64]
+    driver: NDArray[np.int8]
     seed: NDArray[np.uint64]
     num_agents: NDArray[np.int32]
 
@@ -251,6 +256,7 @@ class Constants(NamedTuple):
     action_noise: float
     observation_range: float
     stalemate_steps: float
+    follow_distance: float
     follow_reward_range: float
     front_lookahead: float
     position_scale: float
@@ -301,6 +307,7 @@ class Constants(NamedTuple):
             action_noise=float(cfg.action_noise),
             observation_range=float(cfg.observation_range),
             stalemate_steps=float(cfg.stalemate_steps),
+            follow_distance=float(cfg.follow_distance),
             follow_reward_range=float(cfg.follow_reward_range),
             front_lookahead=float(cfg.front_lookahead),
             position_scale=float(cfg.position_scale),

@@ -2,8 +2,9 @@
 
 One step of every world (dt = 0.1 s):
 
-1. every non-ego agent takes the Oracle's action, computed from the TTC tables of the state the
-   step starts from; the ego takes the action given to :meth:`World.step`;
+1. every non-ego agent takes its driver's action (``AgentSpec.driver``): the Oracle's, computed
+   from the TTC tables of the state the step starts from, or the Car Follower's, from the gap to
+   the car ahead; the ego takes the action given to :meth:`World.step`;
 2. the stalemate breaker forces one agent of every waiting cycle to go;
 3. action noise flips each agent's action with probability ``SimConfig.action_noise``;
 4. vehicles that go advance v·dt along their routes (across lane joins); a vehicle reaching the
@@ -33,7 +34,7 @@ from midas.errors import ConfigError
 from midas.roads.network import RoadNetwork
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
-from midas.sim.spec import EpisodeSpec
+from midas.sim.spec import AGENT_DRIVERS, EpisodeSpec
 from midas.sim.state import Buffers, Constants, EpisodePack, WorldState, feature_slices
 
 #: Batches of at least this many worlds are stepped with the parallel kernels.
@@ -206,7 +207,11 @@ class World:
         rec.priority[b, :m] = [spec.ego_priority, *(float(agent.agent_id) for agent in spec.agents)]
         rec.agent_id[b, :m] = [vehicle.agent_id for vehicle in vehicles]
         rec.active[b, :m] = True
-        rec.ttc_threshold[b, :m] = [cfg.ttc_travel / v for v in speed]
+        rec.ttc_threshold[b, :m] = [
+            -1.0 if vehicle.driver == "car-follower" else vehicle.ttc_scale * cfg.ttc_travel / v
+            for vehicle, v in zip(vehicles, speed, strict=True)
+        ]
+        rec.driver[b, :m] = [AGENT_DRIVERS.index(vehicle.driver) for vehicle in vehicles]
         rec.seed[b] = np.uint64(spec.seed)
         rec.num_agents[b] = len(spec.agents)
 
@@ -378,6 +383,9 @@ class World:
         """
         names = [*WorldState._fields, "obs", "mask", "reward_terms", "action_taken"]
         arrays: dict[str, NDArray[Any]] = {}
+        if "driver" not in snapshot:
+            # A snapshot from before agents had drivers: every agent an Oracle.
+            snapshot = {**snapshot, "driver": np.zeros_like(self.state.driver)}
         for name in names:
             target = getattr(self.state if name in WorldState._fields else self, name)
             if name not in snapshot:
@@ -413,6 +421,8 @@ class World:
         agents = self.config.max_agents - 1
         if (a["num_agents"] < 0).any() or (a["num_agents"] > agents).any():
             raise ConfigError(f"snapshot field 'num_agents' outside 0…{agents}")
+        if not np.isin(a["driver"], np.arange(len(AGENT_DRIVERS))).all():
+            raise ConfigError("snapshot field 'driver' holds an unknown driver")
         if (np.abs(a["beta"]) > 1.0).any():
             raise ConfigError("snapshot field 'beta' outside [−1, 1]")
         for name in ("route_start", "s", "speed", "beta", "priority", "horizon", "obs"):

@@ -41,6 +41,8 @@ from midas.sim.kernels.hashing import uniform_hash, uniform_hash_batch
 from midas.sim.kernels.layout import (
     CIRCLE,
     COLLISION,
+    DRIVER_CAR_FOLLOWER,
+    DRIVER_ORACLE,
     EMPTY,
     F_GAP,
     F_HEAD,
@@ -73,6 +75,8 @@ from midas.sim.kernels.step import break_stalemates, step_vehicles_world, step_w
 __all__ = [
     "CIRCLE",
     "COLLISION",
+    "DRIVER_CAR_FOLLOWER",
+    "DRIVER_ORACLE",
     "EMPTY",
     "F_GAP",
     "F_HEAD",

@@ -1,7 +1,8 @@
 """The kernels' codes and column indices.
 
 Every code and column index is looked up by name in the one tuple that orders it (``OUTCOMES``,
-``HYPOTHESES``, ``midas.sim.config.REWARD_TERMS``, ``FEATURE_GROUPS``, ``COLLISION_SHAPES``), so
+``HYPOTHESES``, ``midas.sim.config.REWARD_TERMS``, ``FEATURE_GROUPS``, ``COLLISION_SHAPES``,
+``midas.sim.spec.AGENT_DRIVERS``), so
 reordering a tuple renumbers the kernels with it; numba reads the results as int constants. The
 scalar settings are fields of :class:`midas.sim.state.Constants`, read by name.
 """
@@ -9,6 +10,7 @@ scalar settings are fields of :class:`midas.sim.state.Constants`, read by name.
 from __future__ import annotations
 
 from midas.sim.config import COLLISION_SHAPES, FEATURE_GROUPS, REWARD_TERMS
+from midas.sim.spec import AGENT_DRIVERS
 
 
 def _positions(names: tuple[str, ...], *wanted: str) -> tuple[int, ...]:
@@ -43,3 +45,6 @@ F_POS, F_VEL, F_HEAD, F_WP, F_TTC, F_GAP = _positions(
 
 # Footprint shapes (``Constants.shape``).
 CIRCLE, RECTANGLE = _positions(COLLISION_SHAPES, "circle", "rectangle")
+
+# Agents' drivers (``WorldState.driver``).
+DRIVER_ORACLE, DRIVER_CAR_FOLLOWER = _positions(AGENT_DRIVERS, "oracle", "car-follower")

@@ -18,6 +18,7 @@ from midas.sim.kernels.geometry import collides, route_pose
 from midas.sim.kernels.hashing import uniform_hash
 from midas.sim.kernels.layout import (
     COLLISION,
+    DRIVER_CAR_FOLLOWER,
     R_COLLISION,
     R_FOLLOW,
     R_SPEED,
@@ -128,6 +129,15 @@ def break_stalemates(
 
 
 @njit(cache=True, inline="always")
+def _agent_goes(st: WorldState, c: Constants, b: int, i: int) -> bool:
+    """The action of agent i of world b by its driver: the Oracle's (go unless its rule stops it),
+    or the Car Follower's (go unless the car ahead on its route is within ``follow_distance``)."""
+    if st.driver[b, i] == DRIVER_CAR_FOLLOWER:
+        return bool(front_gap_world(st, b, i, c) > c.follow_distance)
+    return not st.oracle_stop[b, i]
+
+
+@njit(cache=True, inline="always")
 def _apply_noise(
     seed: np.uint64,
     step: int,
@@ -228,11 +238,11 @@ def _reward_terms(
 def step_world(st: WorldState, buf: Buffers, c: Constants, b: int, ego_action: int) -> None:
     """Advance world b by one step (skipped when its episode is over); fills its reward terms.
 
-    Order: actions (ego given, agents by the Oracle), stalemate breaker, action noise, motion along
+    Order: actions (ego given, agents by their drivers), stalemate breaker, action noise, motion along
     the routes, goals, collisions, reward terms, time limit.
     """
     active, moving, horizon = st.active[b], st.moving[b], st.horizon[b]
-    oracle_stop, stop_weight = st.oracle_stop[b], st.stop_weight[b]
+    stop_weight = st.stop_weight[b]
     reward_terms, act = buf.reward_terms[b], buf.action_taken[b]
     forced, removed, queue, parent = buf.forced[b], buf.removed[b], buf.queue[b], buf.parent[b]
     ego_only = c.ego_only
@@ -243,8 +253,8 @@ def step_world(st: WorldState, buf: Buffers, c: Constants, b: int, ego_action: i
     n_slots = active.shape[0]
     for i in range(n_slots):
         act[i] = False
-        if active[i]:
-            act[i] = not oracle_stop[i]
+        if active[i] and i > 0:
+            act[i] = _agent_goes(st, c, b, i)
     act[0] = ego_action != 0
     break_stalemates(stop_weight, act, active, forced, queue, parent, ego_only)
     _apply_noise(st.seed[b], st.t[b], act, active, ego_only, c.action_noise)
@@ -318,7 +328,8 @@ def step_vehicles_world(
     """Advance world b by one multi-agent step (skipped when its episode is over).
 
     Every vehicle with ``controlled[i]`` ((N,) bool) takes ``actions[i]`` ((N,) int, 0 or 1;
-    never flipped by noise, never forced by the stalemate breaker); the others act by the Oracle.
+    never flipped by noise, never forced by the stalemate breaker); the others act by their
+    drivers.
     Then motion; a vehicle reaching its goal leaves the world (outcome success); every vehicle of
     a colliding pair leaves it (outcome collision; Oracle-driven ones count as background
     collisions); each controlled vehicle that was running gets its reward terms with its own β
@@ -327,7 +338,7 @@ def step_vehicles_world(
     timeout if one timed out, else collision if one collided, else success.
     """
     active, moving, horizon = st.active[b], st.moving[b], st.horizon[b]
-    oracle_stop, stop_weight = st.oracle_stop[b], st.stop_weight[b]
+    stop_weight = st.stop_weight[b]
     vehicle_outcome, vehicle_stalemate = buf.vehicle_outcome[b], buf.vehicle_stalemate[b]
     vehicle_reward_terms, act, live = buf.vehicle_reward_terms[b], buf.action_taken[b], buf.live[b]
     forced, removed, queue, parent = buf.forced[b], buf.removed[b], buf.queue[b], buf.parent[b]
@@ -342,7 +353,7 @@ def step_vehicles_world(
         if controlled[i]:
             act[i] = active[i] and actions[i] != 0
         else:
-            act[i] = active[i] and not oracle_stop[i]
+            act[i] = active[i] and _agent_goes(st, c, b, i)
     break_stalemates(stop_weight, act, active, forced, queue, parent, controlled)
     _apply_noise(st.seed[b], st.t[b], act, active, controlled, c.action_noise)
     for i in range(n_slots):
