@@ -257,3 +257,58 @@ def test_an_output_even_root_cannot_write_or_of_the_wrong_kind_is_refused_first(
         assert main(argv) == 2, argv
         assert message in capsys.readouterr().err, argv
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]
+
+
+def test_an_output_never_replaces_an_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 33, class 0: an output argument naming a file another argument reads (the data
+    set, the map, the checkpoint; a link to it too) is refused before any work, the file kept."""
+    data = tmp_path / "episodes.json"
+    data.write_text('{"format": "midas-episodes"}')
+    mapfile = tmp_path / "map.json"
+    mapfile.write_text("{}")
+    weights = tmp_path / "policy.json"
+    weights.write_text("{}")
+    link = tmp_path / "link.json"
+    link.symlink_to(data)
+    oracle = ["eval", "--planner", "oracle", "--dataset", str(data)]
+    cases = [
+        ([*oracle, "--json", str(data)], "--json", "--dataset"),
+        ([*oracle, "--json", str(link)], "--json", "--dataset"),
+        ([*oracle, "--records", str(data)], "--records", "--dataset"),
+        (["simulate", "--map", str(mapfile), "--json", str(mapfile)], "--json", "--map"),
+        (
+            [
+                "eval",
+                "--planner",
+                f"checkpoint:{weights}",
+                "--dataset",
+                "test",
+                "--json",
+                str(weights),
+            ],
+            "--json",
+            "--planner",
+        ),
+    ]
+    before = {p: p.read_bytes() for p in (data, mapfile, weights)}
+    for argv, output, source in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"{output} " in err and f"is also what {source} reads" in err, (argv, err)
+    assert {p: p.read_bytes() for p in before} == before
+
+
+def test_datasets_build_never_replaces_files_it_did_not_write(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 33, class 0: a directory without a suite manifest but with a file of a suite's
+    name (the user's own ``test.json.gz``) is refused without --force, the file kept."""
+    mine = tmp_path / "test.json.gz"
+    mine.write_bytes(b"my own data")
+    assert main(["datasets", "build", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "holds test.json.gz but no suite manifest" in err and "--force" in err
+    assert mine.read_bytes() == b"my own data"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["test.json.gz"]

@@ -92,3 +92,24 @@ def test_other_commands_take_a_builtin_map_by_name(
     assert main([*argv, "--map", str(EXAMPLE)]) == 0
     assert main([*argv, "--map", "twin"]) == 2
     assert "unknown map 'twin'" in capsys.readouterr().err
+
+
+def test_map_show_never_writes_outside_the_current_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 33, class 0: the default output is named after the map, its name made a plain file
+    name here (a map named ``../victim`` writes ``_victim.png``, ``/abs/x`` ``_abs_x.png``)."""
+    here = tmp_path / "here"
+    here.mkdir()
+    victim = tmp_path / "victim.png"
+    victim.write_bytes(b"keep")
+    monkeypatch.chdir(here)
+    for name in ("../victim", "/abs/x"):
+        data = json.loads(EXAMPLE.read_text())
+        data["name"] = name
+        evil = tmp_path / "evil.json"
+        evil.write_text(json.dumps(data))
+        assert main(["map", "show", str(evil), "--width", "400"]) == 0, capsys.readouterr().err
+        capsys.readouterr()
+    assert victim.read_bytes() == b"keep"
+    assert sorted(p.name for p in here.iterdir()) == ["_abs_x.png", "_victim.png"]

@@ -30,7 +30,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from midas.cli import episodes, experiments, learning, maps
+from midas.cli import common, episodes, experiments, learning, maps
 from midas.errors import MidasError
 
 
@@ -49,6 +49,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # recorded by reports
     try:
+        common.refuse_outputs_over_inputs(args)
         code: int = args.func(args)
     except MidasError as exc:
         print(f"midas {args.command}: error: {exc}", file=sys.stderr)

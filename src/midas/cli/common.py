@@ -33,6 +33,48 @@ def check_output(path: str | None, suffix: str | None = None) -> None:
         raise MidasError(f"{path}: this command writes {suffix} files; name the output *{suffix}")
 
 
+#: The arguments that name what a command writes: a file, a directory or a path prefix.
+OUTPUT_ARGUMENTS: tuple[str, ...] = ("json", "records", "replay", "out")
+
+
+def _named_paths(value: object) -> list[Path]:
+    """The existing paths an argument's value names: the value itself, or what follows a
+    prefix such as ``checkpoint:``, for each string of a list."""
+    values = value if isinstance(value, list | tuple) else [value]
+    found = []
+    for v in values:
+        if not isinstance(v, str) or not v:
+            continue
+        for candidate in (v, v.split(":", 1)[-1]):
+            if Path(candidate).exists():
+                found.append(Path(candidate))
+                break
+    return found
+
+
+def refuse_outputs_over_inputs(args: Any) -> None:
+    """Fail before any work when an output argument names a file that another argument reads
+    (``eval --dataset X.json --json X.json`` would replace the data set with its own result)."""
+    inputs: dict[Path, str] = {}
+    for name, value in vars(args).items():
+        if name in OUTPUT_ARGUMENTS or name == "argv":
+            continue
+        for path in _named_paths(value):
+            if path.is_file():
+                inputs.setdefault(path.resolve(), name)
+    for name in OUTPUT_ARGUMENTS:
+        value = getattr(args, name, None)
+        if not isinstance(value, str):
+            continue
+        out = Path(value).resolve()
+        for path, source in inputs.items():
+            if out == path or (out.exists() and out.samefile(path)):
+                raise MidasError(
+                    f"--{name} {value}: is also what --{source.replace('_', '-')} reads; "
+                    "choose another output"
+                )
+
+
 def check_output_dir(path: str) -> None:
     """Fail before any work when ``path`` cannot be an output directory (an existing file, or a
     place where it cannot be made or written)."""

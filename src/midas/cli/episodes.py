@@ -263,11 +263,23 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_datasets_build(args: argparse.Namespace) -> int:
-    from midas.scenarios.suite import build_suite_datasets, existing_suite, write_suite
+    from midas.scenarios.suite import (
+        build_suite_datasets,
+        existing_suite,
+        suite_files,
+        write_suite,
+    )
 
     common.check_output_dir(args.out)
     network = common.network(args.map)
     existing = existing_suite(args.out)
+    foreign = [name for name in suite_files() if (Path(args.out) / name).exists()]
+    if existing is None and foreign and not args.force:
+        # Files of a suite's names, but no manifest: not a suite this command wrote.
+        raise MidasError(
+            f"{args.out} holds {', '.join(foreign)} but no suite manifest; the build would "
+            "replace them: pass --force to, or choose another --out"
+        )
     # An existing suite is refused before any work unless the rebuild is of the same seed and
     # map, and then after it unless it would write the same data sets: nothing is lost.
     origin = (args.seed, network.content_hash())

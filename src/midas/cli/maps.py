@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 
 from midas.cli import common
 from midas.cli.options import map_argument, positive_int
@@ -16,7 +17,12 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         "show", help="draw a map: lane ids and directions, intersections, conflict points"
     )
     map_argument(q)
-    q.add_argument("--out", default=None, help="PNG to write (default: <map name>.png)")
+    q.add_argument(
+        "--out",
+        default=None,
+        help="PNG to write (default: <map name>.png in the current directory, the name's "
+        "characters other than letters, digits, '-', '_' and '.' replaced by '_')",
+    )
     q.add_argument(
         "--width",
         type=positive_int,
@@ -38,11 +44,20 @@ def _cmd_map_show(args: argparse.Namespace) -> int:
     network = common.network(args.map)
     out = args.out
     if out is None:
-        out = f"{network.name}.png"
+        out = f"{file_name(network.name)}.png"
         common.check_output(out, ".png")
     width, height = save_map_png(network, out, args.width)
     print(f"wrote {out}: {network.name}, {width} × {height} px")
     return 0
+
+
+def file_name(name: str) -> str:
+    """``name`` as a file name in the current directory: every character other than an ASCII
+    letter, digit, ``-``, ``_`` or ``.`` replaced by ``_``, leading dots dropped (a map named
+    ``../victim`` gives ``_victim``, ``/etc/x`` gives ``_etc_x``: never a path elsewhere);
+    ``map`` when nothing is left."""
+    safe = re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".")
+    return safe or "map"
 
 
 def _cmd_map_check(args: argparse.Namespace) -> int:

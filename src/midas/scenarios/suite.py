@@ -242,6 +242,11 @@ def write_suite(
     return manifest
 
 
+def suite_files() -> tuple[str, ...]:
+    """The files :func:`write_suite` writes for the standard suite, the manifest last."""
+    return (*(f"{name}.json.gz" for name in SUITE_NAMES), "manifest.json")
+
+
 def existing_suite(out_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
     """The manifest of the suite in ``out_dir`` (None when there is none); a manifest that does
     not read as one comes back as ``{}``: something is there, of unknown seed."""
