@@ -159,3 +159,36 @@ def test_export_load_and_check_round_trip(
         load_policy("mlp", 5, shipped)
     with pytest.raises(CheckpointError, match="no pretrained policy mlp/6; shipped: mlp/5"):
         load_policy("mlp", 6, shipped)
+
+
+@pytest.mark.parametrize("model", ["mlp", "midas"])
+def test_every_policy_loader_refuses_weights_whose_q_values_overflow(
+    model: str, tmp_path: Path
+) -> None:
+    """Issue 33, class 4: finite weights so large that every observation's Q-values are inf
+    (the ego would always stop: "100 % timeout", exit 0) are refused by the shipped-policy
+    loader, with the card's hash fixed to match, as by the checkpoint loader (the shared
+    :func:`policy_network`)."""
+    import hashlib
+    import io
+    import shutil
+
+    from midas.learn.planner import policy_network
+
+    network, card = load_policy(model, 0)
+    state = {k: v.clone() for k, v in network.state_dict().items()}
+    assert policy_network(model, card["num_rows"], card["num_features"], state, "ok") is not None
+    huge = {k: v * 1e30 if v.ndim > 1 else v for k, v in state.items()}
+    assert all(bool(torch.isfinite(v).all()) for v in huge.values())
+    with pytest.raises(CheckpointError, match="Q-values overflow"):
+        policy_network(model, card["num_rows"], card["num_features"], huge, "here")
+    shipped = tmp_path / "policies"
+    shipped.mkdir()
+    buffer = io.BytesIO()
+    torch.save(huge, buffer)
+    (shipped / f"{model}-seed0.pt").write_bytes(buffer.getvalue())
+    doctored = {**card, "weights_sha256": hashlib.sha256(buffer.getvalue()).hexdigest()}
+    (shipped / f"{model}-seed0.json").write_text(json.dumps(doctored))
+    with pytest.raises(CheckpointError, match=f"{model}-seed0.pt: the network's Q-values overflow"):
+        load_policy(model, 0, shipped)
+    shutil.rmtree(shipped)

@@ -44,6 +44,42 @@ def require_device(device: str) -> None:
         raise ConfigError(f"device {device!r} asked for, but torch sees no CUDA device")
 
 
+def policy_network(
+    model: str, num_rows: int, num_features: int, state: object, where: str | os.PathLike[str]
+) -> QNetwork:
+    """The ``model`` network holding ``state``, for every policy loader (a checkpoint, a shipped
+    policy, an export): the state's entries finite floating-point tensors, fitting the network,
+    and its Q-values finite on two probe observations (every feature at +1 and at −1, every row
+    present: the extremes of the observation space), so that weights finite but so large that
+    every real observation overflows are refused too, instead of a policy whose Q-values are all
+    inf (and which then always stops).
+
+    Raises:
+        CheckpointError: naming ``where`` and what is wrong.
+    """
+    check_finite(state, "policy", where)  # type: ignore[arg-type]
+    assert isinstance(state, dict)
+    network = make_network(model, num_rows, num_features)
+    try:
+        network.load_state_dict(state)
+    except (RuntimeError, TypeError, AttributeError) as exc:
+        reason = str(exc).strip().split("\n")[-1].strip()[:200]
+        raise CheckpointError(
+            f"{where}: parameters do not fit a {model} network ({reason})"
+        ) from None
+    network.eval()
+    probe = torch.ones((2, num_rows, num_features))
+    probe[1] = -1.0
+    with torch.no_grad():
+        q = network(probe, torch.ones((2, num_rows), dtype=torch.bool), torch.tensor([1.0, -1.0]))
+    if not bool(torch.isfinite(q).all()):
+        raise CheckpointError(
+            f"{where}: the network's Q-values overflow (NaN or inf) on a probe observation: its "
+            "weights are finite but not a usable policy"
+        )
+    return network
+
+
 class QNetworkPlanner:
     """Greedy in the average of the two heads (paper eq. 7), or in their minimum
     (``action_heads`` ``min``, :func:`midas.learn.networks.greedy_actions`).
@@ -116,14 +152,7 @@ class QNetworkPlanner:
         for key in ("network", "lagged", "policy"):  # a NaN anywhere: the file is not sound
             if key in data:
                 check_finite(data[key], key, path)
-        network = make_network(model, sim.max_agents, sim.num_features)
-        try:
-            network.load_state_dict(state)
-        except RuntimeError as exc:
-            reason = str(exc).strip().split("\n")[-1].strip()[:200]
-            raise CheckpointError(
-                f"{path}: parameters do not fit a {model} network ({reason})"
-            ) from None
+        network = policy_network(model, sim.max_agents, sim.num_features, state, path)
         heads = data["train_config"].get("action_heads", "mean")
         if heads not in HEAD_RULES:
             raise CheckpointError(f"{path}: field 'train_config.action_heads' is {heads!r}")

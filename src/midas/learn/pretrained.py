@@ -29,8 +29,8 @@ import torch
 from midas.errors import CheckpointError
 from midas.io import write_atomic
 from midas.learn.checkpoint import load_checkpoint
-from midas.learn.networks import QNetwork, make_network
-from midas.learn.planner import QNetworkPlanner, require_device
+from midas.learn.networks import QNetwork
+from midas.learn.planner import QNetworkPlanner, policy_network, require_device
 from midas.names import DEFAULT_DATASETS_DIR, HEAD_RULES, MODEL_DISPLAY_NAMES, MODELS
 from midas.planners.base import Planner, make_planner
 from midas.sim.config import SimConfig
@@ -107,12 +107,10 @@ def load_policy(
         state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several kinds on a damaged file
         raise CheckpointError(f"{weights_path}: not readable weights ({exc})") from None
-    network = make_network(model, int(card["num_rows"]), int(card["num_features"]))
-    try:
-        network.load_state_dict(state)
-    except (RuntimeError, TypeError, AttributeError) as exc:
-        raise CheckpointError(f"{weights_path}: weights do not fit a {model} network") from exc
-    return network.eval(), card
+    network = policy_network(
+        model, int(card["num_rows"]), int(card["num_features"]), state, weights_path
+    )
+    return network, card
 
 
 #: Check episodes per shipped policy: validation episodes spread over the set.
@@ -315,13 +313,9 @@ def export_policy(
     config = data["train_config"]
     model, seed = str(config["model"]), int(config["seed"])
     state = data.get("policy", data["network"])  # the evaluated policy
-    network = make_network(model, int(data["num_rows"]), int(data["num_features"]))
-    try:
-        network.load_state_dict(state)
-    except RuntimeError as exc:
-        raise CheckpointError(
-            f"{run / 'best.pt'}: parameters do not fit a {model} network"
-        ) from exc
+    network = policy_network(
+        model, int(data["num_rows"]), int(data["num_features"]), state, run / "best.pt"
+    )
     planner = QNetworkPlanner(
         network,
         name=f"checkpoint:{run / 'best.pt'}",
