@@ -6,6 +6,9 @@ other trials (1, 2, 3 by default: each episode's noise drawn from another seed),
 comparison of checkpoint choices is not scored on the draws one of them was chosen on.
 
     python benchmarks/unseen_noise.py runs/a/best.pt runs/b/best.pt --noise 0.1 --trials 1 2 3
+
+A planner name (``pretrained:midas/1``, ``checkpoint:PATH``) may stand for a checkpoint, so that a
+shipped policy is measured in the same run as the candidates.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import sys
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoints", nargs="+")
+    parser.add_argument("checkpoints", nargs="+", help="checkpoint files or planner names")
     parser.add_argument("--noise", type=float, default=0.1)
     parser.add_argument("--trials", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--datasets-dir", default="datasets")
@@ -30,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     from midas.evaluate.evaluation import EvalOptions, eval_config, trial_specs
     from midas.evaluate.metrics import episode_metrics
     from midas.evaluate.runner import rollout
-    from midas.learn.planner import QNetworkPlanner
+    from midas.learn.pretrained import planner_by_name
     from midas.roads.resolve import builtin_map
     from midas.scenarios.suite import load_suite_dataset
     from midas.sim.config import SimConfig
@@ -45,7 +48,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| Checkpoint | noise {args.noise:g}, trials {trials}: success / collision / timeout |")
     print("|---|---|")
     for path in args.checkpoints:
-        planner = QNetworkPlanner.from_checkpoint(path, sim)
+        name = path if ":" in path else f"checkpoint:{path}"
+        planner = planner_by_name(name, sim)
         records = rollout(road, eval_config(sim, options), planner, specs)
         m = episode_metrics(records.outcome, records.steps)
         rows.append({"checkpoint": path, "episodes": len(specs), **m})
