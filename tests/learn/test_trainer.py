@@ -937,3 +937,24 @@ def test_varied_traffic_redraws_the_agents_of_the_same_training_episodes(
         _config(agent_ttc_scale=(2.0, 1.0))
     with pytest.raises(ConfigError, match="car_follower_agents"):
         _config(car_follower_agents=-0.1)
+
+
+def test_resume_refuses_episodes_and_random_states_it_cannot_continue(
+    tmp_path: Path, suite: Path
+) -> None:
+    """Issue 33, class 3: a negative episode length (the run went on and wrote a final.pt its own
+    loader refused), a recent episode of an unknown outcome, and a torch generator state of the
+    right shape that torch refuses when set (all zeros) are refused by the resume checks."""
+    _train(tmp_path / "run", suite, total_steps=200)
+    last = tmp_path / "run" / "last.pt"
+    state = {k: v for k, v in load_checkpoint(last).items() if k not in ("format", "version")}
+    episodes = state["episodes"]
+    for damage, message in (
+        ({"episodes": {**episodes, "length": episodes["length"] - 1000}}, "episodes.length"),
+        ({"recent": [[9, 3, "interaction", 0.0]]}, "field 'recent'"),
+        ({"recent": [[1, -3, "interaction", 0.0]]}, "field 'recent'"),
+        ({"torch_rng": torch.zeros_like(state["torch_rng"])}, "torch_rng"),
+    ):
+        save_checkpoint({**state, **damage}, last)
+        with pytest.raises(CheckpointError, match=message):
+            _resumed(tmp_path / "run", suite)

@@ -21,6 +21,7 @@ import torch
 from midas.errors import CheckpointError, MidasError
 from midas.io import atomic_writer
 from midas.scenarios.datasets import EPISODE_KINDS
+from midas.sim.kernels.layout import OUTCOMES
 from midas.validate import is_finite_number, is_version, short_repr
 
 CHECKPOINT_FORMAT = "midas-checkpoint"
@@ -195,17 +196,24 @@ def check_training_state(data: Mapping[str, Any]) -> None:
                 or (value.is_floating_point() and not bool(torch.isfinite(value).all()))
             ):
                 raise ValueError(f"field 'episodes.{name}' must be {worlds} finite values")
+            elif name == "length" and (value.is_floating_point() or bool((value < 0).any())):
+                raise ValueError(f"field 'episodes.length' must be {worlds} integers ≥ 0")
     recent = data.get("recent", [])
     if not isinstance(recent, list) or not all(
         isinstance(r, list | tuple)
         and len(r) == 4
         and type(r[0]) is int
+        and 0 <= r[0] < len(OUTCOMES)
         and type(r[1]) is int
+        and r[1] >= 0
         and isinstance(r[2], str)
         and is_finite_number(r[3])
         for r in recent
     ):
-        raise ValueError("field 'recent' must list [outcome, length, kind, return] entries")
+        raise ValueError(
+            "field 'recent' must list [outcome, length, kind, return] entries (an outcome code, "
+            "a length ≥ 0)"
+        )
     if not isinstance(data.get("history", []), list) or not all(
         isinstance(h, Mapping) for h in data.get("history", [])
     ):
@@ -227,6 +235,10 @@ def check_training_state(data: Mapping[str, Any]) -> None:
             or state.shape != expected.shape
         ):
             raise ValueError("field 'torch_rng' is not a state of torch's random generator")
+        try:  # torch refuses some states of the right shape (all zeros) only when set
+            torch.Generator().set_state(state)
+        except (RuntimeError, ValueError):
+            raise ValueError("field 'torch_rng' is not a valid state of torch's generator") from None
     world = data.get("world", {})
     if not isinstance(world, Mapping) or not all(
         isinstance(v, torch.Tensor) for v in world.values()
