@@ -73,6 +73,9 @@ def test_bench_sim_prints_one_json_object(capsys: pytest.CaptureFixture[str]) ->
         (["simulate", "--ego", "autopilot"], "invalid choice"),
         (["bench", "sim", "--worlds", "4,x"], "comma-separated"),
         (["render", "--fps", "-1"], "positive number"),
+        # Issue 33, class 1: far more threads than CPUs made the thread pools abort or crash.
+        (["eval", "--planner", "oracle", "--dataset", "test", "--threads", "100000"], "at most"),
+        (["train", "--model", "mlp", "--threads", "999"], "the CPUs this process may use"),
     ],
 )
 def test_bad_flags_are_rejected(

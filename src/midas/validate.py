@@ -8,6 +8,7 @@ field, its value and what is allowed.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Collection
 
 from midas.errors import ConfigError
@@ -79,3 +80,23 @@ def _bounds(low: float | None, high: float | None) -> str:
     lo = "−∞" if low is None else f"{low}"
     hi = "∞" if high is None else f"{high}"
     return f"[{lo}, {hi}]"
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity set where the platform has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        return os.cpu_count() or 1
+
+
+def require_threads(name: str, value: object, low: int = 1) -> int:
+    """``value`` as a thread count in [low, the usable CPUs]: more threads than CPUs only slow a
+    run, and far more make torch's and numba's thread pools abort or crash."""
+    count = require_int(name, value, low)
+    cpus = usable_cpus()
+    if count > cpus:
+        raise ConfigError(
+            f"{name} must be at most {cpus} (the CPUs this process may use), got {count}"
+        )
+    return count

@@ -9,6 +9,7 @@ import argparse
 import json
 from typing import Any
 
+from midas.errors import ConfigError
 from midas.names import (
     BUILTIN_MAPS,
     DEFAULT_DATASETS_DIR,
@@ -18,6 +19,7 @@ from midas.names import (
     MODELS,
     RULE_PLANNERS,
 )
+from midas.validate import require_threads
 
 # ----------------------------------------------------------------------------- value types
 
@@ -187,8 +189,17 @@ def device_option(p: argparse.ArgumentParser, what: str) -> None:
     )
 
 
+def thread_count(text: str) -> int:
+    """A ``--threads`` value: a positive integer, at most the CPUs this process may use."""
+    value = positive_int(text)
+    try:
+        return require_threads("--threads", value)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--threads ")) from None
+
+
 def threads_option(p: argparse.ArgumentParser, help: str) -> None:
-    p.add_argument("--threads", type=positive_int, default=None, help=help)
+    p.add_argument("--threads", type=thread_count, default=None, help=help)
 
 
 def json_file_option(p: argparse.ArgumentParser, help: str) -> None:

@@ -60,6 +60,7 @@ from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 from midas.sim.spec import MAX_SEED
 from midas.sim.world import World, set_simulator_threads
+from midas.validate import usable_cpus
 
 _STREAMS = ("episodes", "exploration", "replay")
 
@@ -533,10 +534,12 @@ class Trainer:
         # The run's threads for torch and for the simulator's parallel kernels (validation runs
         # them: beside another run, more threads than the run's share slow it by a third or more).
         # The kernels share the OpenMP runtime with torch and reset its thread count when they
-        # first run, so the setting is applied again after them.
+        # first run, so the setting is applied again after them. At most one per usable CPU
+        # (a run resumed on a smaller machine; far more make the thread pools abort).
         if self.config.threads:
-            set_simulator_threads(self.config.threads)
-            torch.set_num_threads(self.config.threads)
+            threads = min(self.config.threads, usable_cpus())
+            set_simulator_threads(threads)
+            torch.set_num_threads(threads)
 
     def train(self) -> dict[str, Any]:
         """Run until ``total_steps`` environment steps; returns the run record."""
