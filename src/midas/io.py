@@ -1,9 +1,11 @@
-"""Atomic file output: every file the project writes appears whole or not at all."""
+"""Files: every file the project writes appears whole or not at all (atomic output), and every
+file it reads is a regular file of bounded size (:func:`read_input`)."""
 
 from __future__ import annotations
 
 import os
 import secrets
+import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -65,3 +67,67 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (see :func:`atomic_writer`)."""
     with atomic_writer(path) as fh:
         fh.write(data)
+
+
+#: Size caps of the files the project reads, bytes: far above any file it writes (a data set is
+#: under 1 MB gzipped, a map under 100 kB, a checkpoint with its replay buffer some 150 MB), far
+#: below what would exhaust a machine's memory before a clear error.
+MAX_INPUT_BYTES: dict[str, int] = {
+    "data set": 256 << 20,
+    "map": 16 << 20,
+    "policy card": 16 << 20,
+    "run record": 64 << 20,
+    "suite manifest": 16 << 20,
+    "checkpoint": 8 << 30,
+}
+#: A gzipped data set decompresses to at most this many bytes.
+MAX_DECOMPRESSED_BYTES = 1 << 30
+
+
+def check_input_file(
+    path: str | os.PathLike[str], kind: str, error: type[MidasError] = MidasError
+) -> int:
+    """The size of the input file ``path``, one of the kinds of :data:`MAX_INPUT_BYTES`, if it
+    is a regular file (a device such as /dev/zero, a FIFO or a directory is refused, also behind
+    a link) of at most the kind's size cap.
+
+    Raises:
+        error: naming the file, the kind and what is wrong.
+    """
+    p = Path(path)
+    cap = MAX_INPUT_BYTES[kind]
+    try:
+        # Checked before opening: opening a FIFO for reading waits for a writer.
+        info = os.stat(p)
+    except FileNotFoundError:
+        raise error(f"{p}: cannot read the {kind} file: no such file") from None
+    except OSError as exc:
+        raise error(f"{p}: cannot read the {kind} file ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise error(f"{p}: cannot read the {kind} file: it is a directory")
+    if not stat.S_ISREG(info.st_mode):
+        raise error(f"{p}: not a regular file (a {kind} is read from a file)")
+    if info.st_size > cap:
+        raise error(f"{p}: {info.st_size:,} bytes; a {kind} file is at most {cap:,} bytes")
+    return info.st_size
+
+
+def read_input(
+    path: str | os.PathLike[str], kind: str, error: type[MidasError] = MidasError
+) -> bytes:
+    """The bytes of the input file ``path`` once :func:`check_input_file` has passed it.
+
+    Raises:
+        error: naming the file, the kind and what is wrong.
+    """
+    p = Path(path)
+    check_input_file(p, kind, error)
+    cap = MAX_INPUT_BYTES[kind]
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(cap + 1)
+    except OSError as exc:
+        raise error(f"{p}: cannot read the {kind} file ({exc.strerror or exc})") from None
+    if len(data) > cap:  # it grew while read
+        raise error(f"{p}: more than {cap:,} bytes; a {kind} file is at most that")
+    return data

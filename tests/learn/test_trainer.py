@@ -143,7 +143,7 @@ def test_bad_checkpoints_fail_clearly(tmp_path: Path, suite: Path) -> None:
     torch.save({k: v for k, v in data.items() if k != "network"}, partial)
     with pytest.raises(CheckpointError, match="lacks field"):
         load_checkpoint(partial)
-    with pytest.raises(CheckpointError, match="no such checkpoint"):
+    with pytest.raises(CheckpointError, match="cannot read the checkpoint file: no such file"):
         load_checkpoint(tmp_path / "missing.pt")
     other = tmp_path / "other-sim.pt"
     save_checkpoint(

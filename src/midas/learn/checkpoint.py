@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from midas.errors import CheckpointError, MidasError
-from midas.io import atomic_writer
+from midas.io import atomic_writer, check_input_file
 from midas.scenarios.datasets import EPISODE_KINDS
 from midas.sim.kernels.layout import OUTCOMES
 from midas.validate import is_finite_number, is_version, short_repr
@@ -105,8 +105,7 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     parameters and optimizer state onto the device of the module or optimizer they load into.
     """
     p = Path(path)
-    if not p.is_file():
-        raise CheckpointError(f"{p}: no such checkpoint file")
+    check_input_file(p, "checkpoint", CheckpointError)
     data = _read(p, p)
     if isinstance(data, dict) and data.get("format") == CHECKPOINT_FORMAT and "sha256" in data:
         body = data.get("payload")
@@ -238,7 +237,9 @@ def check_training_state(data: Mapping[str, Any]) -> None:
         try:  # torch refuses some states of the right shape (all zeros) only when set
             torch.Generator().set_state(state)
         except (RuntimeError, ValueError):
-            raise ValueError("field 'torch_rng' is not a valid state of torch's generator") from None
+            raise ValueError(
+                "field 'torch_rng' is not a valid state of torch's generator"
+            ) from None
     world = data.get("world", {})
     if not isinstance(world, Mapping) or not all(
         isinstance(v, torch.Tensor) for v in world.values()

@@ -27,7 +27,7 @@ from typing import Any
 import torch
 
 from midas.errors import CheckpointError
-from midas.io import write_atomic
+from midas.io import read_input, write_atomic
 from midas.learn.checkpoint import load_checkpoint
 from midas.learn.networks import QNetwork
 from midas.learn.planner import QNetworkPlanner, policy_network, require_device
@@ -65,9 +65,10 @@ def _sha256(data: bytes) -> str:
 def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
     """A model card, checked for its format and version."""
     p = Path(path)
+    text = read_input(p, "policy card", CheckpointError)
     try:
-        card = json.loads(p.read_text())
-    except (OSError, ValueError, RecursionError) as exc:
+        card = json.loads(text)
+    except (ValueError, RecursionError) as exc:
         raise CheckpointError(f"{p}: not a readable model card ({exc})") from None
     if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
         raise CheckpointError(f"{p}: not a MIDAS model card (field 'format')")
@@ -307,8 +308,8 @@ def export_policy(
     run = Path(run_dir)
     data = load_checkpoint(run / "best.pt")
     try:
-        record = json.loads((run / "run.json").read_text())
-    except (OSError, ValueError, RecursionError) as exc:
+        record = json.loads(read_input(run / "run.json", "run record", CheckpointError))
+    except (ValueError, RecursionError) as exc:
         raise CheckpointError(f"{run / 'run.json'}: not a finished run's record ({exc})") from None
     config = data["train_config"]
     model, seed = str(config["model"]), int(config["seed"])

@@ -29,6 +29,7 @@ from midas.evaluate.metrics import (
     with_intervals,
 )
 from midas.evaluate.stats import bootstrap_ratio
+from midas.io import read_input
 from midas.names import INTERSECTION_KINDS, MODELS, RULE_PLANNERS, TIE_BREAKS
 from midas.reproduce import experiments as X
 from midas.reproduce.jobs import Job
@@ -120,9 +121,11 @@ def run_policies(runs_dir: str | os.PathLike[str]) -> list[Policy]:
         if not best.is_file():
             continue
         try:
-            config = json.loads(record_path.read_text())["config"]
+            config = json.loads(read_input(record_path, "run record", ConfigError))["config"]
             model, seed = str(config["model"]), int(config["seed"])
-        except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
+        except ConfigError:
+            raise
+        except (ValueError, KeyError, TypeError, RecursionError) as exc:
             raise ConfigError(f"{record_path}: not the record of a training run ({exc})") from None
         if model not in MODELS:
             raise ConfigError(f"{record_path}: unknown model {model!r}")

@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from midas.errors import MapError, MidasError
-from midas.io import write_atomic
+from midas.io import read_input, write_atomic
 from midas.names import INTERSECTION_KINDS
 from midas.roads.geometry import Lane
 from midas.roads.network import Intersection, RoadNetwork, describe_problems, network_problems
@@ -341,9 +341,9 @@ def check_map_file(path: str | os.PathLike[str]) -> MapCheck:
     """Read and check a map file, listing every problem (see :func:`check_map_dict`)."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        return MapCheck(str(p), (f"cannot read the map file ({exc.strerror})",), None)
+        text = read_input(p, "map").decode("utf-8")
+    except MidasError as exc:
+        return MapCheck(str(p), (str(exc).removeprefix(f"{p}: "),), None)
     except UnicodeDecodeError:
         return MapCheck(str(p), ("not a text file (the map format is UTF-8 JSON)",), None)
     try:

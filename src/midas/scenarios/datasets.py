@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from midas.errors import ConfigError, DatasetError, MapError, MidasError, SpecError
-from midas.io import write_atomic
+from midas.io import MAX_DECOMPRESSED_BYTES, read_input, write_atomic
 from midas.names import INTERACTION_VARIANTS, INTERSECTION_KINDS, TIE_BREAKS
 from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
@@ -281,9 +281,15 @@ def dataset_from_bytes(
     sim = sim if sim is not None else SimConfig()
     if data[:2] == b"\x1f\x8b":
         try:
-            data = gzip.decompress(data)
+            with gzip.GzipFile(fileobj=io.BytesIO(data)) as gz:
+                data = gz.read(MAX_DECOMPRESSED_BYTES + 1)
         except (OSError, EOFError, zlib.error) as exc:
             raise DatasetError(f"{source}: corrupt or truncated gzip data ({exc})") from None
+        if len(data) > MAX_DECOMPRESSED_BYTES:
+            raise DatasetError(
+                f"{source}: decompresses to more than {MAX_DECOMPRESSED_BYTES:,} bytes; a data "
+                "set is at most that"
+            )
     try:
         doc = json.loads(data)
     except (ValueError, RecursionError) as exc:  # also an integer of too many digits
@@ -329,8 +335,5 @@ def load_dataset(
 ) -> Dataset:
     """Load and validate a data-set file (see the module docstring)."""
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise DatasetError(f"{p}: cannot read the data set ({exc.strerror})") from None
+    data = read_input(p, "data set", DatasetError)
     return dataset_from_bytes(data, network, sim, source=str(p))

@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from midas.errors import ConfigError, DatasetError
-from midas.io import write_atomic
+from midas.errors import ConfigError, DatasetError, MidasError
+from midas.io import read_input, write_atomic
 from midas.names import DEFAULT_DATASETS_DIR, SUITE_NAMES
 from midas.provenance import versions
 from midas.roads.network import RoadNetwork
@@ -254,8 +254,8 @@ def existing_suite(out_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        manifest = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        manifest = json.loads(read_input(path, "suite manifest"))
+    except (MidasError, UnicodeDecodeError, ValueError, RecursionError):
         return {}
     return manifest if isinstance(manifest, dict) else {}
 
@@ -282,7 +282,7 @@ def load_suite_dataset(
             f"--out {directory}` first, or pass a data-set file"
         )
     try:
-        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+        manifest = json.loads(read_input(manifest_path, "suite manifest", DatasetError))
         version = manifest.get("version")
         if (
             manifest.get("format") != SUITE_FORMAT

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from midas.errors import MidasError
-from midas.io import write_atomic
+from midas.io import read_input, write_atomic
 from midas.names import MODEL_DISPLAY_NAMES
 
 #: Panels: (title, section of a history entry, metric).
@@ -52,10 +52,13 @@ def read_history(run_dir: str | os.PathLike[str]) -> tuple[str, list[dict[str, A
     """
     path = Path(run_dir) / "run.json"
     try:
-        record = json.loads(path.read_text())
+        record = json.loads(read_input(path, "run record"))
         model = str(record["config"]["model"])
         history = list(record["history"])
-    except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
+    except MidasError as exc:
+        reason = str(exc).removeprefix(f"{path}: ")
+        raise MidasError(f"{path}: not the record of a finished training run ({reason})") from None
+    except (ValueError, KeyError, TypeError, RecursionError) as exc:
         raise MidasError(f"{path}: not the record of a finished training run ({exc})") from None
     if not history:
         raise MidasError(f"{path}: the run recorded no validation")
