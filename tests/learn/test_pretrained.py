@@ -192,3 +192,51 @@ def test_every_policy_loader_refuses_weights_whose_q_values_overflow(
     with pytest.raises(CheckpointError, match=f"{model}-seed0.pt: the network's Q-values overflow"):
         load_policy(model, 0, shipped)
     shutil.rmtree(shipped)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("model", None),
+        ("model", "gpt"),
+        ("seed", "0"),
+        ("num_rows", "26"),
+        ("num_features", 10**15),
+        ("weights_sha256", 7),
+        ("scores", None),
+        ("scores", {"test@0.0": {"success": "99", "collision": 0.0, "timeout": 1.0}}),
+        ("scores", {"test@0.0": {"success": float("nan"), "collision": 0.0, "timeout": 1.0}}),
+        ("scores", {"test@0.0": {"collision": 0.0, "timeout": 1.0}}),
+        ("history", [{"env_steps": "4000"}]),
+        ("check", {"outcome": "sss", "steps": [1]}),
+    ],
+)
+def test_a_malformed_card_is_refused_naming_its_field(
+    field: str, value: object, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 33, class 2: a card with a field missing (None drops it), retyped or out of range
+    is refused where it is read, naming the file and the field, by the library and by the
+    command that tabulates cards (before: KeyError / TypeError tracebacks)."""
+    import shutil
+
+    from midas.learn.pretrained import POLICY_DIR, read_card
+
+    shipped = tmp_path / "policies"
+    shipped.mkdir()
+    for suffix in (".json", ".pt", ".check.json.gz"):
+        shutil.copy(Path(POLICY_DIR) / f"mlp-seed0{suffix}", shipped / f"mlp-seed0{suffix}")
+    card_path = shipped / "mlp-seed0.json"
+    card = json.loads(card_path.read_text())
+    assert read_card(card_path) == card
+    if value is None:
+        del card[field]
+    else:
+        card[field] = value
+    card_path.write_text(json.dumps(card))
+    with pytest.raises(
+        CheckpointError, match=rf"mlp-seed0\.json: not a valid model card: field '{field}"
+    ):
+        read_card(card_path)
+    assert main(["policies", "table", "--dir", str(shipped)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"field '{field}" in err[0]

@@ -34,7 +34,7 @@ from midas.learn.planner import QNetworkPlanner, policy_network, require_device
 from midas.names import DEFAULT_DATASETS_DIR, HEAD_RULES, MODEL_DISPLAY_NAMES, MODELS
 from midas.planners.base import Planner, make_planner
 from midas.sim.config import SimConfig
-from midas.validate import is_version
+from midas.validate import is_finite_number, is_version, short_repr
 
 POLICY_DIR = Path(__file__).resolve().parent / "pretrained"
 CARD_FORMAT = "midas-policy-card"
@@ -76,7 +76,78 @@ def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise CheckpointError(
             f"{p}: model card version {card.get('version')!r}; this release reads {CARD_VERSION}"
         )
+    problem = card_problem(card)
+    if problem is not None:
+        raise CheckpointError(f"{p}: not a valid model card: {problem}")
     return card
+
+
+#: The largest observation a card may describe: a world holds at most 64 vehicles
+#: (``SimConfig.max_agents``), and no feature layout comes near the bound on features.
+_MAX_ROWS, _MAX_FEATURES = 64, 4096
+
+
+def card_problem(card: dict[str, Any]) -> str | None:
+    """The first field of a model card (format and version already checked) that is missing or
+    not what the readers of cards take (``policies list``/``table``, the loaders, the docs):
+    None when every one is."""
+
+    def integer(value: Any, low: int, high: int) -> bool:
+        return type(value) is int and low <= value <= high
+
+    def rate(value: Any) -> bool:
+        return is_finite_number(value) and 0.0 <= value <= 100.0
+
+    checks: list[tuple[str, bool]] = [
+        ("model", card.get("model") in MODELS),
+        ("seed", integer(card.get("seed"), 0, 2**32 - 1)),
+        ("num_rows", integer(card.get("num_rows"), 2, _MAX_ROWS)),
+        ("num_features", integer(card.get("num_features"), 1, _MAX_FEATURES)),
+        (
+            "weights_sha256",
+            isinstance(card.get("weights_sha256"), str)
+            and re.fullmatch(r"[0-9a-f]{64}", card["weights_sha256"]) is not None,
+        ),
+        ("train_config", isinstance(card.get("train_config"), dict)),
+        ("sim_config", isinstance(card.get("sim_config"), dict)),
+        ("scores", isinstance(card.get("scores"), dict) and bool(card["scores"])),
+        (
+            "check",
+            "check" not in card
+            or (
+                isinstance(card["check"], dict)
+                and all(
+                    isinstance(card["check"].get(k), list)
+                    and all(type(v) is int for v in card["check"][k])
+                    for k in ("outcome", "steps")
+                )
+            ),
+        ),
+        (
+            "history",
+            isinstance(card.get("history", []), list)
+            and all(
+                isinstance(h, dict) and type(h.get("env_steps")) is int
+                for h in card.get("history", [])
+            ),
+        ),
+    ]
+    for name, ok in checks:
+        if not ok:
+            return f"field {name!r} is missing or malformed ({short_repr(card.get(name))})"
+    for key, row in card["scores"].items():
+        if not isinstance(row, dict):
+            return f"field 'scores.{key}' is not an object"
+        for metric in ("success", "collision", "timeout"):
+            if not rate(row.get(metric)):
+                return (
+                    f"field 'scores.{key}.{metric}' must be a rate in [0, 100], got "
+                    f"{short_repr(row.get(metric))}"
+                )
+        ttf = row.get("time_to_finish")
+        if ttf is not None and not (is_finite_number(ttf) and ttf >= 0):
+            return f"field 'scores.{key}.time_to_finish' must be a number ≥ 0 or null"
+    return None
 
 
 def list_policies(directory: str | os.PathLike[str] = POLICY_DIR) -> list[dict[str, Any]]:
