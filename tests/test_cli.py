@@ -315,3 +315,30 @@ def test_datasets_build_never_replaces_files_it_did_not_write(
     assert "holds test.json.gz but no suite manifest" in err and "--force" in err
     assert mine.read_bytes() == b"my own data"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["test.json.gz"]
+
+
+def test_lax_training_settings_and_empty_card_directories_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 33, class 5: settings under which a run trains nothing, or another model than its
+    name says, and a table over no cards, are refused (before: exit 0)."""
+    train = ["train", "--model", "mlp", "--preset", "smoke", "--out", str(tmp_path / "runs")]
+    for setting, message in (
+        ('model="deepset"', "--set model: set by a flag of its own"),
+        ("seed=3", "--set seed: set by a flag of its own"),
+        ("buffer_size=1", "batch_size (16) must be at most buffer_size (1)"),
+        ("learning_starts=1000000000", "the run would end before its first update"),
+    ):
+        assert main([*train, "--set", setting]) == 2, setting
+        err = capsys.readouterr().err
+        assert message in err, (setting, err)
+    assert not (tmp_path / "runs").exists()
+    a_file = tmp_path / "f"
+    a_file.write_text("x")
+    for directory, message in (
+        (tmp_path / "missing", "not a directory of model cards"),
+        (a_file, "not a directory of model cards"),
+        (tmp_path, "holds no model card"),
+    ):
+        assert main(["policies", "table", "--dir", str(directory)]) == 2
+        assert message in capsys.readouterr().err

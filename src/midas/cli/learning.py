@@ -136,6 +136,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
         if args.compile:
             config = dataclasses.replace(config, compile=True)
         if args.set:
+            flagged = sorted(
+                {"model", "seed", "variant", "total_steps", "threads", "compile"}
+                & set(dict(args.set))
+            )
+            if flagged:
+                raise MidasError(
+                    f"--set {', '.join(flagged)}: set by a flag of its own (--model, --seed, "
+                    "--variant, --steps, --threads, --compile), which also names the run"
+                )
             config = config.with_settings(dict(args.set))
         name = args.name or f"{args.model}-{args.preset}{variant}-seed{seed}"
         if Path(name).name != name or name in ("", ".", "..") or name.startswith("."):
@@ -239,7 +248,13 @@ def _cmd_policies_rescore(args: argparse.Namespace) -> int:
 def _cmd_policies_table(args: argparse.Namespace) -> int:
     from midas.learn.pretrained import POLICY_DIR, list_policies, results_table
 
-    print(results_table(list_policies(args.dir or POLICY_DIR)))
+    directory = Path(args.dir or POLICY_DIR)
+    if not directory.is_dir():
+        raise MidasError(f"--dir {directory}: not a directory of model cards")
+    cards = list_policies(directory)
+    if not cards:
+        raise MidasError(f"--dir {directory}: holds no model card (*-seed*.json)")
+    print(results_table(cards))
     return 0
 
 

@@ -223,6 +223,16 @@ class TrainConfig:
                 raise ConfigError(f"{name} must lie in [0, 1), got {getattr(self, name)!r}")
         require_number("explore_repeat", self.explore_repeat, 1.0)
         require_number("junction_stop_penalty", self.junction_stop_penalty, 0.0)
+        if self.batch_size > self.buffer_size:
+            raise ConfigError(
+                f"batch_size ({self.batch_size}) must be at most buffer_size ({self.buffer_size}): "
+                "a batch is drawn from the buffer"
+            )
+        if self.learning_starts >= self.total_steps:
+            raise ConfigError(
+                f"learning_starts ({self.learning_starts}) must be below total_steps "
+                f"({self.total_steps}): the run would end before its first update"
+            )
         if self.policy_worlds > self.num_worlds:
             raise ConfigError(
                 f"policy_worlds must be at most num_worlds ({self.num_worlds}), "
