@@ -329,6 +329,7 @@ EVERY_OPTION = {
     "junction_stop_penalty": 0.5,
     "car_follower_agents": 0.2,
     "agent_ttc_scale": (0.5, 2.0),
+    "agent_reaction_steps": (0, 4),
     "mix": (0.5, 0.0, 0.5),  # generic episodes have agents for the varied traffic
 }
 
@@ -906,7 +907,12 @@ def test_varied_traffic_redraws_the_agents_of_the_same_training_episodes(
         tensorboard=False,
     )
     varied = Trainer(
-        _config(car_follower_agents=0.4, agent_ttc_scale=(0.5, 2.0), **generic),  # type: ignore[arg-type]
+        _config(
+            car_follower_agents=0.4,
+            agent_ttc_scale=(0.5, 2.0),
+            agent_reaction_steps=(0, 3),
+            **generic,
+        ),  # type: ignore[arg-type]
         tmp_path / "varied",
         datasets_dir=suite,
         progress=False,
@@ -924,15 +930,17 @@ def test_varied_traffic_redraws_the_agents_of_the_same_training_episodes(
         n = int(b.num_agents[w])
         if n == 0:
             continue
-        draws = rng.random((n, 2))
+        draws = rng.random((n, 3))
         follower = draws[:, 0] < 0.4
         followers += int(follower.sum())
         np.testing.assert_array_equal(b.driver[w, 1 : n + 1], follower.astype(np.int8))
         scale = 0.5 + 1.5 * draws[:, 1]
         expected = np.where(follower, -1.0, scale * sim.ttc_travel / b.speed[w, 1 : n + 1])
         np.testing.assert_allclose(b.ttc_threshold[w, 1 : n + 1], expected, rtol=1e-12)
+        np.testing.assert_array_equal(b.reaction[w, 1 : n + 1], (draws[:, 2] * 4).astype(np.int8))
     assert followers > 0
-    assert varied.traffic == TrafficVariety(0.4, (0.5, 2.0))
+    assert varied.traffic == TrafficVariety(0.4, (0.5, 2.0), (0, 3))
+    assert not a.reaction.any()
     with pytest.raises(ConfigError, match="agent_ttc_scale must be a pair"):
         _config(agent_ttc_scale=(2.0, 1.0))
     with pytest.raises(ConfigError, match="car_follower_agents"):

@@ -28,14 +28,16 @@ def test_the_defaults_vary_nothing() -> None:
     assert redrawn == spec
 
 
-def test_each_agent_is_redrawn_from_two_uniform_draws_of_its_own() -> None:
-    """Hand-computed: the draws of the generator, two per agent in order; a Car Follower where
-    the first is below the probability, else an Oracle driver at low + (high − low)·second."""
+def test_each_agent_is_redrawn_from_three_uniform_draws_of_its_own() -> None:
+    """Hand-computed: the draws of the generator, three per agent in order; a Car Follower where
+    the first is below the probability, else an Oracle driver at low + (high − low)·second; the
+    delay low + ⌊third·(high − low + 1)⌋ either way."""
     spec = _spec()
-    variety = TrafficVariety(car_followers=0.3, ttc_scale=(0.5, 2.0))
+    variety = TrafficVariety(car_followers=0.3, ttc_scale=(0.5, 2.0), reaction_steps=(1, 4))
     redrawn = variety.apply(spec, np.random.default_rng(7))
-    draws = np.random.default_rng(7).random((len(spec.agents), 2))
-    for before, after, (u, v) in zip(spec.agents, redrawn.agents, draws, strict=True):
+    draws = np.random.default_rng(7).random((len(spec.agents), 3))
+    for before, after, (u, v, w) in zip(spec.agents, redrawn.agents, draws, strict=True):
+        assert after.reaction_steps == 1 + int(w * 4)
         assert (after.route, after.start_s, after.beta, after.agent_id) == (
             before.route,
             before.start_s,
@@ -61,6 +63,9 @@ def test_an_agents_scale_does_not_depend_on_the_follower_probability() -> None:
     assert any(b.driver == "car-follower" for b in mixed.agents)
     every = TrafficVariety(1.0).apply(spec, np.random.default_rng(3))
     assert all(a.driver == "car-follower" for a in every.agents)
+    assert all(a.reaction_steps == 0 for a in every.agents)
+    slow = TrafficVariety(reaction_steps=(3, 3)).apply(spec, np.random.default_rng(3))
+    assert all(a.reaction_steps == 3 and a.ttc_scale == 1.0 for a in slow.agents)
 
 
 @pytest.mark.parametrize(
@@ -71,6 +76,9 @@ def test_an_agents_scale_does_not_depend_on_the_follower_probability() -> None:
         ({"ttc_scale": (-1.0, 1.0)}, "ttc_scale must be a pair"),
         ({"ttc_scale": (1.0,)}, "ttc_scale must be a pair"),
         ({"ttc_scale": [1.0, 2.0]}, "ttc_scale must be a pair"),
+        ({"reaction_steps": (0, 11)}, "reaction_steps must be a pair"),
+        ({"reaction_steps": (2, 1)}, "reaction_steps must be a pair"),
+        ({"reaction_steps": (0.0, 1.0)}, "reaction_steps must be a pair"),
     ],
 )
 def test_bad_settings_are_refused(fields: dict[str, object], message: str) -> None:

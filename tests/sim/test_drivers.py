@@ -103,6 +103,7 @@ def test_packed_drivers_load_as_load_does() -> None:
         [(EAST_STRAIGHT, 1.0, 0.5), (EAST_STRAIGHT, 20.0, -0.5), (EAST_STRAIGHT, 40.0, 0.0)],
     )
     spec = _with_agent(_with_agent(spec, 0, driver="car-follower"), 1, ttc_scale=1.7)
+    spec = _with_agent(spec, 2, reaction_steps=2)
     one, many = World(NET, CFG, num_worlds=2), World(NET, CFG, num_worlds=2)
     one.load(1, spec)
     many.load_packed(np.array([1]), np.array([0]), many.pack([spec]))
@@ -117,9 +118,11 @@ def test_packed_drivers_load_as_load_does() -> None:
 
 def test_a_snapshot_from_before_drivers_restores_every_agent_as_an_oracle() -> None:
     world = _behind_the_standing_ego(driver="car-follower")
-    old = {k: v for k, v in world.snapshot().items() if k != "driver"}
+    old = {
+        k: v for k, v in world.snapshot().items() if k not in ("driver", "reaction", "decisions")
+    }
     world.restore(old)
-    assert not world.state.driver.any()
+    assert not world.state.driver.any() and not world.state.reaction.any()
     bad = world.snapshot()
     bad["driver"][0, 1] = 7
     with pytest.raises(Exception, match="'driver'"):
@@ -170,3 +173,42 @@ def test_bad_drivers_are_refused_naming_the_vehicle(
         spec.validate(NET, CFG)
     with pytest.raises(SpecError):
         EpisodeSpec.from_dict({**spec.to_dict()}).validate(NET, CFG)
+
+
+@pytest.mark.parametrize("delay", [1, 3])
+def test_a_delayed_agent_acts_on_its_decision_of_delay_steps_before(delay: int) -> None:
+    """Behind the standing ego, the Oracle agent without delay stops at some step k; with a
+    delay of d steps it goes on until step k + d − 1 and stops at k + d, d steps of travel
+    nearer (it stands still afterwards: its decisions since are stops)."""
+
+    def first_stop(world: World) -> tuple[int, float]:
+        for t in range(80):
+            world.step(stop(world))
+            if not world.action_taken[0, 1]:
+                return t, float(world.state.s[0, 1])
+        raise AssertionError("never stopped")
+
+    prompt = _behind_the_standing_ego()
+    delayed = _behind_the_standing_ego(reaction_steps=delay)
+    assert delayed.state.reaction[0, 1] == delay
+    k, s_prompt = first_stop(prompt)
+    k_delayed, s_delayed = first_stop(delayed)
+    assert k_delayed == k + delay
+    speed = float(prompt.state.speed[0, 1])
+    assert s_delayed == pytest.approx(s_prompt + delay * speed * CFG.dt)
+    for _ in range(10):
+        delayed.step(stop(delayed))
+        assert not delayed.action_taken[0, 1] or delayed.state.outcome[0] != K.RUNNING
+
+
+def test_reaction_delays_are_refused_out_of_range() -> None:
+    spec = make_spec((FAR_AWAY, 0.0, 0.0), [(EAST_STRAIGHT, 1.0, 0.0)])
+    for bad in (-1, 11, 2.0, True):
+        with pytest.raises(SpecError, match="agent 1: field 'reaction_steps'"):
+            _with_agent(spec, 0, reaction_steps=bad).validate(NET, CFG)
+    ego = dataclasses.replace(spec, ego=dataclasses.replace(spec.ego, reaction_steps=2))
+    with pytest.raises(SpecError, match="ego: it is driven from outside"):
+        ego.validate(NET, CFG)
+    agent = _with_agent(spec, 0, reaction_steps=4).agents[0]
+    assert agent.to_dict()["reaction_steps"] == 4
+    assert AgentSpec.from_dict(agent.to_dict()) == agent

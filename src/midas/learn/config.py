@@ -9,7 +9,7 @@ from typing import Any
 
 from midas.errors import ConfigError
 from midas.names import HEAD_RULES, MODELS, PRESETS, TD_VARIANTS
-from midas.scenarios.traffic import TrafficVariety, require_scale_range
+from midas.scenarios.traffic import TrafficVariety, require_scale_range, require_step_range
 from midas.validate import (
     is_finite_number,
     require_bool,
@@ -110,6 +110,10 @@ class TrainConfig:
             episode has its TTC threshold scaled by a factor drawn uniformly in it (above 1 more
             cautious, below 1 bolder). The draws come from a stream of their own, so the
             training episodes themselves are the same as without. (1, 1): the paper's traffic.
+        agent_reaction_steps: Varied traffic in training: (low, high), each other agent of a
+            training episode acts on its decision of a number of steps before, drawn uniformly
+            among the integers low … high (at most ``MAX_REACTION_STEPS``, 1 s). (0, 0): the
+            paper's traffic.
         action_noise: Probability that each other agent's action is flipped at each step of a
             training episode (the simulator's ``action_noise``), so that the ego learns beside
             drivers that do not always follow the Oracle; every training episode then draws
@@ -171,6 +175,7 @@ class TrainConfig:
     junction_stop_penalty: float = 0.0
     car_follower_agents: float = 0.0
     agent_ttc_scale: tuple[float, float] = (1.0, 1.0)
+    agent_reaction_steps: tuple[int, int] = (0, 0)
     action_noise: float = 0.0
     priority_alpha: float = 0.0
     priority_beta: float = 0.4
@@ -265,11 +270,14 @@ class TrainConfig:
         ):
             raise ConfigError(f"mix must be three fractions ≥ 0 that sum to 1, got {mix!r}")
         require_scale_range("agent_ttc_scale", self.agent_ttc_scale)
+        require_step_range("agent_reaction_steps", self.agent_reaction_steps)
 
     def traffic_variety(self) -> TrafficVariety:
         """The varied traffic of the training episodes (``car_follower_agents``,
-        ``agent_ttc_scale``)."""
-        return TrafficVariety(self.car_follower_agents, self.agent_ttc_scale)
+        ``agent_ttc_scale``, ``agent_reaction_steps``)."""
+        return TrafficVariety(
+            self.car_follower_agents, self.agent_ttc_scale, self.agent_reaction_steps
+        )
 
     def epsilon(self, step: int) -> float:
         """Exploration rate after ``step`` environment steps."""
@@ -324,7 +332,7 @@ class TrainConfig:
 
 
 #: The fields held as tuples, written as lists in files and settings.
-_TUPLE_FIELDS: tuple[str, ...] = ("mix", "agent_ttc_scale")
+_TUPLE_FIELDS: tuple[str, ...] = ("mix", "agent_ttc_scale", "agent_reaction_steps")
 
 
 def _tuples(values: dict[str, Any]) -> dict[str, Any]:

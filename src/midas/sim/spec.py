@@ -15,6 +15,8 @@ from midas.validate import require_int, require_number, short_repr
 #: (with its ``ttc_scale``), ``car-follower`` as the Car Follower baseline (it stops only while
 #: the car ahead on its route is within ``SimConfig.follow_distance``, and yields to no one).
 AGENT_DRIVERS: tuple[str, ...] = ("oracle", "car-follower")
+#: The longest reaction delay an agent may have, steps (1 s at dt = 0.1 s).
+MAX_REACTION_STEPS = 10
 
 
 @dataclass(frozen=True)
@@ -32,6 +34,9 @@ class AgentSpec:
         ttc_scale: Scale of the agent's Oracle threshold, ``ttc_scale · ttc_travel / v`` seconds:
             above 1 it yields to vehicles farther away, below 1 only to nearer ones, 0 to none.
             The ego's is 1. The paper's traffic (every data set) is ``oracle`` at 1.
+        reaction_steps: The agent acts on its driver's decision of this many steps before (during
+            an episode's first steps, on its first decision): 0 (the paper's) to
+            ``MAX_REACTION_STEPS``. The ego's is 0.
     """
 
     route: tuple[str, ...]
@@ -40,10 +45,11 @@ class AgentSpec:
     agent_id: int
     driver: str = "oracle"
     ttc_scale: float = 1.0
+    reaction_steps: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form (for files); ``driver`` and ``ttc_scale`` only where not the default,
-        so that the paper's episodes are written as before."""
+        """Plain-data form (for files); ``driver``, ``ttc_scale`` and ``reaction_steps`` only
+        where not the default, so that the paper's episodes are written as before."""
         data: dict[str, Any] = {
             "route": list(self.route),
             "start_s": self.start_s,
@@ -54,6 +60,8 @@ class AgentSpec:
             data["driver"] = self.driver
         if self.ttc_scale != 1.0:
             data["ttc_scale"] = self.ttc_scale
+        if self.reaction_steps != 0:
+            data["reaction_steps"] = self.reaction_steps
         return data
 
     @classmethod
@@ -74,6 +82,7 @@ class AgentSpec:
             require_int("agent_id", data["agent_id"], 0, MAX_AGENT_ID),
             driver,
             require_number("ttc_scale", data.get("ttc_scale", 1.0)),
+            require_int("reaction_steps", data.get("reaction_steps", 0), 0, MAX_REACTION_STEPS),
         )
 
 
@@ -166,10 +175,21 @@ class EpisodeSpec:
                 raise SpecError(f"{who}: field 'ttc_scale' must be a number, got {scale!r}")
             if not (math.isfinite(scale) and scale >= 0.0):
                 raise SpecError(f"{who}: field 'ttc_scale' = {scale} must be finite and ≥ 0")
-            if k == 0 and (vehicle.driver != "oracle" or scale != 1.0):
+            delay = vehicle.reaction_steps
+            if (
+                isinstance(delay, bool)
+                or not isinstance(delay, int)
+                or not 0 <= delay <= MAX_REACTION_STEPS
+            ):
                 raise SpecError(
-                    "ego: it is driven from outside; its 'driver' must be 'oracle' and its "
-                    f"'ttc_scale' 1 (got {vehicle.driver!r}, {scale})"
+                    f"{who}: field 'reaction_steps' must be an integer in [0, "
+                    f"{MAX_REACTION_STEPS}], got {delay!r}"
+                )
+            if k == 0 and (vehicle.driver != "oracle" or scale != 1.0 or delay != 0):
+                raise SpecError(
+                    "ego: it is driven from outside; its 'driver' must be 'oracle', its "
+                    f"'ttc_scale' 1 and its 'reaction_steps' 0 (got {vehicle.driver!r}, {scale}, "
+                    f"{delay})"
                 )
 
     def to_dict(self) -> dict[str, Any]:

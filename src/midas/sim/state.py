@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from midas.roads.network import RoadNetwork
 from midas.sim.config import COLLISION_SHAPES, FEATURE_GROUPS, REWARD_TERMS, SimConfig
 from midas.sim.kernels.layout import EMPTY
+from midas.sim.spec import MAX_REACTION_STEPS
 
 
 class WorldState(NamedTuple):
@@ -44,6 +45,9 @@ class WorldState(NamedTuple):
         ttc_threshold: (B, N) float64, seconds: ttc_scale · ttc_travel / v (−1 for a Car
             Follower: its rule never makes it stop).
         driver: (B, N) int8: each agent's driver code (``midas.sim.spec.AGENT_DRIVERS``).
+        reaction: (B, N) int8: each agent's reaction delay, steps (``AgentSpec.reaction_steps``).
+        decisions: (B, N, MAX_REACTION_STEPS + 1) bool: a delayed agent's decisions (True: go)
+            of the last steps, step t in slot t mod (MAX_REACTION_STEPS + 1).
         horizon: (B, N, H + 1, 3) float64: x, y (metres), heading (radians) at s + k·v·dt for
             k = 0..H (the go hypothesis; k = 0 is the current pose).
         ttc: (B, 4, N, N) float64, seconds (inf = none within the horizon): TTC tables, hypotheses
@@ -72,6 +76,8 @@ class WorldState(NamedTuple):
     moving: NDArray[np.bool_]
     ttc_threshold: NDArray[np.float64]
     driver: NDArray[np.int8]
+    reaction: NDArray[np.int8]
+    decisions: NDArray[np.bool_]
     horizon: NDArray[np.float64]
     ttc: NDArray[np.float64]
     oracle_stop: NDArray[np.bool_]
@@ -92,6 +98,7 @@ class WorldState(NamedTuple):
         return cls(
             **_empty_episodes(B, config),
             moving=np.zeros((B, N), np.bool_),
+            decisions=np.zeros((B, N, MAX_REACTION_STEPS + 1), np.bool_),
             horizon=np.zeros((B, N, H + 1, 3), np.float64),
             ttc=np.full((B, 4, N, N), np.inf, np.float64),
             oracle_stop=np.zeros((B, N), np.bool_),
@@ -121,6 +128,7 @@ def _empty_episodes(count: int, config: SimConfig) -> dict[str, NDArray[Any]]:
         "active": np.zeros((E, N), np.bool_),
         "ttc_threshold": np.zeros((E, N), np.float64),
         "driver": np.zeros((E, N), np.int8),
+        "reaction": np.zeros((E, N), np.int8),
         "seed": np.zeros(E, np.uint64),
         "num_agents": np.zeros(E, np.int32),
     }
@@ -145,6 +153,7 @@ class EpisodePack(NamedTuple):
     active: NDArray[np.bool_]
     ttc_threshold: NDArray[np.float64]
     driver: NDArray[np.int8]
+    reaction: NDArray[np.int8]
     seed: NDArray[np.uint64]
     num_agents: NDArray[np.int32]
 

@@ -34,7 +34,7 @@ from midas.errors import ConfigError
 from midas.roads.network import RoadNetwork
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
-from midas.sim.spec import AGENT_DRIVERS, EpisodeSpec
+from midas.sim.spec import AGENT_DRIVERS, MAX_REACTION_STEPS, EpisodeSpec
 from midas.sim.state import Buffers, Constants, EpisodePack, WorldState, feature_slices
 
 #: Batches of at least this many worlds are stepped with the parallel kernels.
@@ -212,6 +212,7 @@ class World:
             for vehicle, v in zip(vehicles, speed, strict=True)
         ]
         rec.driver[b, :m] = [AGENT_DRIVERS.index(vehicle.driver) for vehicle in vehicles]
+        rec.reaction[b, :m] = [vehicle.reaction_steps for vehicle in vehicles]
         rec.seed[b] = np.uint64(spec.seed)
         rec.num_agents[b] = len(spec.agents)
 
@@ -383,9 +384,10 @@ class World:
         """
         names = [*WorldState._fields, "obs", "mask", "reward_terms", "action_taken"]
         arrays: dict[str, NDArray[Any]] = {}
-        if "driver" not in snapshot:
-            # A snapshot from before agents had drivers: every agent an Oracle.
-            snapshot = {**snapshot, "driver": np.zeros_like(self.state.driver)}
+        for name in ("driver", "reaction", "decisions"):
+            if name not in snapshot:
+                # A snapshot from before agents had drivers: every agent an Oracle without delay.
+                snapshot = {**snapshot, name: np.zeros_like(getattr(self.state, name))}
         for name in names:
             target = getattr(self.state if name in WorldState._fields else self, name)
             if name not in snapshot:
@@ -423,6 +425,8 @@ class World:
             raise ConfigError(f"snapshot field 'num_agents' outside 0…{agents}")
         if not np.isin(a["driver"], np.arange(len(AGENT_DRIVERS))).all():
             raise ConfigError("snapshot field 'driver' holds an unknown driver")
+        if a["reaction"].min(initial=0) < 0 or a["reaction"].max(initial=0) > MAX_REACTION_STEPS:
+            raise ConfigError(f"snapshot field 'reaction' outside 0…{MAX_REACTION_STEPS}")
         if (np.abs(a["beta"]) > 1.0).any():
             raise ConfigError("snapshot field 'beta' outside [−1, 1]")
         for name in ("route_start", "s", "speed", "beta", "priority", "horizon", "obs"):

@@ -21,8 +21,8 @@ if TYPE_CHECKING:
 def load_world(st: WorldState, buf: Buffers, b: int, pack: EpisodePack, e: int) -> None:
     """Start episode e of ``pack`` in world b: its vehicles, the world's counters and read-outs
     (the caller then fills the horizons and predicts). As ``World.load``, a slot past the
-    episode's vehicles keeps its priority, TTC threshold and driver (no kernel reads them
-    there)."""
+    episode's vehicles keeps its priority, TTC threshold, driver and reaction delay (no kernel
+    reads them there)."""
     n_slots = st.active.shape[1]
     for i in range(n_slots):
         active = pack.active[e, i]
@@ -40,6 +40,7 @@ def load_world(st: WorldState, buf: Buffers, b: int, pack: EpisodePack, e: int) 
             st.priority[b, i] = pack.priority[e, i]
             st.ttc_threshold[b, i] = pack.ttc_threshold[e, i]
             st.driver[b, i] = pack.driver[e, i]
+            st.reaction[b, i] = pack.reaction[e, i]
         buf.vehicle_outcome[b, i] = RUNNING if active else EMPTY
     st.seed[b] = pack.seed[e]
     st.t[b] = 0

@@ -131,10 +131,20 @@ def break_stalemates(
 @njit(cache=True, inline="always")
 def _agent_goes(st: WorldState, c: Constants, b: int, i: int) -> bool:
     """The action of agent i of world b by its driver: the Oracle's (go unless its rule stops it),
-    or the Car Follower's (go unless the car ahead on its route is within ``follow_distance``)."""
+    or the Car Follower's (go unless the car ahead on its route is within ``follow_distance``);
+    with a reaction delay of d steps, the decision of step t − d (of step 0 while t < d)."""
     if st.driver[b, i] == DRIVER_CAR_FOLLOWER:
-        return bool(front_gap_world(st, b, i, c) > c.follow_distance)
-    return not st.oracle_stop[b, i]
+        goes = bool(front_gap_world(st, b, i, c) > c.follow_distance)
+    else:
+        goes = not st.oracle_stop[b, i]
+    delay = st.reaction[b, i]
+    if delay == 0:
+        return goes
+    decisions = st.decisions[b, i]
+    slots = decisions.shape[0]
+    t = st.t[b]
+    decisions[t % slots] = goes
+    return bool(decisions[max(0, t - delay) % slots])
 
 
 @njit(cache=True, inline="always")
