@@ -342,3 +342,13 @@ def test_lax_training_settings_and_empty_card_directories_are_refused(
     ):
         assert main(["policies", "table", "--dir", str(directory)]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    train = ["train", "--model", "mlp", "--preset", "smoke", "--out", str(tmp_path / "runs")]
+    for setting in ("num_worlds=100000000", "buffer_size=1000000000000"):
+        assert main([*train, "--set", setting]) == 2, setting
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "GiB, more than this machine's" in err[0], err

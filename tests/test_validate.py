@@ -59,3 +59,25 @@ def test_the_validators_refuse_what_is_not_exactly_asked_for() -> None:
 def test_configs_refuse_lax_values(make: object, field: str) -> None:
     with pytest.raises(ConfigError, match=field):
         make()  # type: ignore[operator]
+
+
+def test_what_a_machine_cannot_hold_is_refused_before_allocating() -> None:
+    """Issue 33, class 1: sizes that would need more memory than the machine has are refused
+    with the memory they need (before: numpy's _ArrayMemoryError traceback, or a crash)."""
+    from midas.learn.nstep import NStepWindows
+    from midas.learn.replay import ReplayBuffer
+    from midas.roads import builtin_map
+    from midas.sim import World
+    from midas.validate import memory_bytes, require_memory
+
+    if memory_bytes() is None:
+        pytest.skip("no /proc/meminfo here")
+    with pytest.raises(ConfigError, match=r"100,000,000 worlds needs [\d,.]+ GiB, more than"):
+        World(builtin_map(), SimConfig(), num_worlds=100_000_000)
+    with pytest.raises(ConfigError, match="replay buffer of 1,000,000,000,000 transitions needs"):
+        ReplayBuffer(10**12, 26, 31)
+    with pytest.raises(ConfigError, match="n-step windows of 100,000,000 worlds needs"):
+        NStepWindows(3, 0.99, 100_000_000, 26, 31)
+    require_memory("a small thing", 1 << 20)  # fits
+    total, available = memory_bytes() or (0, 0)
+    assert 0 < available <= total

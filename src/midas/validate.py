@@ -100,3 +100,36 @@ def require_threads(name: str, value: object, low: int = 1) -> int:
             f"{name} must be at most {cpus} (the CPUs this process may use), got {count}"
         )
     return count
+
+
+def memory_bytes() -> tuple[int, int] | None:
+    """(total, available) memory of this machine, bytes (``/proc/meminfo``); None where it cannot
+    be read (not Linux)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            fields = dict(line.split(":", 1) for line in fh if ":" in line)
+        total = int(fields["MemTotal"].split()[0]) * 1024
+        available = int(fields.get("MemAvailable", fields["MemTotal"]).split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        return None
+    return total, available
+
+
+def require_memory(what: str, needed: int, *, touched: bool = True) -> None:
+    """Refuse, before allocating, a structure of ``needed`` bytes that this machine cannot hold:
+    more than its available memory when the whole of it is written at once (``touched``), more
+    than its total memory otherwise (arrays filled as a run goes, such as a replay buffer).
+
+    Raises:
+        ConfigError: naming ``what``, the bytes it needs and the machine's.
+    """
+    memory = memory_bytes()
+    if memory is None:
+        return
+    total, available = memory
+    limit, kind = (available, "available") if touched else (total, "total")
+    if needed > limit:
+        raise ConfigError(
+            f"{what} needs {needed / 2**30:,.1f} GiB, more than this machine's {kind} memory "
+            f"({limit / 2**30:,.1f} GiB)"
+        )

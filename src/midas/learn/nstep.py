@@ -20,6 +20,7 @@ import torch
 from numpy.typing import NDArray
 
 from midas.errors import ConfigError
+from midas.validate import require_memory
 
 _WINDOW_FIELDS = ("obs", "mask", "beta", "action", "reward", "repeat", "start", "length")
 
@@ -54,6 +55,8 @@ class NStepWindows:
         self.n = n
         self.gamma = gamma
         B = num_worlds
+        per_step = num_rows * (4 * num_features + 1) + 4 + 8 + 4 + 1
+        require_memory(f"n-step windows of {B:,} worlds", B * (n * per_step + 16), touched=False)
         self.obs = np.zeros((B, n, num_rows, num_features), np.float32)
         self.mask = np.zeros((B, n, num_rows), np.bool_)
         self.beta = np.zeros((B, n), np.float32)

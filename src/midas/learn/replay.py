@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from midas.errors import ConfigError
-from midas.validate import require_int, require_number
+from midas.validate import require_int, require_memory, require_number
 
 #: The fields of a stored transition (the arrays of the buffer, the tensors of a :class:`Batch`).
 TRANSITION_FIELDS = (
@@ -112,6 +112,12 @@ class ReplayBuffer:
     def __init__(self, capacity: int, num_rows: int, num_features: int) -> None:
         if capacity < 1:
             raise ConfigError(f"replay capacity must be positive, got {capacity}")
+        per_transition = 2 * num_rows * (4 * num_features + 1) + 4 + 8 + 4 + 4 + 4 + 1
+        # Filled as the run goes: the buffer must fit in the machine's memory, not in what is
+        # free now.
+        require_memory(
+            f"a replay buffer of {capacity:,} transitions", capacity * per_transition, touched=False
+        )
         self.capacity = capacity
         self.obs = np.zeros((capacity, num_rows, num_features), np.float32)
         self.mask = np.zeros((capacity, num_rows), np.bool_)

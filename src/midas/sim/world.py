@@ -36,9 +36,16 @@ from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 from midas.sim.spec import AGENT_DRIVERS, MAX_REACTION_STEPS, EpisodeSpec
 from midas.sim.state import Buffers, Constants, EpisodePack, WorldState, feature_slices
+from midas.validate import require_memory
 
 #: Batches of at least this many worlds are stepped with the parallel kernels.
 PARALLEL_MIN_WORLDS = 8
+
+
+def world_bytes(config: SimConfig) -> int:
+    """The bytes one world's arrays take under ``config`` (its state and buffers)."""
+    one = (*WorldState.empty(1, config), *Buffers.empty(1, config))
+    return sum(a.nbytes for a in one)
 
 
 def set_simulator_threads(threads: int) -> None:
@@ -86,6 +93,7 @@ class World:
         self.config = config if config is not None else SimConfig()
         self.num_worlds = num_worlds
         cfg = self.config
+        require_memory(f"{num_worlds:,} worlds", num_worlds * world_bytes(cfg))
         self.state = WorldState.empty(num_worlds, cfg)
         use_parallel = num_worlds >= PARALLEL_MIN_WORLDS if parallel is None else parallel
         if use_parallel:
