@@ -253,3 +253,22 @@ def test_huge_values_are_refused_without_a_traceback(
     example["lanes"][0]["start"] = [10**400, 0.0]
     (problem,) = check_map_dict(example).problems
     assert "lane 'S0', field 'start'" in problem and len(problem) < 200  # the value shortened
+
+
+def test_a_map_of_more_lanes_than_any_town_is_refused_at_once(tmp_path: Path) -> None:
+    """Issue 33, class 1: a map of 20,000 lanes kept `map check` / `map show` busy for hours
+    (conflict points among all pairs); it is refused before any geometry is built."""
+    import time
+
+    from midas.roads import builtin_map
+    from midas.roads.mapfile import MAX_LANES, check_map_file, save_map
+
+    path = tmp_path / "m.json"
+    save_map(builtin_map(), path)
+    data = json.loads(path.read_text())
+    data["lanes"] = data["lanes"] * (MAX_LANES // len(data["lanes"]) + 1)
+    path.write_text(json.dumps(data))
+    start = time.perf_counter()
+    check = check_map_file(path)
+    assert time.perf_counter() - start < 5.0
+    assert check.network is None and f"a map has at most {MAX_LANES:,}" in check.problems[0]

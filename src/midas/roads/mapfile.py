@@ -246,6 +246,10 @@ def _intersection_from_record(rec: Any, position: int, problems: list[str]) -> I
     return Intersection(rec["id"], kind, tuple(members)) if ok else None  # type: ignore[arg-type]
 
 
+#: The most lanes a map may have (the built-in maps have about a hundred).
+MAX_LANES = 2000
+
+
 def check_map_dict(data: Any, source: str = "<map>") -> MapCheck:
     """Check a map in its map-file form and list every problem (see the module docstring).
 
@@ -284,6 +288,14 @@ def check_map_dict(data: Any, source: str = "<map>") -> MapCheck:
     if not isinstance(raw_lanes, list) or not raw_lanes:
         problems.append("field 'lanes' must be a non-empty list")
         raw_lanes = []
+    if len(raw_lanes) > MAX_LANES:
+        # The conflict points are found among all pairs of lanes: far more lanes than any town
+        # map has would keep every command reading the map busy for hours.
+        return MapCheck(
+            source,
+            (f"field 'lanes' holds {len(raw_lanes):,} lanes; a map has at most {MAX_LANES:,}",),
+            None,
+        )
     for position, rec in enumerate(raw_lanes):
         if not isinstance(rec, dict):
             problems.append(f"lanes[{position}]: expected an object, got {type(rec).__name__}")
