@@ -947,21 +947,43 @@ def test_varied_traffic_redraws_the_agents_of_the_same_training_episodes(
         _config(car_follower_agents=-0.1)
 
 
+def _damaged_optimizer(saved: dict, name: str, value: object) -> dict:  # type: ignore[type-arg]
+    """A copy of an Adam state with parameter 0's ``name`` replaced (None: filled with NaN)."""
+    state = {k: dict(v) for k, v in saved["state"].items()}
+    state[0][name] = torch.full_like(state[0][name], math.nan) if value is None else value
+    return {**saved, "state": state}
+
+
 def test_resume_refuses_episodes_and_random_states_it_cannot_continue(
     tmp_path: Path, suite: Path
 ) -> None:
     """Issue 33, class 3: a negative episode length (the run went on and wrote a final.pt its own
-    loader refused), a recent episode of an unknown outcome, and a torch generator state of the
-    right shape that torch refuses when set (all zeros) are refused by the resume checks."""
-    _train(tmp_path / "run", suite, total_steps=200)
+    loader refused), a recent episode of an unknown outcome, a torch generator state of the
+    right shape that torch refuses when set (all zeros), and an Adam moment of another shape than
+    its parameter's (the resumed run segfaulted), not finite, or a negative step are refused by
+    the resume checks."""
+    _train(tmp_path / "run", suite)
     last = tmp_path / "run" / "last.pt"
     state = {k: v for k, v in load_checkpoint(last).items() if k not in ("format", "version")}
     episodes = state["episodes"]
+    assert state["optimizer"]["state"], "some update was made"
     for damage, message in (
         ({"episodes": {**episodes, "length": episodes["length"] - 1000}}, "episodes.length"),
         ({"recent": [[9, 3, "interaction", 0.0]]}, "field 'recent'"),
         ({"recent": [[1, -3, "interaction", 0.0]]}, "field 'recent'"),
         ({"torch_rng": torch.zeros_like(state["torch_rng"])}, "torch_rng"),
+        (
+            {"optimizer": _damaged_optimizer(state["optimizer"], "exp_avg", torch.zeros(3))},
+            "field 'optimizer': parameter 0's exp_avg is not a tensor of its shape",
+        ),
+        (
+            {"optimizer": _damaged_optimizer(state["optimizer"], "exp_avg_sq", None)},
+            "exp_avg_sq holds NaN",
+        ),
+        (
+            {"optimizer": _damaged_optimizer(state["optimizer"], "step", torch.tensor(-1.0))},
+            "step is not a finite number",
+        ),
     ):
         save_checkpoint({**state, **damage}, last)
         with pytest.raises(CheckpointError, match=message):
