@@ -984,6 +984,14 @@ def test_resume_refuses_episodes_and_random_states_it_cannot_continue(
             {"optimizer": _damaged_optimizer(state["optimizer"], "step", torch.tensor(-1.0))},
             "step is not a finite number",
         ),
+        (
+            {"world": {k: v for k, v in state["world"].items() if k != "seed"}},
+            "the saved worlds lack field 'seed'",
+        ),
+        (
+            {"rng": {**state["rng"], "replay": {"bit_generator": "PCG64", "state": 5}}},
+            "field 'rng.replay' is not a state of a PCG64 generator",
+        ),
     ):
         save_checkpoint({**state, **damage}, last)
         with pytest.raises(CheckpointError, match=message):

@@ -506,6 +506,8 @@ class Trainer:
             self.rngs[name].bit_generator.state = state
         torch.set_rng_state(data["torch_rng"])
         world = {k: v.numpy() for k, v in data["world"].items()}
+        if "seed" not in world:
+            raise CheckpointError(f"{source}: the saved worlds lack field 'seed'; cannot resume")
         world["seed"] = world["seed"].view(np.uint64)
         try:
             self.world.restore(world)
