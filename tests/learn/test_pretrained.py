@@ -240,3 +240,28 @@ def test_a_malformed_card_is_refused_naming_its_field(
     assert main(["policies", "table", "--dir", str(shipped)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"field '{field}" in err[0]
+
+
+def test_tampered_weights_get_no_advice_to_run_their_code(tmp_path: Path) -> None:
+    """Issue 33, class 6: weights that hold objects other than tensors (a pickle that would run
+    code) are refused without torch's advice to load them with ``weights_only=False``."""
+    import hashlib
+    import io
+    import shutil
+
+    from midas.learn.pretrained import POLICY_DIR
+
+    shipped = tmp_path / "policies"
+    shipped.mkdir()
+    shutil.copy(Path(POLICY_DIR) / "mlp-seed0.json", shipped / "mlp-seed0.json")
+    buffer = io.BytesIO()
+    torch.save({"weight": torch.zeros(2), "payload": Path("x")}, buffer)
+    (shipped / "mlp-seed0.pt").write_bytes(buffer.getvalue())
+    card = json.loads((shipped / "mlp-seed0.json").read_text())
+    card["weights_sha256"] = hashlib.sha256(buffer.getvalue()).hexdigest()
+    (shipped / "mlp-seed0.json").write_text(json.dumps(card))
+    with pytest.raises(CheckpointError) as info:
+        load_policy("mlp", 0, shipped)
+    message = str(info.value)
+    assert "not a MIDAS policy's weights: it holds objects other than tensors" in message
+    assert "weights_only" not in message

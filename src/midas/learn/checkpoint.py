@@ -106,7 +106,7 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     """
     p = Path(path)
     check_input_file(p, "checkpoint", CheckpointError)
-    data = _read(p, p)
+    data = load_tensors(p, p)
     if isinstance(data, dict) and data.get("format") == CHECKPOINT_FORMAT and "sha256" in data:
         body = data.get("payload")
         if not isinstance(body, torch.Tensor) or body.dtype != torch.uint8 or body.dim() != 1:
@@ -117,7 +117,7 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
                 f"{p}: checksum mismatch: the file is corrupt (its bytes changed after it was "
                 "written)"
             )
-        data = _read(io.BytesIO(raw), p)
+        data = load_tensors(io.BytesIO(raw), p)
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{p}: not a MIDAS checkpoint (field 'format')")
     if not is_version(data.get("version"), READABLE_VERSIONS):
@@ -271,8 +271,9 @@ def _is_plain(value: Any, depth: int = 0) -> bool:
     return False
 
 
-def _read(source: Path | io.BytesIO, path: Path) -> Any:
-    """:func:`torch.load` of tensors and plain data only (no code is unpickled)."""
+def load_tensors(source: Path | io.BytesIO, path: Path, what: str = "checkpoint") -> Any:
+    """:func:`torch.load` of tensors and plain data only (no code is unpickled); ``what`` the
+    file holds (a checkpoint, a policy's weights) names it in errors."""
     try:
         return torch.load(source, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds on a damaged file (KeyError on text)
@@ -280,12 +281,12 @@ def _read(source: Path | io.BytesIO, path: Path) -> Any:
         # passed on: a checkpoint that needs it is not one of ours.
         if "Weights only load failed" in str(exc):
             raise CheckpointError(
-                f"{path}: not a MIDAS checkpoint: it holds objects other than tensors and plain "
+                f"{path}: not a MIDAS {what}: it holds objects other than tensors and plain "
                 "data, which are not loaded (loading them would run code from the file)"
             ) from None
         reason = (str(exc).split("\n")[0] or type(exc).__name__)[:200]
         raise CheckpointError(
-            f"{path}: not a readable checkpoint (corrupt or truncated: {reason})"
+            f"{path}: not a readable {what} (corrupt or truncated: {reason})"
         ) from None
 
 

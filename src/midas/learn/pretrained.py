@@ -28,7 +28,7 @@ import torch
 
 from midas.errors import CheckpointError
 from midas.io import read_input, write_atomic
-from midas.learn.checkpoint import load_checkpoint
+from midas.learn.checkpoint import load_checkpoint, load_tensors
 from midas.learn.networks import QNetwork
 from midas.learn.planner import QNetworkPlanner, policy_network, require_device
 from midas.names import DEFAULT_DATASETS_DIR, HEAD_RULES, MODEL_DISPLAY_NAMES, MODELS
@@ -175,10 +175,7 @@ def load_policy(
     data = weights_path.read_bytes()
     if _sha256(data) != card.get("weights_sha256"):
         raise CheckpointError(f"{weights_path}: its contents do not match the card's SHA-256")
-    try:
-        state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises several kinds on a damaged file
-        raise CheckpointError(f"{weights_path}: not readable weights ({exc})") from None
+    state = load_tensors(io.BytesIO(data), weights_path, "policy's weights")
     network = policy_network(
         model, int(card["num_rows"]), int(card["num_features"]), state, weights_path
     )
