@@ -265,3 +265,35 @@ def test_tampered_weights_get_no_advice_to_run_their_code(tmp_path: Path) -> Non
     message = str(info.value)
     assert "not a MIDAS policy's weights: it holds objects other than tensors" in message
     assert "weights_only" not in message
+
+
+@pytest.mark.parametrize(
+    ("record", "message"),
+    [
+        ([], "the record is list"),
+        ({"counters": {"env_steps": 1}, "history": []}, "timing.acting_s"),
+        ({"counters": {"env_steps": "1"}, "timing": {}, "history": []}, "counters.env_steps"),
+        (
+            {
+                "counters": {"env_steps": 1},
+                "timing": {"acting_s": 1.0, "updates_s": 1.0, "validation_s": 1.0},
+                "history": 3,
+            },
+            "field 'history'",
+        ),
+    ],
+)
+def test_run_records_an_export_cannot_use_are_refused(record: object, message: str) -> None:
+    """Issue 33, classes 2 and 6: `policies export` over a run.json that is a list, lacks its
+    timing or has string counters failed after the whole evaluation with a traceback; the record
+    is checked before any work."""
+    from midas.learn.pretrained import run_record_problem
+
+    problem = run_record_problem(record)
+    assert problem is not None and message in problem
+    good = {
+        "counters": {"env_steps": 10},
+        "timing": {"acting_s": 1.0, "updates_s": 2.0, "validation_s": 0.5},
+        "history": [{"env_steps": 10}],
+    }
+    assert run_record_problem(good) is None

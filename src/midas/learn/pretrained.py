@@ -355,6 +355,25 @@ def rescore_policies(
     return changed
 
 
+def run_record_problem(record: Any) -> str | None:
+    """The first field of a training run's ``run.json`` that an export reads and that is
+    missing or malformed; None when every one is."""
+    if not isinstance(record, dict):
+        return f"the record is {type(record).__name__}, not an object"
+    counters = record.get("counters")
+    if not isinstance(counters, dict) or type(counters.get("env_steps")) is not int:
+        return "field 'counters.env_steps' is missing or not an integer"
+    timing = record.get("timing")
+    for key in ("acting_s", "updates_s", "validation_s"):
+        value = timing.get(key) if isinstance(timing, dict) else None
+        if not is_finite_number(value) or value < 0:  # type: ignore[operator]
+            return f"field 'timing.{key}' is missing or not a number ≥ 0"
+    history = record.get("history")
+    if not isinstance(history, list) or not all(isinstance(h, dict) for h in history):
+        return "field 'history' is missing or not a list of objects"
+    return None
+
+
 def export_policy(
     run_dir: str | os.PathLike[str],
     datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
@@ -379,6 +398,9 @@ def export_policy(
         record = json.loads(read_input(run / "run.json", "run record", CheckpointError))
     except (ValueError, RecursionError) as exc:
         raise CheckpointError(f"{run / 'run.json'}: not a finished run's record ({exc})") from None
+    problem = run_record_problem(record)
+    if problem is not None:  # before the evaluation, not after it
+        raise CheckpointError(f"{run / 'run.json'}: not a finished run's record: {problem}")
     config = data["train_config"]
     model, seed = str(config["model"]), int(config["seed"])
     state = data.get("policy", data["network"])  # the evaluated policy
