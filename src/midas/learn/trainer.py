@@ -99,6 +99,9 @@ class Trainer:
         if device.startswith("cuda") and not torch.cuda.is_available():
             raise ConfigError("device 'cuda' asked for, but torch sees no CUDA device")
         self.config = config
+        #: The commit of the code this process trains with, read when it starts (a commit made
+        #: while a long run goes on is not the code it ran).
+        self.source_commit = git_commit()
         self.run_dir = Path(run_dir)
         self.road = network if network is not None else builtin_map()
         self.sim = sim if sim is not None else SimConfig()
@@ -660,7 +663,7 @@ class Trainer:
         return {
             "config": self.config.to_dict(),
             "sim_config": dataclasses.asdict(self.sim),
-            "git_commit": git_commit(),
+            "git_commit": self.source_commit,
             "versions": versions(),
             "seed": self.config.seed,
             "device": str(self.device),
