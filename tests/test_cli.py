@@ -352,3 +352,12 @@ def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(
         assert main([*train, "--set", setting]) == 2, setting
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "GiB, more than this machine's" in err[0], err
+
+
+def test_version_is_the_package_metadata(capsys: pytest.CaptureFixture[str]) -> None:
+    from importlib import metadata
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"midas {metadata.version('midas')}"

@@ -32,11 +32,15 @@ from collections.abc import Sequence
 
 from midas.cli import common, episodes, experiments, learning, maps
 from midas.errors import MidasError
+from midas.provenance import versions
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``midas`` argument parser."""
     parser = argparse.ArgumentParser(prog="midas", description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--version", action="version", version=f"midas {versions(('midas',))['midas']}"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     for module in (episodes, learning, experiments, maps):
         module.add_commands(sub)
