@@ -361,3 +361,12 @@ def test_version_is_the_package_metadata(capsys: pytest.CaptureFixture[str]) -> 
         main(["--version"])
     assert exc.value.code == 0
     assert capsys.readouterr().out.strip() == f"midas {metadata.version('midas')}"
+
+
+def test_help_is_plain_text_without_markup(capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 32: the help showed the docstrings' reST backticks."""
+    for argv in (["--help"], ["eval", "--help"], ["map", "show", "--help"], ["train", "--help"]):
+        with pytest.raises(SystemExit):
+            main(argv)
+        out = capsys.readouterr().out
+        assert "usage: midas" in out and "`" not in out, argv

@@ -29,15 +29,34 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from midas.cli import common, episodes, experiments, learning, maps
 from midas.errors import MidasError
 from midas.provenance import versions
 
 
+class _PlainHelp(argparse.HelpFormatter):
+    """Help text without the docstrings' markup: the backticks around names and commands."""
+
+    def _format_text(self, text: str) -> str:
+        return super()._format_text(text.replace("`", ""))
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        return super()._expand_help(action).replace("`", "")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose help is plain text (its subcommands' parsers too)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _PlainHelp)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``midas`` argument parser."""
-    parser = argparse.ArgumentParser(prog="midas", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="midas", description=__doc__.split("\n")[0])
     parser.add_argument(
         "--version", action="version", version=f"midas {versions(('midas',))['midas']}"
     )
