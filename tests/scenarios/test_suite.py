@@ -105,11 +105,18 @@ def test_missing_suite_and_tampered_files(suite_dir: Path, tmp_path: Path) -> No
     copy.mkdir()
     for f in suite_dir.iterdir():
         (copy / f.name).write_bytes(f.read_bytes())
-    manifest = json.loads((copy / "manifest.json").read_text())
-    manifest["datasets"]["test"]["content_hash"] = "0" * 64
-    (copy / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(DatasetError, match="does not match"):
-        load_suite_dataset("test", NET, copy)
+    original = json.loads((copy / "manifest.json").read_text())
+    # Issue 33, class 5: the manifest's file hash and episode count are checked too.
+    for field, value, message in (
+        ("content_hash", "0" * 64, "its content hash does not match"),
+        ("file_sha256", "0" * 64, "its SHA-256 does not match"),
+        ("episodes", 7, "12 episodes, .*manifest.json says 7"),
+    ):
+        manifest = json.loads(json.dumps(original))
+        manifest["datasets"]["test"][field] = value
+        (copy / "manifest.json").write_text(json.dumps(manifest))
+        with pytest.raises(DatasetError, match=message):
+            load_suite_dataset("test", NET, copy)
 
 
 def test_training_mix_fractions(suite_dir: Path) -> None:

@@ -38,6 +38,7 @@ from midas.scenarios.collision import collision_episodes
 from midas.scenarios.datasets import (
     Dataset,
     EpisodeRecord,
+    dataset_from_bytes,
     dataset_to_bytes,
     load_dataset,
 )
@@ -45,6 +46,7 @@ from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.interaction import Block, InteractionEpisodes
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
+from midas.validate import short_repr
 
 SUITE_FORMAT = "midas-suite"
 SUITE_VERSION = 1
@@ -308,10 +310,16 @@ def load_suite_dataset(
         RecursionError,
     ) as exc:
         raise DatasetError(f"{manifest_path}: malformed manifest ({exc!r})") from None
-    ds = load_dataset(directory / filename, network, sim)
+    path = directory / filename
+    data = read_input(path, "data set", DatasetError)
+    if "file_sha256" in entry and hashlib.sha256(data).hexdigest() != entry["file_sha256"]:
+        raise DatasetError(f"{path}: its SHA-256 does not match {manifest_path}")
+    ds = dataset_from_bytes(data, network, sim, source=str(path))
     if ds.content_hash() != entry.get("content_hash"):
+        raise DatasetError(f"{path}: its content hash does not match {manifest_path}")
+    if "episodes" in entry and entry["episodes"] != len(ds):
         raise DatasetError(
-            f"{directory / filename}: its content hash does not match {manifest_path}"
+            f"{path}: {len(ds)} episodes, {manifest_path} says {short_repr(entry['episodes'])}"
         )
     return ds
 
