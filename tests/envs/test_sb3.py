@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import runpy
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,14 @@ import torch  # noqa: E402
 from stable_baselines3.common.env_checker import check_env  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "sb3_dqn.py"
+
+
+@pytest.fixture(autouse=True)
+def _sb3_logs_in_tmp_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """SB3's ``learn`` makes a log directory ``SB3-<time>`` in the system's temporary directory
+    when no logger is set: here, in the test's own directory, not left behind in /tmp."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+
 
 # Tiny budgets: a few updates each, so the smoke runs take seconds.
 TINY: dict[str, dict[str, Any]] = {
