@@ -54,6 +54,13 @@ def test_the_validators_refuse_what_is_not_exactly_asked_for() -> None:
         (lambda: EvalOptions(num_worlds=10**400), "num_worlds"),
         (lambda: GenericConfig(max_agents=10**400), "max_agents"),
         (lambda: GenericConfig(max_agents=64), "max_agents"),
+        # Issue 33, class 5: extremes that made the geometry meaningless (a step of 1e308 s:
+        # success at step 1; a vehicle of 1e308 m: no collision ever).
+        (lambda: SimConfig(dt=1e308), "dt must be at most 1"),
+        (lambda: SimConfig(goal_tolerance=1e308), "goal_tolerance must be at most 50"),
+        (lambda: SimConfig(vehicle_length=1e308), "vehicle_length must be at most 50"),
+        (lambda: SimConfig(observation_range=1e9), "observation_range must be at most"),
+        (lambda: SimConfig(speed_offset=1e6), "every speed at most 100 m/s"),
     ],
 )
 def test_configs_refuse_lax_values(make: object, field: str) -> None:

@@ -334,3 +334,12 @@ def test_vector_env_rejects_bad_episodes_and_reset_options(tmp_path: Path) -> No
         venv.reset(seed=[0, 1, 2])
     with pytest.raises(MidasError, match="non-negative integer"):
         venv.reset(seed=[0, -1])
+
+
+def test_the_gymnasium_env_refuses_settings_outside_a_towns_scale() -> None:
+    """Issue 33, class 5: `sim_config` extremes given to `gym.make` are refused at make."""
+    from midas.errors import ConfigError
+
+    for settings in ({"dt": 1e308}, {"vehicle_length": 1e308}, {"goal_tolerance": 1e308}):
+        with pytest.raises(ConfigError, match="must be at most"):
+            gym.make(ENV_ID, sim_config=settings)

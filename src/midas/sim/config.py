@@ -58,6 +58,28 @@ class RewardConfig:
             raise ConfigError(f"reward.follow_weight must be ≥ 0, got {self.follow_weight}")
 
 
+#: Upper bounds of the physical settings, in their units: far beyond any town street, well below
+#: values that make the geometry meaningless (a step of 10³⁰⁸ s reaches every goal at once, a
+#: vehicle of 10³⁰⁸ m overflows the contact test and never collides).
+_PHYSICAL_BOUNDS: dict[str, float] = {
+    "dt": 1.0,
+    "vehicle_length": 50.0,
+    "vehicle_width": 50.0,
+    "collision_margin": 50.0,
+    "goal_tolerance": 50.0,
+    "ttc_travel": 1000.0,
+    "follow_distance": 1000.0,
+    "observation_range": 1000.0,
+    "waypoint_spacing": 100.0,
+    "position_scale": 1e6,
+    "velocity_scale": 1e6,
+    "follow_reward_range": 1000.0,
+    "front_lookahead": 10000.0,
+}
+_BOUND_REASON = "a town's scale: seconds and metres"
+#: The fastest a driver type may drive, m/s (360 km/h).
+MAX_SPEED = 100.0
+
 #: The SimConfig fields that shape what the ego observes (its features and their scales, the
 #: TTCs' horizon): a network trained under other values of them reads its inputs wrongly.
 OBSERVATION_FIELDS: tuple[str, ...] = (
@@ -187,10 +209,20 @@ class SimConfig:
             raise ConfigError(
                 f"action_noise must be a probability in [0, 1], got {self.action_noise}"
             )
+        for name, bound in _PHYSICAL_BOUNDS.items():
+            if getattr(self, name) > bound:
+                raise ConfigError(
+                    f"{name} must be at most {bound:g} ({_BOUND_REASON}), got {getattr(self, name)}"
+                )
         low = self.speed_offset - abs(self.speed_slope)
         if low <= 0:
             raise ConfigError(
                 "speed_slope and speed_offset must give a positive speed for every β in [−1, 1] "
+                f"(got v(β) = {self.speed_slope}·β + {self.speed_offset})"
+            )
+        if self.speed_offset + abs(self.speed_slope) > MAX_SPEED:
+            raise ConfigError(
+                f"speed_slope and speed_offset must keep every speed at most {MAX_SPEED:g} m/s "
                 f"(got v(β) = {self.speed_slope}·β + {self.speed_offset})"
             )
         features = self.features
