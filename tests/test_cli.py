@@ -347,7 +347,11 @@ def test_lax_training_settings_and_empty_card_directories_are_refused(
 def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    from tests.learn.scenes import write_alone_suite
+
+    suite = write_alone_suite(tmp_path / "suite")
     train = ["train", "--model", "mlp", "--preset", "smoke", "--out", str(tmp_path / "runs")]
+    train += ["--datasets-dir", str(suite)]
     for setting in ("num_worlds=100000000", "buffer_size=1000000000000"):
         assert main([*train, "--set", setting]) == 2, setting
         err = capsys.readouterr().err.strip().splitlines()
