@@ -88,8 +88,9 @@ def test_reset_options_are_validated() -> None:
     spec = make_spec((EAST_STRAIGHT, 0.0, 0.5))
     obs, _ = env.reset(options={"episode": spec.to_dict()})
     assert obs["beta"][0] == pytest.approx(0.5)
-    with pytest.raises(ConfigError, match="unknown reset option"):
-        env.reset(options={"agents": 3})
+    with pytest.warns(UserWarning, match="ignored unknown reset option.*'agents'; known"):
+        obs, _ = env.reset(options={"agents": 3, "episode": spec})
+    assert obs["beta"][0] == pytest.approx(0.5)
     with pytest.raises(ConfigError, match="action must be 0"):
         env.step(2)
     for seed in (True, -1, 1.5):  # a bool is not a seed; as the vector env's reset

@@ -29,21 +29,8 @@ from tests.sim.scenes import EAST_STRAIGHT, FAR_AWAY, NET, conflict_point, make_
 with warnings.catch_warnings():
     # PettingZoo's test package imports one of its own deprecated example envs, which warns.
     warnings.simplefilter("ignore", DeprecationWarning)
-    from pettingzoo.test import parallel_api_test, parallel_seed_test, state_test
+    from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, state_test
 from pettingzoo.utils.conversions import parallel_to_aec
-
-
-class _CheckedEnv(NeighborhoodParallelEnv):
-    """``parallel_api_test`` first resets with ``options={"options": 1}`` to see that reset takes
-    options; the env rejects unknown options (as the single env does), so that probe, and only
-    it, is dropped here."""
-
-    def reset(
-        self, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, Any], dict[str, Any]]:
-        if options == {"options": 1}:
-            options = None
-        return super().reset(seed=seed, options=options)
 
 
 def _crossing(beta_a: float, beta_b: float) -> Any:
@@ -59,18 +46,44 @@ def _crossing(beta_a: float, beta_b: float) -> Any:
 
 
 # ---------------------------------------------------------------------- the peers' checkers
+#: What the checkers say about the env, and why (docs/envs-and-tools.md): PettingZoo's API test
+#: resets once with a made-up option, which the env ignores with a warning naming it.
+_PROBE_WARNING = "ignored unknown reset option(s) 'options'"
+#: A generic episode holds 1–26 vehicles, so an episode can end before every one of the 26
+#: possible agents has been in it; the API test warns when one ends so.
+_ABSENT_WARNING = "No agents present but not all possible_agents are terminated or truncated"
+
+
+def _checked(check: Any, *args: Any, **kwargs: Any) -> set[str]:
+    """Run a peer's checker exactly as a user calls it; the warnings it gave, as texts."""
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        check(*args, **kwargs)
+    return {str(w.message) for w in seen if not issubclass(w.category, DeprecationWarning)}
+
+
 def test_parallel_api_test_on_generic_episodes() -> None:
-    env = _CheckedEnv()
-    with warnings.catch_warnings():
-        # A generic episode holds fewer vehicles than the 26 possible agents, so not every
-        # possible agent has ended when the episode is over; the checker warns about that.
-        warnings.filterwarnings("ignore", "No agents present but not all possible_agents")
-        parallel_api_test(env, num_cycles=300)
+    said = _checked(parallel_api_test, NeighborhoodParallelEnv(), num_cycles=300)
+    assert said <= {_PROBE_WARNING + "; known: episode, num_agents", _ABSENT_WARNING}, said
 
 
 def test_parallel_api_test_with_every_possible_agent_present() -> None:
     spec = make_spec((EAST_STRAIGHT, 0.0, 0.3), [(FAR_AWAY, 0.0, -0.2), (EAST_STRAIGHT, 30.0, 0.9)])
-    parallel_api_test(_CheckedEnv(controlled=3, episodes=[spec]), num_cycles=300)
+    env = NeighborhoodParallelEnv(controlled=3, episodes=[spec])
+    said = _checked(parallel_api_test, env, num_cycles=300)
+    assert said == {_PROBE_WARNING + "; known: episode, num_agents"}, said
+
+
+@pytest.mark.parametrize("controlled", [4, [0, 3]])
+def test_parallel_api_test_on_chosen_vehicles(controlled: Any) -> None:
+    env = NeighborhoodParallelEnv(controlled=controlled, generic_config={"min_agents": 3})
+    said = _checked(parallel_api_test, env, num_cycles=300)
+    assert said == {_PROBE_WARNING + "; known: episode, num_agents"}, said
+
+
+def test_api_test_of_the_aec_conversion() -> None:
+    said = _checked(api_test, parallel_to_aec(NeighborhoodParallelEnv(controlled=2)), num_cycles=60)
+    assert said == {_PROBE_WARNING + "; known: episode, num_agents"}, said
 
 
 def test_parallel_seed_test() -> None:
@@ -302,8 +315,10 @@ def test_bad_settings_and_options_are_rejected() -> None:
     assert env.possible_agents == ["vehicle_2", "vehicle_4"]
     with pytest.raises(ConfigError, match="none of the controlled vehicles"):
         env.reset(options={"episode": make_spec((EAST_STRAIGHT, 0.0, 0.0), [(FAR_AWAY, 0.0, 0.0)])})
-    with pytest.raises(ConfigError, match="unknown reset option"):
-        env.reset(options={"options": 1})
+    alone = NeighborhoodParallelEnv()
+    with pytest.warns(UserWarning, match="ignored unknown reset option.*'agents'"):
+        alone.reset(options={"agents": 3, "episode": make_spec((EAST_STRAIGHT, 0.0, 0.0))})
+    assert alone.agents == ["vehicle_0"]
     with pytest.raises(ConfigError, match="non-negative integer"):
         env.reset(seed=-1)
     with pytest.raises(ConfigError, match="unknown agent"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -113,15 +114,22 @@ def observation_space(sim: SimConfig) -> spaces.Dict:
 
 
 def reset_options(options: dict[str, Any] | None) -> tuple[EpisodeSpec | None, int | None]:
-    """The episode and the agent count asked for by reset ``options`` (each None when absent)."""
+    """The episode and the agent count asked for by reset ``options`` (each None when absent);
+    unknown options are ignored with a warning."""
     if options is None:
         return None, None
     if not isinstance(options, dict):
         raise ConfigError("reset options must be a dict")
-    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    unknown = sorted(map(str, set(options) - set(RESET_OPTIONS)))
     if unknown:
-        raise ConfigError(
-            f"unknown reset option(s) {', '.join(unknown)}; known: {', '.join(RESET_OPTIONS)}"
+        # Gymnasium and PettingZoo envs ignore options they do not know (PettingZoo's API test
+        # probes reset with a made-up one); a warning names them, so that a misspelt option is
+        # not silently without effect.
+        warnings.warn(
+            f"ignored unknown reset option(s) {', '.join(map(repr, unknown))}; known: "
+            f"{', '.join(RESET_OPTIONS)}",
+            UserWarning,
+            stacklevel=3,
         )
     episode = options.get("episode")
     if isinstance(episode, dict):

@@ -66,8 +66,9 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
 
     **Termination**: ``terminated`` when the ego reaches the end of its route (success) or
     collides; ``truncated`` at 200 steps (timeout). ``info`` holds ``outcome`` (0 running,
-    1 success, 2 collision, 3 timeout; 4, no episode, only before the first reset), ``t``, ``num_agents``, ``background_collisions`` (agents
-    removed by collisions among themselves) and the reward terms.
+    1 success, 2 collision, 3 timeout; 4, no episode, only before the first reset), ``t``,
+    ``num_agents``, ``background_collisions`` (agents removed by collisions among themselves)
+    and the reward terms.
 
     **Reset** ``options``: ``{"episode": EpisodeSpec | dict}`` starts that episode. Otherwise,
     without ``episodes``, a generic episode is drawn from ``self.np_random`` (``{"num_agents": n}``
@@ -75,7 +76,8 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
     episodes="test-interaction")``), the data set's episodes are played in order, one per reset,
     and ``reset(seed=s)`` starts episode ``s mod len`` (see
     :class:`~midas.envs.common.EpisodeSource`); the reset ``info`` then names it (``dataset``,
-    ``episode_index``, ``episode_id``).
+    ``episode_index``, ``episode_id``). Other options are ignored with a ``UserWarning`` that
+    names them.
 
     Args:
         render_mode: None or ``"rgb_array"``.
