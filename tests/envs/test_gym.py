@@ -344,3 +344,17 @@ def test_the_gymnasium_env_refuses_settings_outside_a_towns_scale() -> None:
     for settings in ({"dt": 1e308}, {"vehicle_length": 1e308}, {"goal_tolerance": 1e308}):
         with pytest.raises(ConfigError, match="must be at most"):
             gym.make(ENV_ID, sim_config=settings)
+
+
+def test_stepping_a_finished_episode_is_refused() -> None:
+    env = NeighborhoodEnv()
+    env.reset(options={"episode": make_spec((EAST_STRAIGHT, 0.0, 0.5))})
+    for _ in range(env.sim_config.max_steps):
+        _, _, terminated, truncated, info = env.step(1)
+        if terminated or truncated:
+            break
+    assert info["outcome"] == 1  # alone on its route, the ego arrives
+    with pytest.raises(gym.error.ResetNeeded, match=r"the episode is over \(success at step \d+\)"):
+        env.step(1)
+    env.reset(seed=0)
+    env.step(0)  # a reset starts the next one

@@ -68,7 +68,7 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
     collides; ``truncated`` at 200 steps (timeout). ``info`` holds ``outcome`` (0 running,
     1 success, 2 collision, 3 timeout; 4, no episode, only before the first reset), ``t``,
     ``num_agents``, ``background_collisions`` (agents removed by collisions among themselves)
-    and the reward terms.
+    and the reward terms. A step after the episode ended raises ``gymnasium.error.ResetNeeded``.
 
     **Reset** ``options``: ``{"episode": EpisodeSpec | dict}`` starts that episode. Otherwise,
     without ``episodes``, a generic episode is drawn from ``self.np_random`` (``{"num_agents": n}``
@@ -135,6 +135,12 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
     ) -> tuple[Observation, SupportsFloat, bool, bool, dict[str, Any]]:
         if self.episode is None:
             raise gym.error.ResetNeeded("call reset() before step()")
+        outcome = int(self.world.state.outcome[0])
+        if OUTCOMES[outcome] != "running":
+            raise gym.error.ResetNeeded(
+                f"the episode is over ({OUTCOMES[outcome]} at step "
+                f"{int(self.world.state.t[0])}): call reset() before step()"
+            )
         if not is_action(self.action_space, action):
             raise ConfigError(f"action must be 0 (stop) or 1 (go), got {action!r}")
         self._action[0] = int(action)
