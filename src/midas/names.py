@@ -41,9 +41,10 @@ def display_name(planner: str) -> str:
     return MODEL_DISPLAY_NAMES.get(planner) or RULE_PLANNER_DISPLAY_NAMES.get(planner, planner)
 
 
-#: How a learned planner's name begins: ``checkpoint:PATH`` (a network of ``midas train``) or
-#: ``pretrained:MODEL[/SEED]`` (a shipped one, :mod:`midas.learn.pretrained`).
-LEARNED_PLANNER_PREFIXES: tuple[str, ...] = ("checkpoint:", "pretrained:")
+#: How a planner loaded from a file or a module begins: ``checkpoint:PATH`` (a network of
+#: ``midas train``), ``pretrained:MODEL[/SEED]`` (a shipped one, :mod:`midas.learn.pretrained`),
+#: ``sb3:PATH`` (a Stable-Baselines3 model) or ``python:MODULE:NAME`` (:mod:`midas.envs.outside`).
+LOADED_PLANNER_PREFIXES: tuple[str, ...] = ("checkpoint:", "pretrained:", "sb3:", "python:")
 #: The built-in maps (:func:`midas.roads.resolve.builtin_map`).
 BUILTIN_MAPS: tuple[str, ...] = ("neighborhood", "twin-roundabouts")
 #: The map of a command, env or function given none.

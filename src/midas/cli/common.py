@@ -9,7 +9,7 @@ from typing import Any
 
 from midas.errors import MidasError
 from midas.io import check_writable_directory
-from midas.names import LEARNED_PLANNER_PREFIXES
+from midas.names import LOADED_PLANNER_PREFIXES
 
 
 def check_output(path: str | None, suffix: str | None = None) -> None:
@@ -100,7 +100,7 @@ def network(map_name_or_path: str | None) -> Any:
 def planner(name: str, sim: Any, device: str = "cpu") -> Any:
     """A planner by name (:func:`midas.learn.pretrained.planner_by_name`); rule-based ones
     without importing torch."""
-    if name.startswith(LEARNED_PLANNER_PREFIXES):
+    if name.startswith(LOADED_PLANNER_PREFIXES):
         from midas.learn.pretrained import planner_by_name
 
         return planner_by_name(name, sim, device=device)

@@ -107,8 +107,10 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         "--planner",
         type=planner_name,
         required=True,
-        help=f"{', '.join(RULE_PLANNERS)}, checkpoint:PATH (a trained policy), or "
-        "pretrained:MODEL[/SEED] (a shipped one: `midas policies list`)",
+        help=f"{', '.join(RULE_PLANNERS)}, checkpoint:PATH (a trained policy), "
+        "pretrained:MODEL[/SEED] (a shipped one: `midas policies list`), sb3:PATH (a "
+        "Stable-Baselines3 model trained on the env) or python:MODULE:NAME (NAME(sim_config) "
+        "gives a planner or a policy over the env's observation)",
     )
     device_option(p, "device of a checkpoint's network")
     p.add_argument(

@@ -15,7 +15,7 @@ from midas.names import (
     DEFAULT_DATASETS_DIR,
     DEFAULT_MAP,
     DEVICES,
-    LEARNED_PLANNER_PREFIXES,
+    LOADED_PLANNER_PREFIXES,
     MODELS,
     RULE_PLANNERS,
 )
@@ -90,13 +90,16 @@ def setting(text: str) -> tuple[str, Any]:
 
 
 #: How ``--planner`` names a planner, for its help and its error.
-PLANNER_FORMS = ", ".join(RULE_PLANNERS) + ", checkpoint:PATH or pretrained:MODEL[/SEED]"
+PLANNER_FORMS = (
+    ", ".join(RULE_PLANNERS)
+    + ", checkpoint:PATH, pretrained:MODEL[/SEED], sb3:PATH or python:MODULE:NAME"
+)
 
 
 def planner_name(text: str) -> str:
     if text in RULE_PLANNERS:
         return text
-    for prefix in LEARNED_PLANNER_PREFIXES:
+    for prefix in LOADED_PLANNER_PREFIXES:
         if text.startswith(prefix) and len(text) > len(prefix):
             return text
     raise argparse.ArgumentTypeError(f"expected {PLANNER_FORMS}, got {text!r}")

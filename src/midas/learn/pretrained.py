@@ -237,8 +237,9 @@ def card_action_heads(card: dict[str, Any]) -> str:
 
 def planner_by_name(name: str, sim: SimConfig, device: str = "cpu") -> Planner:
     """A planner by name: a rule-based one (:data:`midas.names.RULE_PLANNERS`),
-    ``checkpoint:PATH`` for a network trained by ``midas train``, or ``pretrained:MODEL[/SEED]``
-    for a shipped one.
+    ``checkpoint:PATH`` for a network trained by ``midas train``, ``pretrained:MODEL[/SEED]``
+    for a shipped one, or one made outside the package (:mod:`midas.envs.outside`):
+    ``sb3:PATH`` (a Stable-Baselines3 model) or ``python:MODULE:NAME``.
 
     Raises:
         ConfigError: for an unknown name.
@@ -249,6 +250,16 @@ def planner_by_name(name: str, sim: SimConfig, device: str = "cpu") -> Planner:
         return pretrained_planner(rest, sim, device=device)
     if kind == "checkpoint" and rest:
         return QNetworkPlanner.from_checkpoint(rest, sim, device=device)
+    if kind == "sb3" and rest:
+        from midas.envs.outside import sb3_planner
+
+        planner: Planner = sb3_planner(rest, sim, device=device)
+        return planner
+    if kind == "python" and rest:
+        from midas.envs.outside import python_planner
+
+        made: Planner = python_planner(rest, sim)
+        return made
     return make_planner(name)
 
 

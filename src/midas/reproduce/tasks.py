@@ -16,7 +16,7 @@ import numpy as np
 from midas.errors import ConfigError, MidasError
 from midas.evaluate.evaluation import trial_seed
 from midas.evaluate.trace import StepTrace, trace
-from midas.names import DEFAULT_DATASETS_DIR, INTERSECTION_KINDS, LEARNED_PLANNER_PREFIXES
+from midas.names import DEFAULT_DATASETS_DIR, INTERSECTION_KINDS, LOADED_PLANNER_PREFIXES
 from midas.roads.network import RoadNetwork
 from midas.scenarios.datasets import EPISODE_KINDS, with_tie_break
 from midas.sim.config import SimConfig
@@ -49,7 +49,7 @@ def load_block_dataset(
 
 
 def _planner(name: str, sim: SimConfig) -> Any:
-    if name.startswith(LEARNED_PLANNER_PREFIXES):
+    if name.startswith(LOADED_PLANNER_PREFIXES):
         from midas.learn.pretrained import planner_by_name
 
         return planner_by_name(name, sim)
