@@ -41,6 +41,31 @@ def test_simulate_prints_rates_and_writes_json(
         ]
     )
     assert json.loads(again.read_text()) == summary
+    # --json means the same in every command: a file, or stdout with - or no PATH (then no text).
+    for to_stdout in (["--json", "-"], ["--json"]):
+        capsys.readouterr()
+        argv = [
+            "simulate",
+            "--episodes",
+            "6",
+            "--worlds",
+            "4",
+            "--seed",
+            "1",
+            "--ego",
+            "car-follower",
+        ]
+        assert main([*argv, *to_stdout]) == 0
+        assert json.loads(capsys.readouterr().out) == summary
+    assert not (tmp_path / "-").exists() and not Path("-").exists()
+
+
+def test_bench_json_to_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "bench.json"
+    argv = ["bench", "sim", "--worlds", "1", "--seconds", "0.05", "--peer-seconds", "0.05"]
+    assert main([*argv, "--json", str(out)]) == 0
+    assert "agent-steps/s" in capsys.readouterr().out
+    assert json.loads(out.read_text())["results"][0]["worlds"] == 1
 
 
 def test_render_writes_a_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -142,6 +167,9 @@ def test_eval_on_a_suite_by_name(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert "95 % interval over episodes" in text
     assert len(records.read_text().splitlines()) == 1 + 16
     assert result["tie_break"] == "uniform"
+    capsys.readouterr()
+    assert main([*argv[:-4], "--json", "-"]) == 0  # only the JSON on stdout
+    assert json.loads(capsys.readouterr().out) == result
     # A data-set file can be given by path too.
     path = suite / "test-interaction.json.gz"
     assert main(["eval", "--planner", "car-follower", "--dataset", str(path), "--trials", "1"]) == 0

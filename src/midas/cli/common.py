@@ -3,12 +3,14 @@ an argument names."""
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 from typing import Any
 
+from midas.cli.options import STDOUT
 from midas.errors import MidasError
-from midas.io import check_writable_directory
+from midas.io import check_writable_directory, write_atomic
 from midas.names import LOADED_PLANNER_PREFIXES
 
 
@@ -16,7 +18,7 @@ def check_output(path: str | None, suffix: str | None = None) -> None:
     """Fail before any work when an output file cannot be written: its directory is missing or
     read-only, the path is a directory or an existing file that cannot be replaced, or (with
     ``suffix``) its extension names another format than the one written."""
-    if path is None:
+    if path is None or path == STDOUT:
         return
     target = Path(path)
     if not target.resolve().parent.is_dir():
@@ -31,6 +33,18 @@ def check_output(path: str | None, suffix: str | None = None) -> None:
         raise MidasError(f"{path}: {exc}") from None
     if suffix is not None and target.suffix.lower() != suffix:
         raise MidasError(f"{path}: this command writes {suffix} files; name the output *{suffix}")
+
+
+def emit_json(target: str | None, value: object) -> None:
+    """Write ``value`` as JSON where ``--json`` says: nowhere (None), stdout (``-``) or a file,
+    atomically."""
+    if target is None:
+        return
+    text = json.dumps(value, indent=2) + "\n"
+    if target == STDOUT:
+        sys.stdout.write(text)
+    else:
+        write_atomic(target, text.encode())
 
 
 #: The arguments that name what a command writes: a file, a directory or a path prefix.
@@ -64,7 +78,7 @@ def refuse_outputs_over_inputs(args: Any) -> None:
                 inputs.setdefault(path.resolve(), name)
     for name in OUTPUT_ARGUMENTS:
         value = getattr(args, name, None)
-        if not isinstance(value, str):
+        if not isinstance(value, str) or value == STDOUT:
             continue
         out = Path(value).resolve()
         for path, source in inputs.items():

@@ -4,19 +4,19 @@ build`` the standard suite, ``eval`` a planner on a data set."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 from midas.cli import common
 from midas.cli.options import (
+    STDOUT,
     action_noise_option,
     datasets_dir_option,
     device_option,
     driver_type,
     episode_names,
     generic_episode_options,
-    json_file_option,
+    json_option,
     map_option,
     non_negative_int,
     planner_name,
@@ -28,7 +28,6 @@ from midas.cli.options import (
     worlds_option,
 )
 from midas.errors import MidasError
-from midas.io import write_atomic
 from midas.names import (
     DEFAULT_DATASETS_DIR,
     INTERSECTION_KINDS,
@@ -54,7 +53,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         default=None,
         help="only episodes whose ego crosses this kind of intersection",
     )
-    json_file_option(p, "also write the summary as JSON")
+    json_option(p, "the summary")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
@@ -145,7 +144,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         "original (the authors' rule: the ego nearly always has priority)",
     )
     map_option(p)
-    json_file_option(p, "write the result as JSON")
+    json_option(p, "the result")
     p.add_argument(
         "--records", default=None, metavar="PATH", help="write the per-episode records as CSV"
     )
@@ -202,6 +201,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     rec = rollout(network, sim, planner, episodes, num_worlds=args.worlds)
     summary = summarize(rec.outcome, rec.steps, rec.num_agents, rec.bg_collisions)
     summary = {"ego": args.ego, "seed": args.seed, "action_noise": args.action_noise, **summary}
+    common.emit_json(args.json, summary)
+    if args.json == STDOUT:
+        return 0
     print(
         f"{args.episodes} generic episodes, ego = {args.ego}, seed = {args.seed}, "
         f"action noise = {args.action_noise}, mean agents = {summary['mean_agents']:.2f}"
@@ -214,8 +216,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         f"background collisions: {summary['background_collisions_per_episode']:.3f} agents per "
         f"episode ({summary['background_collision_agent_pct']:.3f}% of agents)"
     )
-    if args.json:
-        write_atomic(args.json, (json.dumps(summary, indent=2) + "\n").encode())
     return 0
 
 
@@ -364,6 +364,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     common.apply_threads(args.threads)
     evaluation = evaluate(network, sim, planner, dataset, options)
     result = {**evaluation.result(), "tie_break": args.tie_break}
+    common.emit_json(args.json, result)
+    if args.records:
+        evaluation.save_records(args.records)
+    if args.replay is not None:
+        _write_replays(args.replay, network, sim, planner, dataset, replayed, options, args)
+    if args.json != STDOUT:
+        _print_evaluation(result)
+    return 0
+
+
+def _print_evaluation(result: dict[str, Any]) -> None:
     print(
         f"{result['planner']} on {result['dataset']} ({result['episodes']} episodes, "
         f"{result['trials']} trials, action noise {result['action_noise']}, "
@@ -384,13 +395,6 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     print(row("all", result))
     for kind, m in result["by_intersection"].items():
         print(row(kind, m))
-    if args.json:
-        write_atomic(args.json, (json.dumps(result, indent=2) + "\n").encode())
-    if args.records:
-        evaluation.save_records(args.records)
-    if args.replay is not None:
-        _write_replays(args.replay, network, sim, planner, dataset, replayed, options, args)
-    return 0
 
 
 def _write_replays(

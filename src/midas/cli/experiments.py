@@ -10,8 +10,9 @@ from pathlib import Path
 
 from midas.cli import common
 from midas.cli.options import (
+    STDOUT,
     datasets_dir_option,
-    json_print_option,
+    json_option,
     map_option,
     model_names,
     non_negative_int,
@@ -73,7 +74,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     p = sub.add_parser("bench", help="throughput benchmarks")
     bench = p.add_subparsers(dest="bench", required=True)
     b = bench.add_parser("sim", help="simulator throughput against highway-env")
-    json_print_option(b)
+    json_option(b, "the measurements")
     b.add_argument(
         "--worlds",
         type=world_counts,
@@ -100,7 +101,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     )
     b.set_defaults(func=_cmd_bench_sim)
     b = bench.add_parser("train", help="ms per DQN update: plain eager vs ours, against GEMM peak")
-    json_print_option(b)
+    json_option(b, "the measurements")
     b.add_argument(
         "--models",
         type=model_names,
@@ -173,8 +174,8 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
         peer_seconds=args.peer_seconds,
         multi_agent=args.multi_agent,
     )
-    if args.json:
-        print(json.dumps(result))
+    common.emit_json(args.json, result)
+    if args.json == STDOUT:
         return 0
     for r in result["results"]:
         print(
@@ -212,8 +213,8 @@ def _cmd_bench_train(args: argparse.Namespace) -> int:
         compile_=not args.no_compile,
         threads=args.threads,
     )
-    if args.json:
-        print(json.dumps(result))
+    common.emit_json(args.json, result)
+    if args.json == STDOUT:
         return 0
     print(f"fp32 GEMM peak: {result['gemm_peak_gflops']:.1f} GFLOP/s ({result['threads']} threads)")
     for r in result["results"]:

@@ -205,12 +205,21 @@ def threads_option(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument("--threads", type=thread_count, default=None, help=help)
 
 
-def json_file_option(p: argparse.ArgumentParser, help: str) -> None:
-    p.add_argument("--json", default=None, metavar="PATH", help=help)
+#: ``--json -`` (or ``--json`` alone): the JSON goes to stdout, instead of the text.
+STDOUT = "-"
 
 
-def json_print_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+def json_option(p: argparse.ArgumentParser, what: str) -> None:
+    """``--json [PATH]``, the same in every command: ``what`` as JSON to the file PATH, or to
+    stdout (instead of the text) with ``-`` or no PATH."""
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const=STDOUT,
+        default=None,
+        metavar="PATH",
+        help=f"write {what} as JSON to PATH (`-` or no PATH: to stdout, instead of the text)",
+    )
 
 
 def quiet_option(p: argparse.ArgumentParser, help: str) -> None:
