@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -402,3 +403,34 @@ def test_help_is_plain_text_without_markup(capsys: pytest.CaptureFixture[str]) -
             main(argv)
         out = capsys.readouterr().out
         assert "usage: midas" in out and "`" not in out, argv
+
+
+def test_long_commands_show_progress_on_a_terminal_only(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["simulate", "--episodes", "5", "--worlds", "2", "--agents", "1"]
+    assert main(argv) == 0
+    assert "episodes" not in capsys.readouterr().err  # not a terminal: no bar
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "/5 [" in err and "episodes/s" in err
+    assert main([*argv, "--quiet"]) == 0
+    assert "episodes" not in capsys.readouterr().err
+
+
+def test_ctrl_c_ends_a_command_without_touching_its_outputs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import midas.evaluate.runner as runner
+
+    out = tmp_path / "summary.json"
+    out.write_text('{"earlier": true}\n')
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "rollout", interrupted)
+    assert main(["simulate", "--episodes", "3", "--json", str(out)]) == 130
+    assert "midas simulate: interrupted" in capsys.readouterr().err
+    assert out.read_text() == '{"earlier": true}\n'

@@ -77,4 +77,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MidasError as exc:
         print(f"midas {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Outputs are written atomically at the end: nothing half-written is left behind.
+        print(f"midas {args.command}: interrupted", file=sys.stderr)
+        return 130
     return code

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +47,22 @@ def emit_json(target: str | None, value: object) -> None:
         sys.stdout.write(text)
     else:
         write_atomic(target, text.encode())
+
+
+@contextmanager
+def progress_bar(total: int, unit: str, quiet: bool) -> Iterator[Callable[[int], object] | None]:
+    """A progress bar with an ETA on stderr (tqdm) that counts ``total`` ``unit``; None (no
+    bar) with ``--quiet`` or when stderr is not a terminal."""
+    if quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit=f" {unit}", file=sys.stderr, dynamic_ncols=True, leave=False)
+    try:
+        yield bar.update
+    finally:
+        bar.close()
 
 
 #: The arguments that name what a command writes: a file, a directory or a path prefix.

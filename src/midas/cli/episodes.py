@@ -23,6 +23,7 @@ from midas.cli.options import (
     positive_float,
     positive_int,
     probability,
+    quiet_option,
     seed_option,
     threads_option,
     worlds_option,
@@ -54,6 +55,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         help="only episodes whose ego crosses this kind of intersection",
     )
     json_option(p, "the summary")
+    quiet_option(p, "no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
@@ -99,6 +101,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         help="replace a suite already in --out (without it, only an identical rebuild may)",
     )
     map_option(b)
+    quiet_option(b, "no progress bar")
     b.set_defaults(func=_cmd_datasets_build)
 
     p = sub.add_parser("eval", help="evaluate a planner on a data set (Table-1 rows)")
@@ -118,7 +121,14 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         help=f"suite name ({', '.join(SUITE_NAMES)}) or a data-set file",
     )
     datasets_dir_option(p)
-    p.add_argument("--trials", type=positive_int, default=4, help="trials (default: %(default)s)")
+    p.add_argument(
+        "--trials",
+        type=positive_int,
+        default=None,
+        help="trials, each episode run once per trial with seeds of its own (default: 4 with "
+        "action noise or ε, else 1: without them a deterministic planner's trials differ only "
+        "where the world draws, ties, and the Oracle's 4 trials on test are identical)",
+    )
     action_noise_option(p)
     p.add_argument(
         "--ego-beta",
@@ -145,6 +155,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     )
     map_option(p)
     json_option(p, "the result")
+    quiet_option(p, "no progress bar")
     p.add_argument(
         "--records", default=None, metavar="PATH", help="write the per-episode records as CSV"
     )
@@ -198,7 +209,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(args.seed)
     episodes = [gen.draw(rng, args.agents) for _ in range(args.episodes)]
     planner = make_planner(args.ego)
-    rec = rollout(network, sim, planner, episodes, num_worlds=args.worlds)
+    with common.progress_bar(len(episodes), "episodes", args.quiet) as progress:
+        rec = rollout(network, sim, planner, episodes, num_worlds=args.worlds, progress=progress)
     summary = summarize(rec.outcome, rec.steps, rec.num_agents, rec.bg_collisions)
     summary = {"ego": args.ego, "seed": args.seed, "action_noise": args.action_noise, **summary}
     common.emit_json(args.json, summary)
@@ -266,6 +278,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_datasets_build(args: argparse.Namespace) -> int:
     from midas.scenarios.suite import (
+        BUILD_STAGES,
         build_suite_datasets,
         existing_suite,
         suite_files,
@@ -294,7 +307,8 @@ def _cmd_datasets_build(args: argparse.Namespace) -> int:
             f"{args.out} holds a suite of seed {existing.get('seed')!r}, map "
             f"{existing.get('map')!r}; pass --force to replace it, or choose another --out"
         )
-    datasets = build_suite_datasets(network, args.seed)
+    with common.progress_bar(BUILD_STAGES, "stages", args.quiet) as progress:
+        datasets = build_suite_datasets(network, args.seed, progress=progress)
     if existing is not None and not args.force:
         entries = existing.get("datasets")
         old = {
@@ -326,6 +340,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     common.check_output(args.json, ".json")
     common.check_output(args.records, ".csv")
+    if args.trials is None:
+        args.trials = 4 if args.action_noise > 0 or args.epsilon > 0 else 1
     replay_flags = [
         flag
         for flag, value in (
@@ -362,7 +378,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     )
     planner = common.planner(args.planner, sim, args.device)
     common.apply_threads(args.threads)
-    evaluation = evaluate(network, sim, planner, dataset, options)
+    with common.progress_bar(len(dataset) * args.trials, "episodes", args.quiet) as progress:
+        evaluation = evaluate(network, sim, planner, dataset, options, progress=progress)
     result = {**evaluation.result(), "tie_break": args.tie_break}
     common.emit_json(args.json, result)
     if args.records:

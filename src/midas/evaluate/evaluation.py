@@ -6,6 +6,7 @@ import csv
 import dataclasses
 import io
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -193,14 +194,18 @@ def evaluate(
     planner: Planner,
     dataset: Dataset,
     options: EvalOptions | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> Evaluation:
-    """Run ``planner`` as the ego of every episode of ``dataset``, ``options.trials`` times."""
+    """Run ``planner`` as the ego of every episode of ``dataset``, ``options.trials`` times
+    (``progress``: called with the number of episode runs each step finished)."""
     options = options if options is not None else EvalOptions()
     if len(dataset) == 0:
         raise ConfigError(f"data set {dataset.name!r} has no episodes")
     config = eval_config(sim, options)
     specs = [spec for t in range(options.trials) for spec in trial_specs(dataset, options, t)]
-    res = rollout(network, config, planner, specs, options.num_worlds, options.epsilon)
+    res = rollout(
+        network, config, planner, specs, options.num_worlds, options.epsilon, progress=progress
+    )
     records: list[dict[str, Any]] = []
     n = len(dataset)
     for k in range(len(specs)):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,8 +96,10 @@ def rollout(
     episodes: Sequence[EpisodeSpec],
     num_worlds: int = 256,
     epsilon: float = 0.0,
+    progress: Callable[[int], object] | None = None,
 ) -> EpisodeRecords:
     """Run ``planner`` as the ego of every episode; up to ``num_worlds`` run at once.
+    ``progress``, if given, is called with the number of episodes each step finished.
 
     With ``epsilon`` > 0 the ego takes a uniformly random action with that probability each step
     (ε-greedy exploration), drawn from the episode's seed. A world that finishes takes the next
@@ -145,6 +147,8 @@ def rollout(
         world.step(actions, observe=observe)
         finished = np.flatnonzero(live & (st.outcome != K.RUNNING))
         e_done = slot_episode[finished]
+        if progress is not None and finished.size:
+            progress(int(finished.size))
         outcome[e_done] = st.outcome[finished]
         steps[e_done] = st.t[finished]
         num_agents[e_done] = st.num_agents[finished]

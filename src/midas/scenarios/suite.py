@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -139,13 +139,20 @@ def _interaction_records(episodes: Sequence[Any], prefix: str) -> list[EpisodeRe
     ]
 
 
+#: How many stages :func:`build_suite_datasets` reports: the collision episodes of each agent
+#: count, the interaction episodes, the generic ones, the validation interaction episodes.
+BUILD_STAGES = len(COLLISION_AGENT_COUNTS) + 3
+
+
 def build_suite_datasets(
     network: RoadNetwork,
     seed: int = 0,
     sim: SimConfig | None = None,
     sizes: SuiteSizes | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> dict[str, Dataset]:
-    """The suite's data sets, in memory (see the module docstring)."""
+    """The suite's data sets, in memory (see the module docstring). ``progress``, if given, is
+    called with 1 as each of the :data:`BUILD_STAGES` stages ends."""
     sim = sim if sim is not None else SimConfig()
     sizes = sizes if sizes is not None else SuiteSizes()
     if not isinstance(seed, int) or seed < 0:
@@ -158,6 +165,10 @@ def build_suite_datasets(
     def dataset(name: str, records: list[EpisodeRecord]) -> Dataset:
         return Dataset(name, network.name, map_hash, seed, tuple(records))
 
+    def stage_done() -> None:
+        if progress is not None:
+            progress(1)
+
     collision: list[EpisodeRecord] = []
     for stream, n in zip(streams[:5], COLLISION_AGENT_COUNTS, strict=True):
         specs = collision_episodes(generic, stream, n, sizes.collision_per_count)
@@ -165,7 +176,9 @@ def build_suite_datasets(
             generic_record(network, s, f"collision-{n:02d}-{k:03d}", "collision")
             for k, s in enumerate(specs)
         )
+        stage_done()
     inter = interactions.build(streams[5], sizes.interaction_counts)
+    stage_done()
     inter_records = _interaction_records(inter, "interaction")
     train_idx, test_idx = _stratified_split(
         [(r.setting, r.variant) for r in inter_records], sizes.interaction_test, streams[6]
@@ -180,8 +193,10 @@ def build_suite_datasets(
         generic_record(network, generic.draw(streams[8]), f"generic-val-{k:03d}", "generic")
         for k in range(sizes.generic_validation)
     ]
+    stage_done()
     val_counts = VALIDATION_COUNTS if sizes.validation_counts is None else sizes.validation_counts
     inter_val = _interaction_records(interactions.build(streams[9], val_counts), "interaction-val")
+    stage_done()
     return {
         "train-collision": dataset("train-collision", collision),
         "train-interaction": dataset("train-interaction", [inter_records[i] for i in train_idx]),
