@@ -31,6 +31,7 @@ $(STAMP): pyproject.toml $(LOCK) requirements/torch-cpu.txt
 	    "CPU index (make ... TORCH_INDEX=https://download.pytorch.org/whl/cpu)"; exit 1; }
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(PY) -m pip check
+	$(VENV)/bin/midas compile
 	touch $(STAMP)
 
 setup: $(STAMP)

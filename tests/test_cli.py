@@ -434,3 +434,8 @@ def test_ctrl_c_ends_a_command_without_touching_its_outputs(
     assert main(["simulate", "--episodes", "3", "--json", str(out)]) == 130
     assert "midas simulate: interrupted" in capsys.readouterr().err
     assert out.read_text() == '{"earlier": true}\n'
+
+
+def test_compile_fills_the_kernel_cache(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["compile"]) == 0
+    assert "kernels compiled or loaded in" in capsys.readouterr().out

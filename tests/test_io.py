@@ -107,3 +107,34 @@ def test_the_command_line_says_so_in_one_line(capsys: pytest.CaptureFixture[str]
 def test_the_caps_are_above_what_the_project_writes() -> None:
     assert MAX_INPUT_BYTES["checkpoint"] > 1 << 30
     assert MAX_INPUT_BYTES["data set"] <= midas_io.MAX_DECOMPRESSED_BYTES
+
+
+def test_numba_caches_kernels_in_the_user_cache_directory(tmp_path: Path) -> None:
+    """Not in the package's own tree: a fresh process with only XDG_CACHE_HOME set caches a
+    kernel under it; an explicit NUMBA_CACHE_DIR is kept."""
+    import subprocess
+    import sys
+
+    (tmp_path / "kernel.py").write_text(
+        "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
+    )
+    script = (
+        "import os, sys; sys.path.insert(0, sys.argv[1]); import midas, kernel; kernel.twice(3); "
+        "print(os.environ['NUMBA_CACHE_DIR'])"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
+    out = subprocess.run(
+        [sys.executable, "-c", script, str(tmp_path)], env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str(tmp_path / "cache" / "midas" / "numba")
+    assert list((tmp_path / "cache" / "midas" / "numba").rglob("*.nbi"))
+    assert not (tmp_path / "__pycache__").exists() or not list(
+        (tmp_path / "__pycache__").glob("*.nbi")
+    )
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "mine")
+    out = subprocess.run(
+        [sys.executable, "-c", script, str(tmp_path)], env=env, capture_output=True, text=True
+    )
+    assert out.stdout.strip() == str(tmp_path / "mine") and list((tmp_path / "mine").rglob("*.nbi"))

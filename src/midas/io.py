@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import secrets
 import stat
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -131,3 +132,31 @@ def read_input(
     if len(data) > cap:  # it grew while read
         raise error(f"{p}: more than {cap:,} bytes; a {kind} file is at most that")
     return data
+
+
+def user_cache_dir() -> Path:
+    """The package's directory in the user's cache: ``$XDG_CACHE_HOME/midas`` (default
+    ``~/.cache/midas``) on Linux, ``~/Library/Caches/midas`` on macOS, ``%LOCALAPPDATA%\\midas``
+    on Windows."""
+    if sys.platform == "win32":
+        base = os.environ.get("LOCALAPPDATA") or str(Path.home() / "AppData" / "Local")
+    elif sys.platform == "darwin":
+        base = str(Path.home() / "Library" / "Caches")
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "midas"
+
+
+def use_user_numba_cache() -> None:
+    """Numba's compiled kernels go to ``user_cache_dir() / "numba"``, never into the package's
+    own tree (an installed package may be read-only, a source tree is the user's). An explicit
+    ``NUMBA_CACHE_DIR`` is kept. Sets the variable for this process and its children (the
+    workers of ``midas reproduce``) and, where Numba is imported already, its setting; Numba
+    itself is not imported here."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    path = str(user_cache_dir() / "numba")
+    os.environ["NUMBA_CACHE_DIR"] = path
+    numba = sys.modules.get("numba")
+    if numba is not None:
+        numba.config.CACHE_DIR = path

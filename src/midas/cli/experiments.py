@@ -71,6 +71,13 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     quiet_option(p, "no progress display")
     p.set_defaults(func=_cmd_reproduce)
 
+    p = sub.add_parser(
+        "compile",
+        help="compile the simulator's kernels into Numba's cache (make setup runs it), so that "
+        "the first env step of a new process does not wait for them",
+    )
+    p.set_defaults(func=_cmd_compile)
+
     p = sub.add_parser("bench", help="throughput benchmarks")
     bench = p.add_subparsers(dest="bench", required=True)
     b = bench.add_parser("sim", help="simulator throughput against highway-env")
@@ -162,6 +169,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     for name, failure in report.failures.items():
         print(f"  failed after {failure.tries} tries: {name}: {failure.error}", file=sys.stderr)
     return 1 if report.failures else 0
+
+
+def _cmd_compile(args: argparse.Namespace) -> int:
+    import os
+
+    from midas.envs.warm import compile_kernels
+
+    seconds = compile_kernels()
+    print(f"kernels compiled or loaded in {seconds:.1f} s; cache: {os.environ['NUMBA_CACHE_DIR']}")
+    return 0
 
 
 def _cmd_bench_sim(args: argparse.Namespace) -> int:

@@ -19,7 +19,8 @@ each other's state, so world b of a batch evolves exactly as it would alone. Sta
 
 Numba's on-disk cache checks only the source file of the function it compiled: after editing one
 of these modules (or :mod:`midas.roads.geometry`), a kernel of another module can load code
-compiled with the old version. Delete ``src/midas/sim/kernels/__pycache__`` after such an edit.
+compiled with the old version. Delete the cache (``~/.cache/midas/numba`` on Linux,
+:func:`midas.io.use_user_numba_cache`) after such an edit.
 """
 
 from midas.sim.kernels.drivers import (
