@@ -9,8 +9,9 @@ import pytest
 from PIL import Image
 
 from midas.cli import main
+from midas.roads.resolve import example_map_path
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "maps" / "loop.json"
+EXAMPLE = example_map_path("loop")
 
 
 @pytest.mark.parametrize("name", ["twin-roundabouts", str(EXAMPLE)])
@@ -48,6 +49,17 @@ def test_map_check_summarizes_a_valid_map(capsys: pytest.CaptureFixture[str]) ->
     assert main(["map", "check", str(EXAMPLE)]) == 0
     out = capsys.readouterr().out
     assert "lanes: 8 (4 straight, 4 arcs)" in out and "note: no interaction site" in out
+
+
+def test_example_maps_resolve_by_name_anywhere(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)  # outside the repository: the file comes with the package
+    assert main(["map", "check", "loop"]) == 0
+    assert capsys.readouterr().out.startswith("ok: ")
+    assert main(["simulate", "--episodes", "2", "--map", "loop", "--agents", "1"]) == 0
+    assert main(["map", "check", "lopo"]) == 1
+    assert "example map (loop)" in capsys.readouterr().out
 
 
 def test_map_check_lists_every_problem(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -113,3 +125,50 @@ def test_map_show_never_writes_outside_the_current_directory(
         capsys.readouterr()
     assert victim.read_bytes() == b"keep"
     assert sorted(p.name for p in here.iterdir()) == ["_abs_x.png", "_victim.png"]
+
+
+def _scaled_loop(tmp_path: Path, factor: float) -> Path:
+    """The example loop with every coordinate × ``factor`` (straights 10·factor m, arcs of
+    radius 5·factor m)."""
+    data = json.loads(EXAMPLE.read_text())
+    for lane in data["lanes"]:
+        for key in ("start", "end", "center"):
+            if key in lane:
+                lane[key] = [factor * v for v in lane[key]]
+    data["name"] = f"loop-x{factor:g}"
+    path = tmp_path / f"loop-x{factor:g}.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_map_check_warns_of_routes_too_long_for_the_episode_limit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Routes of 2.5 m + a quarter arc + a straight + a quarter arc: × 8, 208 m (longer than
+    # 5.6 m/s drives in 20 s, 112 m, shorter than 11 m/s does, 220 m); × 10, 260 m: both.
+    assert main(["map", "check", str(_scaled_loop(tmp_path, 8))]) == 0
+    out = capsys.readouterr().out
+    assert out.count("warning: intersection") == 4
+    assert "4 of its 1 ego routes" not in out and "1 of its 1 ego routes are longer" in out
+    assert "(112 m; the longest is 208 m)" in out and "fastest" not in out
+    assert main(["map", "check", str(_scaled_loop(tmp_path, 10))]) == 0
+    out = capsys.readouterr().out
+    assert "the longest is 260 m), 1 longer than even the fastest (β = 1, 11.0 m/s)" in out
+    assert main(["map", "check", "loop"]) == 0
+    assert "warning" not in capsys.readouterr().out
+
+
+def test_datasets_build_refuses_a_siteless_map_before_any_work(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import midas.scenarios.suite as suite
+
+    def no_work(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the build started before refusing the map")
+
+    monkeypatch.setattr(suite, "collision_episodes", no_work)
+    long_loop = str(_scaled_loop(tmp_path, 8))
+    assert main(["datasets", "build", "--map", long_loop, "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err
+    assert "warning: intersection 'k0'" in err  # the map's checks come first
+    assert "has no conflict site" in err and not (tmp_path / "d").exists()

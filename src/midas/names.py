@@ -47,6 +47,9 @@ def display_name(planner: str) -> str:
 LOADED_PLANNER_PREFIXES: tuple[str, ...] = ("checkpoint:", "pretrained:", "sb3:", "python:")
 #: The built-in maps (:func:`midas.roads.resolve.builtin_map`).
 BUILTIN_MAPS: tuple[str, ...] = ("neighborhood", "twin-roundabouts")
+#: The example map files shipped with the package (``midas/roads/maps/NAME.json``), which a
+#: ``--map`` names as it names a built-in map (:func:`midas.roads.resolve.resolve_map`).
+EXAMPLE_MAPS: tuple[str, ...] = ("loop",)
 #: The map of a command, env or function given none.
 DEFAULT_MAP = BUILTIN_MAPS[0]
 #: Kinds of intersection of a map.

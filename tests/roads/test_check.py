@@ -20,9 +20,9 @@ from midas.roads import (
     map_from_dict,
     map_to_dict,
 )
-from midas.roads.resolve import check_map
+from midas.roads.resolve import check_map, example_map_path
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "maps" / "loop.json"
+EXAMPLE = example_map_path("loop")
 
 Edit = Callable[[dict[str, Any]], None]
 
@@ -234,8 +234,10 @@ def test_builtin_maps_check_clean_in_their_file_form() -> None:
         data = map_to_dict(check.network)
         assert data["name"] == name
     assert check_map("town").problems == (
-        "unknown map 'town': neither a built-in map (neighborhood, twin-roundabouts) nor a map file",
+        "unknown map 'town': neither a built-in map (neighborhood, twin-roundabouts), an example "
+        "map (loop) nor a map file",
     )
+    assert check_map("loop").ok and check_map("loop").source == str(example_map_path("loop"))
 
 
 def test_huge_values_are_refused_without_a_traceback(
@@ -272,3 +274,10 @@ def test_a_map_of_more_lanes_than_any_town_is_refused_at_once(tmp_path: Path) ->
     check = check_map_file(path)
     assert time.perf_counter() - start < 5.0
     assert check.network is None and f"a map has at most {MAX_LANES:,}" in check.problems[0]
+
+
+def test_the_example_maps_are_the_package_s_map_files() -> None:
+    from midas.names import EXAMPLE_MAPS
+
+    files = sorted(p.stem for p in example_map_path("loop").parent.glob("*.json"))
+    assert files == sorted(EXAMPLE_MAPS)

@@ -12,10 +12,11 @@ from PIL import Image
 from midas.errors import ConfigError
 from midas.roads import RoadNetwork, builtin_map, load_map
 from midas.roads.neighborhood import CENTER as C
+from midas.roads.resolve import example_map_path
 from midas.roads.twin_roundabouts import EAST_OFFSET as D
 from midas.viz.mapview import CROSS_RGB, KIND_RGB, MARGIN_M, MERGE_RGB, draw_map, save_map_png
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "maps" / "loop.json"
+EXAMPLE = example_map_path("loop")
 WIDTH = 600
 
 

@@ -4,6 +4,7 @@ build`` the standard suite, ``eval`` a planner on a data set."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -277,6 +278,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_datasets_build(args: argparse.Namespace) -> int:
+    from midas.scenarios.generic import long_routes
     from midas.scenarios.suite import (
         BUILD_STAGES,
         build_suite_datasets,
@@ -287,6 +289,8 @@ def _cmd_datasets_build(args: argparse.Namespace) -> int:
 
     common.check_output_dir(args.out)
     network = common.network(args.map)
+    for warning in long_routes(network):
+        print(f"midas datasets build: warning: {warning}", file=sys.stderr)
     existing = existing_suite(args.out)
     foreign = [name for name in suite_files() if (Path(args.out) / name).exists()]
     if existing is None and foreign and not args.force:

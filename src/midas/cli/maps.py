@@ -62,6 +62,7 @@ def file_name(name: str) -> str:
 
 def _cmd_map_check(args: argparse.Namespace) -> int:
     from midas.roads.resolve import check_map
+    from midas.scenarios.generic import long_routes
     from midas.scenarios.interaction import conflict_sites
 
     check = check_map(args.map)
@@ -87,6 +88,8 @@ def _cmd_map_check(args: argparse.Namespace) -> int:
         f"  conflict points: {len(points)} ({points.count('cross')} cross, "
         f"{points.count('merge')} merge)"
     )
+    for warning in long_routes(network):
+        print(f"  warning: {warning}")
     three = sum(len(site.lanes) == 3 for site in sites)
     print(f"  interaction sites: {len(sites)} ({three} with three lanes)")
     if not sites:

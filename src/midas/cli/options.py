@@ -15,6 +15,7 @@ from midas.names import (
     DEFAULT_DATASETS_DIR,
     DEFAULT_MAP,
     DEVICES,
+    EXAMPLE_MAPS,
     LOADED_PLANNER_PREFIXES,
     MODELS,
     RULE_PLANNERS,
@@ -170,7 +171,8 @@ def map_option(p: argparse.ArgumentParser) -> None:
         "--map",
         default=None,
         metavar="NAME|FILE",
-        help=f"a built-in map ({', '.join(BUILTIN_MAPS)}) or a map file (default: {DEFAULT_MAP})",
+        help=f"a built-in map ({', '.join(BUILTIN_MAPS)}), an example map "
+        f"({', '.join(EXAMPLE_MAPS)}) or a map file (default: {DEFAULT_MAP})",
     )
 
 

@@ -1,9 +1,10 @@
-"""The built-in maps by name (:func:`builtin_map`), and the map a command names: a built-in map
-or a map file (:func:`resolve_map`).
+"""The built-in maps by name (:func:`builtin_map`), and the map a command names: a built-in map,
+a map file, or an example map shipped with the package (:func:`resolve_map`).
 
-Every command's ``--map`` and ``midas map show`` / ``midas map check`` take either; a bare word
-that is neither a built-in map's name nor an existing file is refused with the list of built-in
-maps.
+Every command's ``--map`` and ``midas map show`` / ``midas map check`` take any of them: a
+built-in map's name first, then an existing file, then an example map's name
+(:data:`midas.names.EXAMPLE_MAPS`, files of ``midas/roads/maps``); a bare word that is none of
+them is refused with the list of names.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from functools import cache
 from pathlib import Path
 
 from midas.errors import MapError
-from midas.names import BUILTIN_MAPS, DEFAULT_MAP
+from midas.names import BUILTIN_MAPS, DEFAULT_MAP, EXAMPLE_MAPS
 from midas.roads.mapfile import MapCheck, check_map_dict, check_map_file, load_map, map_to_dict
 from midas.roads.neighborhood import build_neighborhood
 from midas.roads.network import RoadNetwork
@@ -46,6 +47,20 @@ def _built(name: str) -> RoadNetwork:
     return BUILDERS[name]()
 
 
+def example_map_path(name: str) -> Path:
+    """The file of the example map ``name`` (one of :data:`midas.names.EXAMPLE_MAPS`), inside
+    the installed package.
+
+    Raises:
+        MapError: for a name that is not an example map's.
+    """
+    if name not in EXAMPLE_MAPS:
+        raise MapError(
+            f"unknown example map {name!r}; the example maps are: {', '.join(EXAMPLE_MAPS)}"
+        )
+    return Path(__file__).resolve().parent / "maps" / f"{name}.json"
+
+
 def resolve_map(name_or_path: str | os.PathLike[str] | None = None) -> RoadNetwork:
     """The map a ``--map`` argument names: None for the default, a built-in map's name, or the
     path of a map file (loaded and validated).
@@ -59,6 +74,8 @@ def resolve_map(name_or_path: str | os.PathLike[str] | None = None) -> RoadNetwo
     text = os.fspath(name_or_path)
     if text in BUILDERS:
         return builtin_map(text)
+    if text in EXAMPLE_MAPS and not Path(text).exists():
+        return load_map(example_map_path(text))
     unknown = _unknown_name(text)
     if unknown is not None:
         raise MapError(unknown)
@@ -71,6 +88,8 @@ def check_map(name_or_path: str | os.PathLike[str]) -> MapCheck:
     text = os.fspath(name_or_path)
     if text in BUILDERS:
         return check_map_dict(map_to_dict(builtin_map(text)), source=text)
+    if text in EXAMPLE_MAPS and not Path(text).exists():
+        return check_map_file(example_map_path(text))
     unknown = _unknown_name(text)
     if unknown is not None:
         return MapCheck(text, (unknown,), None)
@@ -83,5 +102,6 @@ def _unknown_name(text: str) -> str | None:
     if path.exists() or path.suffix or len(path.parts) != 1:
         return None
     return (
-        f"unknown map {text!r}: neither a built-in map ({', '.join(BUILTIN_MAPS)}) nor a map file"
+        f"unknown map {text!r}: neither a built-in map ({', '.join(BUILTIN_MAPS)}), an example "
+        f"map ({', '.join(EXAMPLE_MAPS)}) nor a map file"
     )

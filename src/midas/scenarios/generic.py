@@ -279,6 +279,55 @@ class GenericEpisodes:
         return out
 
 
+def long_routes(
+    network: RoadNetwork, sim: SimConfig | None = None, config: GenericConfig | None = None
+) -> list[str]:
+    """Warnings about the ego routes generic episodes draw that are too long for the episode
+    limit: per intersection, the routes (predecessor, intersection lane, successor, its
+    successor; the ego starting ``ego_start_before_end`` before the predecessor's end) that a
+    driver of type β = −1 (the slowest), or even β = 1, cannot drive to the end within
+    ``max_steps`` steps at its desired speed, never stopping. Their episodes time out however
+    the ego drives. Empty when every route fits."""
+    sim = sim if sim is not None else SimConfig()
+    config = config if config is not None else GenericConfig()
+    limit = sim.max_steps * sim.dt
+    slow, fast = sim.speed(-1.0), sim.speed(1.0)
+    length = {lane.id: lane.length for lane in network.lanes}
+    warnings: list[str] = []
+    for inter in network.intersections:
+        if config.intersection_kind is not None and inter.kind != config.intersection_kind:
+            continue
+        distances = [
+            min(length[pred], config.ego_start_before_end)
+            + length[lane]
+            + length[succ1]
+            + length[succ2]
+            for lane in inter.lanes
+            for pred in network.predecessors(lane)
+            for succ1 in network.successors(lane)
+            for succ2 in network.successors(succ1)
+        ]
+        if not distances:
+            continue
+        too_slow = sum(d > slow * limit for d in distances)
+        too_fast = sum(d > fast * limit for d in distances)
+        if too_slow:
+            longest = max(distances)
+            warnings.append(
+                f"intersection {inter.id!r}: {too_slow} of its {len(distances)} ego routes are "
+                f"longer than the slowest driver (β = −1, {slow:.1f} m/s) drives in the "
+                f"{limit:g} s episode limit ({slow * limit:.0f} m; the longest is {longest:.0f} "
+                f"m)"
+                + (
+                    f", {too_fast} longer than even the fastest (β = 1, {fast:.1f} m/s) drives"
+                    if too_fast
+                    else ""
+                )
+                + ": their generic episodes time out however the ego drives"
+            )
+    return warnings
+
+
 class _Placement:
     """The vehicles placed so far, as arrays for the compiled checks."""
 

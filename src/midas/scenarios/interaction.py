@@ -321,6 +321,11 @@ class InteractionEpisodes:
                     drafts.append(self._draft(rng, block, case, signs, addon=position % 2 == 0))
         return self._verified(drafts)
 
+    def check_counts(self, counts: Mapping[Block, int] | None = None) -> None:
+        """Raise the :class:`ConfigError` that :meth:`build` would raise for ``counts`` (a block
+        the map has no site for, a bad count), at once and without drawing anything."""
+        self._resolve_counts(counts)
+
     def _resolve_counts(self, counts: Mapping[Block, int] | None) -> dict[Block, int]:
         if counts is None:
             return dict(PAPER_COUNTS)

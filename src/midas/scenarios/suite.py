@@ -165,6 +165,11 @@ def build_suite_datasets(
     def dataset(name: str, records: list[EpisodeRecord]) -> Dataset:
         return Dataset(name, network.name, map_hash, seed, tuple(records))
 
+    # What the map cannot give is refused before any work (the collision episodes take a while).
+    val_counts = VALIDATION_COUNTS if sizes.validation_counts is None else sizes.validation_counts
+    interactions.check_counts(sizes.interaction_counts)
+    interactions.check_counts(val_counts)
+
     def stage_done() -> None:
         if progress is not None:
             progress(1)
@@ -194,7 +199,6 @@ def build_suite_datasets(
         for k in range(sizes.generic_validation)
     ]
     stage_done()
-    val_counts = VALIDATION_COUNTS if sizes.validation_counts is None else sizes.validation_counts
     inter_val = _interaction_records(interactions.build(streams[9], val_counts), "interaction-val")
     stage_done()
     return {
