@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -358,3 +359,19 @@ def test_stepping_a_finished_episode_is_refused() -> None:
         env.step(1)
     env.reset(seed=0)
     env.step(0)  # a reset starts the next one
+
+
+def test_human_render_mode_shows_frames_through_gymnasium(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``gym.make(..., render_mode="human")``: Gymnasium wraps the env's rgb_array frames in its
+    HumanRendering window (pygame; SDL's dummy driver here, as no display is present)."""
+    pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", ".*You are trying to use 'human' rendering")
+        env = gym.make(ENV_ID, render_mode="human")
+    assert type(env.unwrapped).__name__ == "NeighborhoodEnv"
+    assert env.unwrapped.render_mode == "rgb_array" and env.render_mode == "human"
+    env.reset(seed=0)
+    env.step(1)
+    assert env.render() is None  # drawn in the window, not returned
+    env.close()

@@ -80,7 +80,9 @@ class NeighborhoodEnv(gym.Env[Observation, np.int64]):
     names them.
 
     Args:
-        render_mode: None or ``"rgb_array"``.
+        render_mode: None or ``"rgb_array"``. ``gymnasium.make(..., render_mode="human")``
+            shows the frames in a window: Gymnasium wraps the env in its ``HumanRendering``
+            (pygame, which the ``peers`` extra installs); the class itself refuses ``"human"``.
         road_map: Built-in map name, path of a ``.json`` map file, or a RoadNetwork.
         sim_config: Simulator settings (SimConfig or a dict of its fields).
         generic_config: Settings of the generic episodes drawn at reset.
