@@ -193,6 +193,17 @@ def test_train_and_eval_from_the_command_line(
     assert "best validation" in capsys.readouterr().out
     run = tmp_path / "deepset-smoke-seed1"
     assert (run / "run.json").is_file() and (run / "tb").is_dir()
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run / "tb"), size_guidance={"tensors": 0}).Reload()
+    tags = events.Tags()
+    assert {"perf/env_steps_per_s", "perf/updates_per_s", "validation/success"} <= set(
+        tags["scalars"]
+    )
+    assert "config/text_summary" in tags["tensors"]  # the settings, as a table
+    # The HPARAMS tab: the settings with the best and the final validation.
+    assert {"hparam/best_success", "hparam/final_success"} <= set(tags["scalars"])
+    assert "_hparams_/session_start_info" in events.PluginTagToContent("hparams")
     assert main(argv) == 2  # the run exists: --resume or another --name
     assert "--resume" in capsys.readouterr().err
     assert main([*argv[:6], "160", *argv[7:], "--resume"]) == 0

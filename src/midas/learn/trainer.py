@@ -180,6 +180,10 @@ class Trainer:
             from torch.utils.tensorboard import SummaryWriter
 
             self.writer = SummaryWriter(str(self.run_dir / "tb"))
+            settings = "\n".join(
+                f"| {k} | {json.dumps(v)} |" for k, v in self.config.to_dict().items()
+            )
+            self.writer.add_text("config", "| setting | value |\n|---|---|\n" + settings, 0)
 
     # ------------------------------------------------------------------ episodes
     def _start_episode(self, b: int) -> None:
@@ -387,6 +391,16 @@ class Trainer:
             for which in ("validation", "validation_noise"):
                 for name, value in entry.get(which, {}).items():
                     self.writer.add_scalar(f"{which}/{name}", value, step)
+            # Throughput so far: environment steps per second of the run's timed work (acting,
+            # updates, validation), updates per second of updating.
+            t = self.timing
+            timed = t["acting_s"] + t["updates_s"] + t["validation_s"]
+            self.writer.add_scalar("perf/env_steps_per_s", step / timed if timed else 0.0, step)
+            self.writer.add_scalar(
+                "perf/updates_per_s",
+                self.counters["updates"] / t["updates_s"] if t["updates_s"] else 0.0,
+                step,
+            )
         if self._better(candidate, self.best):
             self.best = {**candidate, "env_steps": float(step)}
             self._check_finite()
@@ -610,6 +624,14 @@ class Trainer:
         record = self._record(final)
         write_atomic(self.run_dir / "run.json", (json.dumps(record, indent=1) + "\n").encode())
         if self.writer is not None:
+            # TensorBoard's HPARAMS tab: the settings beside the best and the final validation.
+            hparams = {
+                k: v if isinstance(v, int | float | str | bool) else json.dumps(v)
+                for k, v in self.config.to_dict().items()
+            }
+            metrics = {f"hparam/final_{k}": float(v) for k, v in final.items()}
+            metrics.update({f"hparam/best_{k}": float(v) for k, v in (self.best or {}).items()})
+            self.writer.add_hparams(hparams, metrics, run_name=".")
             self.writer.close()
         if self.progress:
             print(file=sys.stderr)
