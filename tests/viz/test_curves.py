@@ -57,3 +57,22 @@ def test_a_run_without_validations_is_an_error(tmp_path: Path) -> None:
     run = _run(tmp_path / "run", "mlp", [], [])
     with pytest.raises(MidasError, match="recorded no validation"):
         curves([run])
+
+
+def test_a_curve_of_one_validation_is_drawn_as_a_marker(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from matplotlib.axes import Axes
+
+    drawn: list[tuple[int, object]] = []
+    plot = Axes.plot
+
+    def recording(self: Axes, *args: object, **kwargs: object) -> object:
+        drawn.append((len(args[0]), kwargs.get("marker")))  # type: ignore[arg-type]
+        return plot(self, *args, **kwargs)
+
+    monkeypatch.setattr(Axes, "plot", recording)
+    once = _run(tmp_path / "once", "mlp", [1000], [40.0])
+    twice = _run(tmp_path / "twice", "midas", [1000, 2000], [40.0, 60.0])
+    plot_curves([once, twice], tmp_path / "fig")
+    assert set(drawn) == {(1, "o"), (2, None)}  # in every panel

@@ -123,7 +123,9 @@ def plot_histories(by_model: Histories, out: str | os.PathLike[str]) -> list[Pat
             values = entry[f"{section}/{metric}"]
             mean, std = (np.array(x) for x in mean_std_over_runs(values))
             label = f"{MODEL_DISPLAY_NAMES.get(model, model)} ({entry['seeds']} seeds)"
-            (line,) = ax.plot(entry["steps"], mean, label=label)
+            # A curve of one point (a run validated once) is a marker, not an invisible line.
+            marker = "o" if len(entry["steps"]) == 1 else None
+            (line,) = ax.plot(entry["steps"], mean, label=label, marker=marker)
             low, high = mean - std, mean + std
             if section == "validation":  # rates: a band past 0 or 100 % means nothing
                 low, high = np.clip(low, 0.0, 100.0), np.clip(high, 0.0, 100.0)
