@@ -87,6 +87,8 @@ def test_bench_sim_prints_one_json_object(capsys: pytest.CaptureFixture[str]) ->
     for r in result["results"]:
         assert r["agents"] == 26 and r["agent_steps_per_s"] > 0
     assert result["gym_env"]["env_steps_per_s"] > 0
+    vector = result["vector_env"]
+    assert vector["envs"] == 2 and vector["env_steps_per_s"] > 0 and vector["share_of_world"] > 0
     if result["highway_env"] is not None:
         assert result["speedup_vs_highway_env"]["batched"] > 1
 

@@ -6,7 +6,9 @@ the ego's observation. A world whose episode ends takes the next episode of a pr
 packed once (``World.pack``) and reloaded in one compiled call per step as ``midas eval`` does
 (the reload is timed too). Agent-steps count the vehicles present at each step.
 
-With ``multi_agent``, the PettingZoo env is measured too, every vehicle an agent of the caller's
+The Gymnasium vector env at the widest batch plays the same pool (:func:`measure_vector_env`);
+``vector_env.share_of_world`` is its env-steps/s over the raw world's world-steps/s at that batch
+size, in the same run. With ``multi_agent``, the PettingZoo env is measured too, every vehicle an agent of the caller's
 (:func:`measure_multi_agent_env`).
 """
 
@@ -121,6 +123,35 @@ def measure_gym_env(pool: list[EpisodeSpec], seconds: float) -> dict[str, float]
     }
 
 
+def measure_vector_env(num_envs: int, pool: list[EpisodeSpec], seconds: float) -> dict[str, float]:
+    """Env-steps per second of ``NeighborhoodVectorEnv`` of ``num_envs`` sub-envs playing the
+    pool's episodes (its batched resets), the Oracle choosing every ego's action; the same work
+    as :func:`measure_world` at that batch size, through the Gymnasium vector API (its
+    observations, rewards, flags and infos, and the autoresets)."""
+    from midas.envs.gym import NeighborhoodVectorEnv
+
+    venv = NeighborhoodVectorEnv(num_envs=num_envs, episodes=pool)
+    oracle = Oracle()
+    venv.reset(seed=0)
+    for _ in range(3):
+        venv.step(oracle.act(venv.world).astype(np.int64))
+    env_steps = 0
+    steps = 0
+    start = time.perf_counter()
+    elapsed = 0.0
+    while elapsed < seconds or steps < 10:
+        env_steps += int((venv.world.state.outcome == 0).sum())
+        venv.step(oracle.act(venv.world).astype(np.int64))
+        steps += 1
+        elapsed = time.perf_counter() - start
+    return {
+        "envs": num_envs,
+        "env_steps_per_s": env_steps / elapsed,
+        "steps": steps,
+        "wall_s": elapsed,
+    }
+
+
 def measure_multi_agent_env(pool: list[EpisodeSpec], seconds: float) -> dict[str, float]:
     """Agent-steps per second of one ``NeighborhoodParallelEnv`` with every vehicle external.
 
@@ -186,9 +217,18 @@ def run_sim_benchmark(
     pool = _episode_pool(pool_size, seed)
     results = [measure_world(b, pool, seconds) for b in worlds]
     gym_env = measure_gym_env(pool, seconds)
+    widest = max(worlds)
+    vector_env = measure_vector_env(widest, pool, seconds)
+    raw = next(r for r in results if r["worlds"] == widest)
+    vector_env["share_of_world"] = vector_env["env_steps_per_s"] / raw["world_steps_per_s"]
     multi_agent_env = measure_multi_agent_env(pool, seconds) if multi_agent else None
     peer = measure_highway_intersection(seconds=peer_seconds, seed=seed)
-    out: dict[str, Any] = {"results": results, "gym_env": gym_env, "highway_env": peer}
+    out: dict[str, Any] = {
+        "results": results,
+        "gym_env": gym_env,
+        "vector_env": vector_env,
+        "highway_env": peer,
+    }
     if multi_agent_env is not None:
         out["multi_agent_env"] = multi_agent_env
     if peer is not None:

@@ -201,6 +201,11 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
         )
     g = result["gym_env"]
     print(f"Gymnasium env (1 world): {g['env_steps_per_s']:,.0f} steps/s")
+    v = result["vector_env"]
+    print(
+        f"Gymnasium vector env ({v['envs']} envs): {v['env_steps_per_s']:,.0f} env-steps/s, "
+        f"{100 * v['share_of_world']:.0f} % of the world's"
+    )
     if "multi_agent_env" in result:
         m = result["multi_agent_env"]
         print(

@@ -300,6 +300,13 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         self._needs_reset = np.zeros(num_envs, np.bool_)
         self._started = False
         self._frames = Frames(self.network, self.sim_config)
+        #: A data set's episodes as the state arrays they start with: the sub-envs that restart
+        #: in a step load in one compiled call (generic episodes are drawn one by one).
+        self._pack = (
+            self.world.pack(self.episodes.specs, validate=False)
+            if self.episodes.from_dataset
+            else None
+        )
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -346,10 +353,14 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
 
     def _next_episode(self, b: int, seed: int | None) -> EpisodeSpec:
         """Sub-env b's next episode (``seed``: restart its deal there), its info recorded."""
+        return self._next(b, seed)[0]
+
+    def _next(self, b: int, seed: int | None) -> tuple[EpisodeSpec, int | None]:
+        """Sub-env b's next episode and its index in the data set (None: a generic one)."""
         spec, index = self.episodes.next(self._rngs[b], seed, None, stream=b)
         for key, value in self.episodes.info(index).items():
             self._episode_info[key][b] = value
-        return spec
+        return spec, index
 
     def step(
         self, actions: NDArray[np.int64]
@@ -372,8 +383,12 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         a = a.astype(np.int64)
         restart = np.flatnonzero(self._needs_reset)
         self.world.step(a)
-        for b in restart:
-            self.world.load(int(b), self._next_episode(int(b), None), validate=False)
+        if self._pack is not None and restart.size:
+            indices = np.array([self._next(int(b), None)[1] for b in restart], np.int64)
+            self.world.load_packed(restart, indices, self._pack)
+        else:
+            for b in restart:
+                self.world.load(int(b), self._next_episode(int(b), None), validate=False)
         w = self.world
         reward = w.reward_terms.sum(axis=1)
         terminated = w.terminated.copy()
