@@ -9,6 +9,7 @@ the mean episode length in steps, the metrics of ``midas eval``.
     python examples/sb3_dqn.py                          # DQN, MultiInputPolicy, 24k steps
     python examples/sb3_dqn.py --flatten --seed 1       # DQN, MlpPolicy
     python examples/sb3_dqn.py --algo ppo --json out/sb3-ppo.json
+    python examples/sb3_dqn.py --algo ppo --envs 64     # PPO on 64 sub-envs, one batched world
 
 24k was the number of updates of our own learners' ``cpu`` preset (``midas train --preset cpu``)
 when the comparison in docs/envs-and-tools.md was measured; it now makes 19.2k, from 192k
@@ -86,6 +87,11 @@ class Settings:
         False, "train MlpPolicy on FlattenObservation instead of MultiInputPolicy on the Dict"
     )
     steps: int = _setting(24_000, "environment steps of training")
+    envs: int = _setting(
+        1,
+        "sub-envs stepped as one batched world (midas.envs.sb3.NeighborhoodSB3VecEnv); "
+        "1: the Gymnasium env",
+    )
     sb3_kwargs: str = _setting(
         "{}", "keyword arguments of the SB3 algorithm as a JSON object, e.g. '{\"tau\": 0.2}'"
     )
@@ -101,7 +107,7 @@ class Settings:
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
             raise ConfigError(f"algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
-        for name, low in (("steps", 1), ("seed", 0), ("threads", 1)):
+        for name, low in (("steps", 1), ("seed", 0), ("threads", 1), ("envs", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
@@ -137,7 +143,7 @@ def make_env(flatten: bool, **kwargs: Any) -> gym.Env[Any, Any]:
     return FlattenObservation(env) if flatten else env
 
 
-def algorithm(settings: Settings, env: gym.Env[Any, Any], **overrides: Any) -> BaseAlgorithm:
+def algorithm(settings: Settings, env: Any, **overrides: Any) -> BaseAlgorithm:
     """The SB3 model of ``settings`` on ``env``: SB3's defaults but for ``sb3_kwargs`` and
     ``overrides`` (more SB3 keyword arguments: tests shrink the budgets with them)."""
     common: dict[str, Any] = {"seed": settings.seed, "device": settings.device, "verbose": 0}
@@ -153,7 +159,12 @@ def algorithm(settings: Settings, env: gym.Env[Any, Any], **overrides: Any) -> B
 def train(settings: Settings, **overrides: Any) -> tuple[BaseAlgorithm, dict[str, float]]:
     """Train on generic episodes; the model and the training's wall and CPU seconds."""
     torch.set_num_threads(settings.threads)
-    model = algorithm(settings, make_env(settings.flatten), **overrides)
+    env: Any = make_env(settings.flatten)
+    if settings.envs > 1:
+        from midas.envs.sb3 import NeighborhoodSB3VecEnv
+
+        env = NeighborhoodSB3VecEnv(num_envs=settings.envs, flatten=settings.flatten)
+    model = algorithm(settings, env, **overrides)
     start, cpu = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=settings.steps)
     return model, {"train_s": time.perf_counter() - start, "train_cpu_s": time.process_time() - cpu}

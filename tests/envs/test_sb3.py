@@ -116,10 +116,19 @@ def test_the_example_trains_and_evaluates(flatten: bool) -> None:
     assert 1 <= result["time_to_finish"] <= 200
 
 
+def test_the_example_trains_ppo_on_the_batched_vec_env() -> None:
+    example = runpy.run_path(str(EXAMPLE))
+    settings = example["Settings"](algo="ppo", steps=64, seed=0, envs=4)
+    model, _ = example["train"](settings, n_steps=16, batch_size=32, n_epochs=1)
+    assert type(model.get_env()).__name__ == "NeighborhoodSB3VecEnv" and model.n_envs == 4
+    assert model.num_timesteps >= 64
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
         (["--steps", "0"], "steps must be an integer >= 1"),
+        (["--envs", "0"], "envs must be an integer >= 1"),
         (["--seed", "-1"], "seed must be an integer >= 0"),
         (["--eval-episodes", "0"], "eval_episodes must be None or an integer >= 1"),
         (["--sb3-kwargs", '{"taux": 1}'], "taux not an argument of SB3's DQN"),

@@ -8,7 +8,8 @@ packed once (``World.pack``) and reloaded in one compiled call per step as ``mid
 
 The Gymnasium vector env at the widest batch plays the same pool (:func:`measure_vector_env`);
 ``vector_env.share_of_world`` is its env-steps/s over the raw world's world-steps/s at that batch
-size, in the same run. With ``multi_agent``, the PettingZoo env is measured too, every vehicle an agent of the caller's
+size, in the same run; ``sb3_vec_env`` the same for SB3's ``VecEnv`` (None without SB3). With
+``multi_agent``, the PettingZoo env is measured too, every vehicle an agent of the caller's
 (:func:`measure_multi_agent_env`).
 """
 
@@ -152,6 +153,37 @@ def measure_vector_env(num_envs: int, pool: list[EpisodeSpec], seconds: float) -
     }
 
 
+def measure_sb3_vec_env(
+    num_envs: int, pool: list[EpisodeSpec], seconds: float
+) -> dict[str, float] | None:
+    """:func:`measure_vector_env` through SB3's ``VecEnv`` (:mod:`midas.envs.sb3`: SB3's
+    same-step autoreset, per-env info dicts); None where Stable-Baselines3 is not installed."""
+    try:
+        from midas.envs.sb3 import NeighborhoodSB3VecEnv
+    except ImportError:
+        return None
+    venv = NeighborhoodSB3VecEnv(num_envs=num_envs, episodes=pool)
+    oracle = Oracle()
+    venv.seed(0)
+    venv.reset()
+    for _ in range(3):
+        venv.step(oracle.act(venv.world).astype(np.int64))
+    steps = 0
+    start = time.perf_counter()
+    elapsed = 0.0
+    while elapsed < seconds or steps < 10:
+        venv.step(oracle.act(venv.world).astype(np.int64))
+        steps += 1
+        elapsed = time.perf_counter() - start
+    # Every sub-env runs in every step (the autoreset is in the same step).
+    return {
+        "envs": num_envs,
+        "env_steps_per_s": steps * num_envs / elapsed,
+        "steps": steps,
+        "wall_s": elapsed,
+    }
+
+
 def measure_multi_agent_env(pool: list[EpisodeSpec], seconds: float) -> dict[str, float]:
     """Agent-steps per second of one ``NeighborhoodParallelEnv`` with every vehicle external.
 
@@ -221,12 +253,16 @@ def run_sim_benchmark(
     vector_env = measure_vector_env(widest, pool, seconds)
     raw = next(r for r in results if r["worlds"] == widest)
     vector_env["share_of_world"] = vector_env["env_steps_per_s"] / raw["world_steps_per_s"]
+    sb3_vec_env = measure_sb3_vec_env(widest, pool, seconds)
+    if sb3_vec_env is not None:
+        sb3_vec_env["share_of_world"] = sb3_vec_env["env_steps_per_s"] / raw["world_steps_per_s"]
     multi_agent_env = measure_multi_agent_env(pool, seconds) if multi_agent else None
     peer = measure_highway_intersection(seconds=peer_seconds, seed=seed)
     out: dict[str, Any] = {
         "results": results,
         "gym_env": gym_env,
         "vector_env": vector_env,
+        "sb3_vec_env": sb3_vec_env,
         "highway_env": peer,
     }
     if multi_agent_env is not None:

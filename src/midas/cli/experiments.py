@@ -206,6 +206,12 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
         f"Gymnasium vector env ({v['envs']} envs): {v['env_steps_per_s']:,.0f} env-steps/s, "
         f"{100 * v['share_of_world']:.0f} % of the world's"
     )
+    v = result["sb3_vec_env"]
+    if v is not None:
+        print(
+            f"SB3 VecEnv ({v['envs']} envs): {v['env_steps_per_s']:,.0f} env-steps/s, "
+            f"{100 * v['share_of_world']:.0f} % of the world's"
+        )
     if "multi_agent_env" in result:
         m = result["multi_agent_env"]
         print(

@@ -336,7 +336,7 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         self.world.reset(specs, validate=False)
         self._needs_reset[:] = False
         self._started = True
-        return self._observation(), self._infos()
+        return self.observation(), self.infos()
 
     @staticmethod
     def _refuse_options(options: dict[str, Any] | None) -> None:
@@ -383,12 +383,7 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         a = a.astype(np.int64)
         restart = np.flatnonzero(self._needs_reset)
         self.world.step(a)
-        if self._pack is not None and restart.size:
-            indices = np.array([self._next(int(b), None)[1] for b in restart], np.int64)
-            self.world.load_packed(restart, indices, self._pack)
-        else:
-            for b in restart:
-                self.world.load(int(b), self._next_episode(int(b), None), validate=False)
+        self.restart(restart)
         w = self.world
         reward = w.reward_terms.sum(axis=1)
         terminated = w.terminated.copy()
@@ -397,9 +392,24 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
         terminated[restart] = False
         truncated[restart] = False
         self._needs_reset = terminated | truncated
-        return self._observation(), reward, terminated, truncated, self._infos()
+        return self.observation(), reward, terminated, truncated, self.infos()
 
-    def _observation(self) -> Observation:
+    def restart(self, envs: NDArray[np.integer]) -> None:
+        """Start the next episode of each sub-env of ``envs`` (indices), as an autoreset does: a
+        data set's in one compiled call, generic ones drawn one by one. (The SB3 VecEnv, whose
+        autoreset is in the same step, calls it too.)"""
+        if not envs.size:
+            return
+        self._needs_reset[envs] = False
+        if self._pack is not None:
+            indices = np.array([self._next(int(b), None)[1] for b in envs], np.int64)
+            self.world.load_packed(envs, indices, self._pack)
+        else:
+            for b in envs:
+                self.world.load(int(b), self._next_episode(int(b), None), validate=False)
+
+    def observation(self) -> Observation:
+        """Every sub-env's observation now, batched (what :meth:`step` returns)."""
         w = self.world
         return {
             "agents": w.obs.copy(),
@@ -407,7 +417,8 @@ class NeighborhoodVectorEnv(VectorEnv[Observation, NDArray[np.int64], NDArray[An
             "beta": w.ego_beta.astype(np.float32)[:, None],
         }
 
-    def _infos(self) -> dict[str, Any]:
+    def infos(self) -> dict[str, Any]:
+        """Every sub-env's info now, batched (what :meth:`step` returns)."""
         st, w = self.world.state, self.world
         info: dict[str, Any] = {
             "outcome": st.outcome.astype(np.int64),
