@@ -387,6 +387,18 @@ def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(
         assert main([*train, "--set", setting]) == 2, setting
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "GiB, more than this machine's" in err[0], err
+    # Episode runs, before any is drawn: no hang, no traceback.
+    for argv, what in (
+        (["simulate", "--episodes", "1000000000000"], "1,000,000,000,000 generic episodes needs"),
+        (
+            ["eval", "--planner", "oracle", "--dataset", "validation", "--datasets-dir", str(suite),
+             "--trials", "1000000"],
+            "12,000,000 episode runs (1,000,000 trials of 12 episodes) needs",
+        ),
+    ):  # fmt: skip
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and what in err[0] and "more than this machine's" in err[0], err
 
 
 def test_version_is_the_package_metadata(capsys: pytest.CaptureFixture[str]) -> None:

@@ -197,7 +197,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from midas.evaluate.metrics import summarize
-    from midas.evaluate.runner import rollout
+    from midas.evaluate.runner import require_episode_runs, rollout
     from midas.planners.base import make_planner
     from midas.scenarios.generic import GenericConfig, GenericEpisodes
     from midas.sim.config import SimConfig
@@ -207,6 +207,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     sim = SimConfig(action_noise=args.action_noise)
     generic = GenericConfig(intersection_kind=args.intersection_kind)
     gen = GenericEpisodes(network, sim, generic)
+    require_episode_runs(args.episodes, sim, "generic episodes")
     rng = np.random.default_rng(args.seed)
     episodes = [gen.draw(rng, args.agents) for _ in range(args.episodes)]
     planner = make_planner(args.ego)

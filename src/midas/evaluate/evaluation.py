@@ -20,7 +20,7 @@ from midas.evaluate.metrics import (
     per_episode_metrics,
     with_intervals,
 )
-from midas.evaluate.runner import rollout
+from midas.evaluate.runner import require_episode_runs, rollout
 from midas.evaluate.stats import Interval
 from midas.io import write_atomic
 from midas.names import INTERSECTION_KINDS
@@ -202,6 +202,11 @@ def evaluate(
     if len(dataset) == 0:
         raise ConfigError(f"data set {dataset.name!r} has no episodes")
     config = eval_config(sim, options)
+    require_episode_runs(
+        options.trials * len(dataset),
+        config,
+        f"episode runs ({options.trials:,} trials of {len(dataset):,} episodes)",
+    )
     specs = [spec for t in range(options.trials) for spec in trial_specs(dataset, options, t)]
     res = rollout(
         network, config, planner, specs, options.num_worlds, options.epsilon, progress=progress

@@ -15,6 +15,7 @@ from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
 from midas.sim.world import World, WorldState
+from midas.validate import require_memory
 
 #: Hash slots of the ego's exploration draws (beyond any vehicle slot).
 _EXPLORE_SLOT, _EXPLORE_ACTION_SLOT = 1001, 1002
@@ -89,6 +90,22 @@ def explore(
     return np.where(draws[0] < epsilon, (draws[1] < 0.5).astype(np.int64), actions)
 
 
+#: An upper bound of the memory one episode run takes while a batch of them is run and recorded:
+#: its spec (up to 64 vehicles), its records (the ego's actions, as an array and a string, and
+#: about a dozen numbers) and the per-episode arrays of :func:`rollout`.
+EPISODE_RUN_BYTES = 8 << 10
+
+
+def require_episode_runs(count: int, config: SimConfig, what: str) -> None:
+    """Refuse, before any is drawn or run, ``count`` episode runs that would not fit in this
+    machine's available memory (:data:`EPISODE_RUN_BYTES` each, and the ego's actions).
+
+    Raises:
+        ConfigError: naming ``what`` and the memory it would need.
+    """
+    require_memory(f"{count:,} {what}", count * (EPISODE_RUN_BYTES + 2 * config.max_steps))
+
+
 def rollout(
     network: RoadNetwork,
     config: SimConfig,
@@ -110,6 +127,7 @@ def rollout(
         raise ConfigError("no episodes to run")
     check_epsilon(epsilon)
     E = len(episodes)
+    require_episode_runs(E, config, "episode runs")
     for spec in episodes:
         spec.validate(network, config)
     B = max(1, min(num_worlds, E))
