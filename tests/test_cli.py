@@ -376,7 +376,7 @@ def test_lax_training_settings_and_empty_card_directories_are_refused(
 
 
 def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from tests.learn.scenes import write_alone_suite
 
@@ -387,7 +387,8 @@ def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(
         assert main([*train, "--set", setting]) == 2, setting
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "GiB, more than this machine's" in err[0], err
-    # Episode runs, before any is drawn: no hang, no traceback.
+    # Episode runs, before any is drawn: no hang, no traceback (on a machine of 16 GiB, 8 free).
+    monkeypatch.setattr("midas.validate.memory_bytes", lambda: (16 << 30, 8 << 30))
     for argv, what in (
         (["simulate", "--episodes", "1000000000000"], "1,000,000,000,000 generic episodes needs"),
         (
