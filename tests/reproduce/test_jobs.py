@@ -213,3 +213,28 @@ def test_jobs_carry_their_cost_outside_the_cache_key() -> None:
     ordered = by_cost([cheap, dear])
     assert [(j.name, j.cost) for j in ordered] == [("b", 20.0), ("a", 1.0)]
     assert ordered[1].key() == cheap.key()
+
+
+def test_a_ray_address_where_nothing_answers_is_refused_at_once(tmp_path: Path) -> None:
+    """Ray's own retries ran for minutes (3 min 25 s and still going, 127.0.0.1:1)."""
+    import socket
+
+    from midas.reproduce.jobs import check_ray_address
+
+    with socket.socket() as closed:  # a port of this machine with nothing listening
+        closed.bind(("127.0.0.1", 0))
+        port = closed.getsockname()[1]
+    for address in (f"127.0.0.1:{port}", f"ray://127.0.0.1:{port}"):
+        with pytest.raises(ConfigError, match="nothing answers there within 5 s"):
+            check_ray_address(address)
+    for address in ("head-node", "10.0.0.5:port", ":6379", "10.0.0.5:70000"):
+        with pytest.raises(ConfigError, match="expected HOST:PORT"):
+            check_ray_address(address)
+    with socket.socket() as listening:
+        listening.bind(("127.0.0.1", 0))
+        listening.listen()
+        check_ray_address(f"127.0.0.1:{listening.getsockname()[1]}")  # something answers
+    check_ray_address("auto")
+    check_ray_address(None)
+    with pytest.raises(ConfigError, match="nothing answers"):
+        run_jobs([], tmp_path / "cache", backend="ray", ray_address=f"127.0.0.1:{port}")

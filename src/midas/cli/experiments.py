@@ -140,8 +140,10 @@ def _claims_count(results: Path) -> str:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from midas.reproduce.command import reproduce
+    from midas.reproduce.jobs import check_ray_address
 
     common.check_output_dir(args.out)
+    check_ray_address(args.ray_address)  # before any work (Ray's own retries take minutes)
     out, report = reproduce(
         args.out,
         policies=args.policies,

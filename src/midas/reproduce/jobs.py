@@ -27,6 +27,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import socket
 import sys
 import time
 import traceback
@@ -53,6 +54,38 @@ BACKENDS = JOB_BACKENDS
 def ray_installed() -> bool:
     """Whether Ray can be imported (the ``ray`` extra)."""
     return importlib.util.find_spec("ray") is not None
+
+
+#: Seconds to wait for a Ray cluster's address to answer before refusing it (Ray's own
+#: connection retries run for minutes).
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def check_ray_address(address: str | None, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Refuse at once a ``--ray-address`` that is malformed or where nothing answers: a TCP
+    connection to its host and port within ``timeout`` seconds (``auto`` and None, which Ray
+    resolves itself, are not checked).
+
+    Raises:
+        ConfigError: naming the address and what failed.
+    """
+    if address is None or address in ("auto", "local"):
+        return
+    target = address.removeprefix("ray://")
+    host, sep, port_text = target.rpartition(":")
+    if not sep or not host or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise ConfigError(
+            f"--ray-address {address!r}: expected HOST:PORT (the head node's GCS address, e.g. "
+            "10.0.0.5:6379), ray://HOST:PORT (Ray Client) or auto"
+        )
+    try:
+        with socket.create_connection((host.strip("[]"), int(port_text)), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise ConfigError(
+            f"--ray-address {address}: nothing answers there within {timeout:g} s "
+            f"({exc.strerror or exc}); is the head node running (`ray start --head`)?"
+        ) from None
 
 
 def choose_backend(backend: str, workers: int | None, ray_address: str | None) -> str:
@@ -345,6 +378,8 @@ def run_jobs(
     if workers is not None and (isinstance(workers, bool) or workers < 0):
         raise ConfigError(f"workers must be an integer ≥ 0, got {workers!r}")
     backend = choose_backend(backend, workers, ray_address)
+    if backend == "ray":
+        check_ray_address(ray_address)
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
     report = JobReport(backend=backend)
