@@ -186,6 +186,12 @@ def test_reproduce_refuses_bad_input_before_any_work(
     assert main([*base, "--out", str(tmp_path / "o"), "--map", str(bad_map)]) == 2
     assert str(bad_map) in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+    # The suite was built on the neighborhood: on another map every job would fail.
+    assert main([*base, "--out", str(tmp_path / "o"), "--map", "twin-roundabouts"]) == 2
+    assert "was built on map 'neighborhood'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+    assert main([*base, "--out", str(tmp_path / "o"), "--ray-address", "127.0.0.1:1"]) == 2
+    assert "nothing answers there" in capsys.readouterr().err and not (tmp_path / "o").exists()
     with pytest.raises(SystemExit):
         main([*base, "--budget", "huge"])
     with pytest.raises(SystemExit):

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from midas.errors import ConfigError, DatasetError
+from midas.io import read_input
 from midas.names import DEFAULT_DATASETS_DIR, MODELS
 from midas.provenance import PACKAGES, versions
 from midas.reproduce.claims import claims
@@ -42,23 +43,36 @@ BUDGETS: dict[str, tuple[str, tuple[int, ...]]] = {
 }
 
 
-def suite_hashes(datasets_dir: str | os.PathLike[str], names: Sequence[str]) -> dict[str, str]:
+def suite_hashes(
+    datasets_dir: str | os.PathLike[str], names: Sequence[str], map_hash: str | None = None
+) -> dict[str, str]:
     """Content hash of each named data set of the suite in ``datasets_dir`` (its manifest's).
 
     Raises:
-        DatasetError: if there is no suite there or it lacks one of ``names``.
+        DatasetError: if there is no suite there, it lacks one of ``names``, or (with
+            ``map_hash``) it was built on another map: every job would fail on it.
     """
     path = Path(datasets_dir) / "manifest.json"
-    try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-        return {name: str(manifest["datasets"][name]["content_hash"]) for name in names}
-    except FileNotFoundError:
+    if not path.exists():
         raise DatasetError(
             f"no suite in {datasets_dir} (missing manifest.json): run `midas datasets build "
             f"--out {datasets_dir}` first"
-        ) from None
-    except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
+        )
+    try:
+        manifest = json.loads(read_input(path, "suite manifest", DatasetError))
+        hashes = {name: str(manifest["datasets"][name]["content_hash"]) for name in names}
+        built_on = manifest.get("map_hash")
+    except DatasetError:
+        raise
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
         raise DatasetError(f"{path}: malformed manifest or a data set missing ({exc!r})") from None
+    if map_hash is not None and built_on is not None and built_on != map_hash:
+        raise DatasetError(
+            f"the suite in {datasets_dir} was built on map {manifest.get('map')!r} (content hash "
+            f"{str(built_on)[:12]}), not on this one ({map_hash[:12]}): build one for it with "
+            f"`midas datasets build --map MAP --out DIR` and pass --datasets-dir DIR"
+        )
+    return hashes
 
 
 def code_hash() -> str:
@@ -137,12 +151,14 @@ def reproduce(
     wanted = sorted({dataset_name(r) for r in roles.values()})
     if budget is not None:
         wanted = sorted({*wanted, "train-collision", "train-interaction", "validation"})
-    hashes = suite_hashes(datasets_dir, wanted)
     code = {"code": code_hash()}
+    # A bad map, or a suite of another map, fails here, naming the problem, not in every job.
+    # The jobs' cache key holds the map's content hash, so a built-in map and a file copy of it
+    # share results.
+    map_hash = _network(map_path).content_hash()
     if map_path is not None:
-        # A bad map fails here, naming the problem, not in every job. The jobs' cache key holds
-        # the map's content hash, so a built-in map and a file copy of it share results.
-        code["map"] = _network(map_path).content_hash()
+        code["map"] = map_hash
+    hashes = suite_hashes(datasets_dir, wanted, map_hash)
     if budget is not None and policies != "pretrained":
         raise ConfigError("--budget trains the policies itself: leave --policies out")
     chosen: list[Policy] = []
