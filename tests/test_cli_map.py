@@ -109,22 +109,54 @@ def test_other_commands_take_a_builtin_map_by_name(
 def test_map_show_never_writes_outside_the_current_directory(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """Issue 33, class 0: the default output is named after the map, its name made a plain file
-    name here (a map named ``../victim`` writes ``_victim.png``, ``/abs/x`` ``_abs_x.png``)."""
+    """Issue 33, class 0: the default output is named after the map. A name with a path
+    separator, a newline or a NUL is refused with the map; the file name made from any name is
+    a plain one here besides (``../victim`` → ``_victim``, ``/abs/x`` → ``_abs_x``)."""
+    from midas.cli.maps import file_name
+
     here = tmp_path / "here"
     here.mkdir()
     victim = tmp_path / "victim.png"
     victim.write_bytes(b"keep")
     monkeypatch.chdir(here)
-    for name in ("../victim", "/abs/x"):
+    for name, problem in (
+        ("../victim", "no path separators"),
+        ("/abs/x", "no path separators"),
+        ("..", "no path separators"),
+        ("two\nlines", "printable characters"),
+        ("nul\x00", "printable characters"),
+    ):
         data = json.loads(EXAMPLE.read_text())
         data["name"] = name
         evil = tmp_path / "evil.json"
         evil.write_text(json.dumps(data))
-        assert main(["map", "show", str(evil), "--width", "400"]) == 0, capsys.readouterr().err
-        capsys.readouterr()
-    assert victim.read_bytes() == b"keep"
-    assert sorted(p.name for p in here.iterdir()) == ["_abs_x.png", "_victim.png"]
+        assert main(["map", "show", str(evil), "--width", "400"]) == 2, name
+        assert problem in capsys.readouterr().err, name
+    assert victim.read_bytes() == b"keep" and not list(here.iterdir())
+    assert (file_name("../victim"), file_name("/abs/x")) == ("_victim", "_abs_x")
+
+
+def test_maps_at_the_wrong_scale_or_with_a_lane_drawn_twice_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tiny = _scaled_loop(tmp_path, 0.001)  # 1000× too small: lanes of 1 cm
+    assert main(["map", "check", str(tiny)]) == 1
+    out = capsys.readouterr().out
+    assert "lane 'S0': 0.01 m long; a lane is at least 1 m (is the map drawn in metres?)" in out
+    data = json.loads(EXAMPLE.read_text())
+    twin = dict(data["lanes"][0], id="S0b", successors=["K0"])
+    data["lanes"].append(twin)
+    data["lanes"][-2]["successors"] = ["S0", "S0b"]  # K3 leads into both
+    data["lanes"][0]["id"] = "S0"
+    bad_id = dict(data["lanes"][2], id="S1\n")
+    data["lanes"][2] = bad_id
+    data["lanes"][1]["successors"] = ["S1\n"]
+    path = tmp_path / "twice.json"
+    path.write_text(json.dumps(data))
+    assert main(["map", "check", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "lane 'S0b' duplicates lane 'S0' (the same start, heading, curvature and length)" in out
+    assert "lane 'S1\\n': an id or name is 1–64 printable characters" in out
 
 
 def _scaled_loop(tmp_path: Path, factor: float) -> Path:

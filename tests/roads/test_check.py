@@ -79,7 +79,7 @@ CASES: list[tuple[str, Edit, list[list[str]]]] = [
     ("wrong types everywhere",
      lambda d: (lane(d, "S0").update(id=7), lane(d, "S1").update(start="20,5"),
                 lane(d, "S2").update(successors="K2"), d.update(name=3)),
-     [["field 'name' must be a string"],
+     [["field 'name' must be a non-empty string"],
       ["lanes[0]", "field 'id' must be a non-empty string"],
       ["lane 'S1', field 'start'", "'20,5'"],
       ["lane 'S2'", "field 'successors' must be a list of lane ids"],

@@ -46,7 +46,13 @@ from midas.errors import MapError, MidasError
 from midas.io import read_input, write_atomic
 from midas.names import INTERSECTION_KINDS
 from midas.roads.geometry import Lane
-from midas.roads.network import Intersection, RoadNetwork, describe_problems, network_problems
+from midas.roads.network import (
+    Intersection,
+    RoadNetwork,
+    describe_problems,
+    id_problem,
+    network_problems,
+)
 from midas.validate import is_finite_number, short_repr
 
 MAP_FORMAT = "midas-map"
@@ -274,8 +280,15 @@ def check_map_dict(data: Any, source: str = "<map>") -> MapCheck:
         return MapCheck(source, tuple(problems), None)
     problems.extend(_unknown_fields(data, MAP_FIELDS, "the map"))
     name = data.get("name", "unnamed")
-    if not isinstance(name, str):
-        problems.append("field 'name' must be a string")
+    if not isinstance(name, str) or not name:
+        problems.append("field 'name' must be a non-empty string")
+    elif (problem := id_problem(name, "map name")) is not None:
+        problems.append(problem)
+    elif "/" in name or "\\" in name or name in (".", ".."):
+        problems.append(
+            f"map name {name!r}: no path separators ('/', '\\') and not '.' or '..' (a name "
+            "is shown in titles and file names)"
+        )
     hash_field = data.get("content_hash")
     if hash_field is not None and not isinstance(hash_field, str):
         problems.append("field 'content_hash' must be a string (or left out)")

@@ -81,6 +81,25 @@ def _lane_list(ids: Sequence[str]) -> str:
     return f"lane {shown}" if len(ids) == 1 else f"lanes {shown}{more}"
 
 
+#: The shortest lane a map may hold, metres: a car (2 m long by default) must fit on a lane; a
+#: map drawn at the wrong scale (in kilometres, or 1000× too small) is refused by it.
+MIN_LANE_LENGTH_M = 1.0
+#: The longest id or name of a map's lanes, intersections and the map itself.
+MAX_ID_LENGTH = 64
+
+
+def id_problem(value: str, what: str) -> str | None:
+    """The problem of an id or name (of a lane, an intersection, the map), or None: it is at
+    most :data:`MAX_ID_LENGTH` printable characters (no newline, NUL or other control
+    character), so that every message, figure and file name that shows it shows what it is."""
+    if not value.isprintable() or len(value) > MAX_ID_LENGTH:
+        return (
+            f"{what} {value[:MAX_ID_LENGTH]!r}: an id or name is 1–{MAX_ID_LENGTH} printable "
+            "characters (no newline, NUL or other control character)"
+        )
+    return None
+
+
 def network_problems(
     lanes: Sequence[Lane],
     successors: Mapping[str, Sequence[str]],
@@ -91,7 +110,8 @@ def network_problems(
 ) -> list[str]:
     """Every problem of a road network, each a message naming the lane or intersection.
 
-    Checked: lane ids are unique and lengths positive; successors name known lanes, once each;
+    Checked: lane ids are unique and printable (:func:`id_problem`), lengths at least
+    :data:`MIN_LANE_LENGTH_M`, no lane a duplicate of another's geometry; successors name known lanes, once each;
     every join is continuous (the end of a lane and the start of its successor at most
     ``JOIN_TOLERANCE_M`` apart, headings within ``JOIN_TOLERANCE_RAD``); every lane has a successor
     and a predecessor, and every lane can be reached from every other (agents route between any
@@ -122,13 +142,43 @@ def network_problems(
             problems.append(f"lane {lane.id!r} is defined twice")
         else:
             by_id[lane.id] = lane
+    for lane_id in [*by_id, *unbuilt_ids]:
+        problem = id_problem(lane_id, "lane")
+        if problem is not None:
+            problems.append(problem)
+    for inter in intersections:
+        problem = id_problem(inter.id, "intersection")
+        if problem is not None:
+            problems.append(problem)
     built = list(by_id.values())
     good_length: set[str] = set()
+    same_geometry: dict[tuple[float, ...], str] = {}
     for lane in built:
-        if lane.length > 0 and math.isfinite(lane.length):
+        if lane.length >= MIN_LANE_LENGTH_M and math.isfinite(lane.length):
             good_length.add(lane.id)
+        elif lane.length > 0 and math.isfinite(lane.length):
+            problems.append(
+                f"lane {lane.id!r}: {lane.length:.3g} m long; a lane is at least "
+                f"{MIN_LANE_LENGTH_M:g} m (is the map drawn in metres?)"
+            )
         else:
             problems.append(f"lane {lane.id!r}: length must be positive, got {lane.length}")
+        # A lane drawn twice (another id, the same start, heading, curvature and length): two
+        # vehicles could drive through each other on it.
+        key = (
+            round(lane.start[0], 3),
+            round(lane.start[1], 3),
+            round(math.remainder(lane.heading, math.tau), 6),
+            round(lane.curvature, 9),
+            round(lane.length, 3),
+        )
+        if key in same_geometry:
+            problems.append(
+                f"lane {lane.id!r} duplicates lane {same_geometry[key]!r} (the same start, "
+                "heading, curvature and length)"
+            )
+        else:
+            same_geometry[key] = lane.id
     known = [lane.id for lane in built] + [i for i in dict.fromkeys(unbuilt) if i not in by_id]
     known_set = set(known)
     for lane_id in successors:
