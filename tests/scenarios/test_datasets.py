@@ -250,3 +250,28 @@ def test_labels_and_values_the_map_or_the_world_cannot_hold_are_refused() -> Non
     text = json.dumps(doc).replace('"seed": 0', '"seed": ' + "9" * 5000, 1).encode()
     with pytest.raises(DatasetError, match="not valid JSON"):
         dataset_from_bytes(text, NET, source="d.json")
+
+
+def test_vehicles_starting_on_top_of_each_other_are_refused(tmp_path: Path) -> None:
+    """Issue 33, class 5: an agent on the ego's spot, or agents on one spot, would collide at
+    the first step; the file is refused naming the episode and the two vehicles."""
+    from dataclasses import replace
+
+    from midas.sim.spec import AgentSpec
+
+    ds = _dataset(3)
+    records = list(ds.episodes)
+    ego = records[1].spec.ego
+    on_ego = AgentSpec(ego.route, ego.start_s + 0.5, 0.0, 99)  # half a metre ahead: touching
+    spec = replace(records[1].spec, agents=(*records[1].spec.agents, on_ego))
+    records[1] = replace(records[1], spec=spec)
+    path = tmp_path / "bad.json"
+    save_dataset(replace(ds, episodes=tuple(records)), path)
+    with pytest.raises(
+        DatasetError, match=r"episode 'g-1': the ego and agent 99 overlap where they start"
+    ):
+        load_dataset(path, NET)
+    apart = AgentSpec(ego.route, ego.start_s + 6.0, 0.0, 99)  # 6 m ahead: a car and a gap
+    records[1] = replace(records[1], spec=replace(spec, agents=(*spec.agents[:-1], apart)))
+    save_dataset(replace(ds, episodes=tuple(records)), path)
+    assert load_dataset(path, NET).episodes[1].spec.agents[-1].start_s == ego.start_s + 6.0

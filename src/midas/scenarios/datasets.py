@@ -49,6 +49,7 @@ from midas.names import INTERACTION_VARIANTS, INTERSECTION_KINDS, TIE_BREAKS
 from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
 from midas.sim.spec import EpisodeSpec
+from midas.sim.world import World
 from midas.validate import is_version, short_repr
 
 DATASET_FORMAT = "midas-episodes"
@@ -327,7 +328,29 @@ def dataset_from_bytes(
     ids = [e.id for e in episodes]
     if len(set(ids)) != len(ids):
         raise DatasetError(f"{source}: episode ids are not unique")
+    _check_start_contacts(episodes, network, sim, source)
     return Dataset(name, map_name, map_hash, seed, episodes)
+
+
+def _check_start_contacts(
+    episodes: Sequence[EpisodeRecord], network: RoadNetwork, sim: SimConfig, source: str
+) -> None:
+    """Refuse an episode two of whose vehicles start on top of each other (they would collide
+    at the first step: a result of nothing); checked in one compiled pass."""
+    if not episodes:
+        return
+    world = World(network, sim, num_worlds=1)
+    found = world.start_contacts(world.pack([e.spec for e in episodes], validate=False))
+    bad = np.flatnonzero(found[:, 0] >= 0)
+    if bad.size:
+        e = int(bad[0])
+        spec = episodes[e].spec
+        who = ["the ego" if k == 0 else f"agent {spec.vehicles[k].agent_id}" for k in found[e]]
+        raise DatasetError(
+            f"{source}: episode {episodes[e].id!r}: {who[0]} and {who[1]} overlap where they "
+            f"start (footprints touching: they would collide at once)"
+            + (f"; {bad.size - 1} more episodes too" if bad.size > 1 else "")
+        )
 
 
 def load_dataset(

@@ -233,6 +233,14 @@ class World:
             self._write_vehicles(pack, e, spec)
         return pack
 
+    def start_contacts(self, pack: EpisodePack) -> NDArray[np.int64]:
+        """(E, 2): for each episode of ``pack`` (of :meth:`pack`), the first pair of its
+        vehicles (indices in ``EpisodeSpec.vehicles``, 0 the ego) whose footprints touch where
+        they start, or (−1, −1). One compiled pass over the episodes."""
+        found = np.full((pack.num_episodes, 2), -1, np.int64)
+        K.start_contacts(pack, self._constants, found)
+        return found
+
     def load_packed(
         self, worlds: NDArray[np.integer], episodes: NDArray[np.integer], pack: EpisodePack
     ) -> None:

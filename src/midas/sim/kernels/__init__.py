@@ -68,7 +68,7 @@ from midas.sim.kernels.layout import (
     SUCCESS,
     TIMEOUT,
 )
-from midas.sim.kernels.load import load_world
+from midas.sim.kernels.load import load_world, start_contacts
 from midas.sim.kernels.observe import observe_world
 from midas.sim.kernels.predict import fill_horizon_world, front_gap_world, predict_world
 from midas.sim.kernels.step import break_stalemates, step_vehicles_world, step_world
@@ -117,6 +117,7 @@ __all__ = [
     "predict_serial",
     "predict_world",
     "route_pose",
+    "start_contacts",
     "step_parallel",
     "step_serial",
     "step_vehicles_parallel",

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
 from numba import njit
 
+from midas.sim.kernels.geometry import collides, route_pose
 from midas.sim.kernels.layout import EMPTY, RUNNING
 
 if TYPE_CHECKING:
-    from midas.sim.state import Buffers, EpisodePack, WorldState
+    from midas.sim.state import Buffers, Constants, EpisodePack, WorldState
 
 
 @njit(cache=True)
@@ -52,3 +54,37 @@ def load_world(st: WorldState, buf: Buffers, b: int, pack: EpisodePack, e: int) 
     buf.action_taken[b] = False
     buf.vehicle_reward_terms[b] = 0.0
     buf.vehicle_stalemate[b] = 0
+
+
+@njit(cache=True)
+def start_contacts(pack: EpisodePack, c: Constants, found: np.ndarray) -> None:
+    """For each episode e of ``pack``, the first pair of vehicle slots (i < j) whose footprints
+    touch where they start, into ``found[e]`` ((−1, −1): none). A data set is checked with it at
+    load: vehicles on top of each other would collide at the first step."""
+    n_episodes, n_slots = pack.active.shape
+    x = np.empty(n_slots)
+    y = np.empty(n_slots)
+    h = np.empty(n_slots)
+    for e in range(n_episodes):
+        found[e, 0] = -1
+        found[e, 1] = -1
+        for i in range(n_slots):
+            if pack.active[e, i]:
+                x[i], y[i], h[i], _ = route_pose(
+                    c.lane_params,
+                    pack.route_lane[e, i],
+                    pack.route_start[e, i],
+                    pack.route_n[e, i],
+                    pack.lane_slot[e, i],
+                    pack.s[e, i],
+                )
+        done = False
+        for i in range(n_slots):
+            if done or not pack.active[e, i]:
+                continue
+            for j in range(i + 1, n_slots):
+                if pack.active[e, j] and collides(c, x[i], y[i], h[i], x[j], y[j], h[j]):
+                    found[e, 0] = i
+                    found[e, 1] = j
+                    done = True
+                    break
