@@ -965,6 +965,19 @@ def _damaged_optimizer(saved: dict, name: str, value: object) -> dict:  # type: 
     return {**saved, "state": state}
 
 
+def test_resume_without_last_pt_says_why_and_what_to_do(tmp_path: Path, suite: Path) -> None:
+    """Issue 33, class 6: a full disk left best.pt without last.pt; --resume said only "no such
+    checkpoint file"."""
+    _train(tmp_path / "run", suite)
+    (tmp_path / "run" / "last.pt").unlink()
+    with pytest.raises(CheckpointError) as error:
+        _resumed(tmp_path / "run", suite)
+    message = str(error.value)
+    assert "last.pt: no such checkpoint, so the run cannot resume" in message
+    assert "(best.pt, final.pt present: was the disk full?)" in message
+    assert "start it again without --resume" in message
+
+
 def test_resume_refuses_episodes_and_random_states_it_cannot_continue(
     tmp_path: Path, suite: Path
 ) -> None:

@@ -454,6 +454,20 @@ class Trainer:
 
     def _resume(self) -> None:
         path = self.run_dir / "last.pt"
+        if not path.exists():
+            # A run stopped before its first checkpoint, or whose checkpoint could not be
+            # written (a full disk leaves best.pt, the smaller file, without last.pt).
+            present = sorted(p.name for p in self.run_dir.glob("*.pt"))
+            raise CheckpointError(
+                f"{path}: no such checkpoint, so the run cannot resume"
+                + (f" ({', '.join(present)} present: was the disk full?)" if present else "")
+                + (
+                    f"; it saves last.pt every {self.config.checkpoint_every:,} steps"
+                    if self.config.checkpoint_every
+                    else ""
+                )
+                + ": start it again without --resume (another --name, or remove the directory)"
+            )
         data = load_checkpoint(path)
         try:
             saved = TrainConfig.from_dict(data["train_config"])
