@@ -236,5 +236,7 @@ def test_a_ray_address_where_nothing_answers_is_refused_at_once(tmp_path: Path) 
         check_ray_address(f"127.0.0.1:{listening.getsockname()[1]}")  # something answers
     check_ray_address("auto")
     check_ray_address(None)
+    with pytest.raises(ConfigError, match="give one of the two"):
+        run_jobs([], tmp_path / "cache", workers=2, ray_address="auto")
     with pytest.raises(ConfigError, match="nothing answers"):
         run_jobs([], tmp_path / "cache", backend="ray", ray_address=f"127.0.0.1:{port}")

@@ -93,6 +93,11 @@ def choose_backend(backend: str, workers: int | None, ray_address: str | None) -
     cluster address is given, unless ``workers`` asks for local processes (0: this process)."""
     if backend not in BACKENDS:
         raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if ray_address is not None and workers is not None:
+        raise ConfigError(
+            "--workers counts local processes; with --ray-address the cluster's CPUs run the "
+            "jobs: give one of the two"
+        )
     if backend != "auto":
         return backend
     if ray_address is not None:
