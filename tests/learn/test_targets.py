@@ -8,7 +8,7 @@ from torch.testing import assert_close
 
 from midas.errors import ConfigError
 from midas.learn.networks import greedy_actions
-from midas.learn.targets import next_values, td_targets
+from midas.learn.targets import TDRule, next_values, td_targets
 from midas.names import TD_VARIANTS
 
 # Two next observations; Q[b, head, action].
@@ -67,18 +67,18 @@ TARGETS = {
 
 @pytest.mark.parametrize("variant", TD_VARIANTS)
 def test_td_targets_by_hand(variant: str) -> None:
-    y = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA)
+    y = td_targets(TDRule(variant), Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA)
     assert_close(y, torch.tensor(TARGETS[variant]))
 
 
 @pytest.mark.parametrize("variant", TD_VARIANTS)
 def test_termination_may_be_bool_and_stops_bootstrapping_only_where_set(variant: str) -> None:
-    as_bool = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED.bool(), GAMMA)
+    as_bool = td_targets(TDRule(variant), Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED.bool(), GAMMA)
     assert_close(as_bool, torch.tensor(TARGETS[variant]))
-    never = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, torch.zeros(2), GAMMA)
+    never = td_targets(TDRule(variant), Q_NEXT, Q_NEXT_LAGGED, REWARD, torch.zeros(2), GAMMA)
     nxt = torch.tensor(NEXT_VALUES[variant])
     assert_close(never, REWARD[:, None] + GAMMA * nxt)
-    always = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, torch.ones(2), GAMMA)
+    always = td_targets(TDRule(variant), Q_NEXT, Q_NEXT_LAGGED, REWARD, torch.ones(2), GAMMA)
     assert_close(always, REWARD[:, None].expand(-1, 2))
 
 
@@ -86,7 +86,7 @@ def test_termination_may_be_bool_and_stops_bootstrapping_only_where_set(variant:
 def test_targets_carry_no_gradient(variant: str) -> None:
     q_next = Q_NEXT.clone().requires_grad_(True)
     lagged = Q_NEXT_LAGGED.clone().requires_grad_(True)
-    y = td_targets(variant, q_next, lagged, REWARD, TERMINATED, GAMMA)
+    y = td_targets(TDRule(variant), q_next, lagged, REWARD, TERMINATED, GAMMA)
     assert not y.requires_grad
 
 
@@ -123,12 +123,13 @@ CONSISTENT_B0 = {"dqn": [3.0, 7.0], "double": [3.0, 7.0], "clipped": [3.0, 3.0],
 
 @pytest.mark.parametrize("variant", TD_VARIANTS)
 def test_consistent_operator_by_hand(variant: str) -> None:
-    y = td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, REPEAT, ACTION)
+    consistent = TDRule(variant, consistent_bellman=True)
+    y = td_targets(consistent, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, REPEAT, ACTION)
     b0 = [1.0 + GAMMA * v for v in CONSISTENT_B0[variant]]
     assert_close(y, torch.tensor([b0, TARGETS[variant][1]]))
     # Without repeats it is the plain target.
     none = td_targets(
-        variant,
+        consistent,
         Q_NEXT,
         Q_NEXT_LAGGED,
         REWARD,
@@ -139,15 +140,21 @@ def test_consistent_operator_by_hand(variant: str) -> None:
     )
     assert_close(none, torch.tensor(TARGETS[variant]))
     with pytest.raises(ConfigError, match="actions taken"):
-        td_targets(variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, REPEAT)
+        td_targets(consistent, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, REPEAT)
+    # Without the consistent operator the repeats are plain transitions.
+    plain = td_targets(TDRule(variant), Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, REPEAT)
+    assert_close(plain, torch.tensor(TARGETS[variant]))
 
 
 def test_per_transition_discounts() -> None:
     """n-step transitions: each bootstraps with its own γᵐ."""
     discount = torch.tensor([0.25, 0.5])
-    y = td_targets("dqn", Q_NEXT, Q_NEXT_LAGGED, REWARD, torch.zeros(2), discount)
+    y = td_targets(TDRule("dqn"), Q_NEXT, Q_NEXT_LAGGED, REWARD, torch.zeros(2), discount)
     # b0: 1 + 0.25 · [3, 7]; b1: -2 + 0.5 · [4, 6]
     assert_close(y, torch.tensor([[1.75, 2.75], [0.0, 1.0]]))
+
+
+TWIN_CONSISTENT = TDRule("twin", consistent_bellman=True)
 
 
 def test_a_standing_still_fixed_point_is_r_over_one_minus_gamma() -> None:
@@ -157,7 +164,7 @@ def test_a_standing_still_fixed_point_is_r_over_one_minus_gamma() -> None:
     r, gamma = torch.tensor([-0.15]), 0.99
     stop, repeat = torch.tensor([0]), torch.tensor([True])
     for _ in range(3000):
-        y = td_targets("twin", q, q, r, torch.zeros(1), gamma, repeat, stop)
+        y = td_targets(TWIN_CONSISTENT, q, q, r, torch.zeros(1), gamma, repeat, stop)
         q = q.clone()
         q[0, :, 0] = y[0]
     assert_close(q[0, :, 0], torch.full((2,), -15.0), atol=1e-3, rtol=0)
@@ -171,14 +178,15 @@ def test_the_fixed_point_target_of_a_repeat_by_hand() -> None:
     discount = torch.tensor([0.99, 0.99**3, 0.5])
     q = torch.zeros(3, 2, 2)
     q[2] = torch.tensor([[1.0, 3.0], [4.0, 2.0]])
+    rule = TDRule("dqn", consistent_bellman=True, repeat_fixed_point=True)
     y = td_targets(
-        "dqn", q, q, reward, terminated, discount, repeat, torch.zeros(3, dtype=torch.long), True
+        rule, q, q, reward, terminated, discount, repeat, torch.zeros(3, dtype=torch.long)
     )
     assert_close(y[0], torch.full((2,), -15.0))
     assert_close(y[1], torch.full((2,), -1.65 / (1 - 0.99**3)))
     assert_close(y[2], torch.tensor([1.0 + 0.5 * 3.0, 1.0 + 0.5 * 4.0]))
     ended = td_targets(
-        "dqn", q, q, reward, torch.ones(3), discount, repeat, torch.zeros(3, dtype=torch.long), True
+        rule, q, q, reward, torch.ones(3), discount, repeat, torch.zeros(3, dtype=torch.long)
     )
     assert_close(ended, reward[:, None].expand(-1, 2))
 
@@ -192,8 +200,9 @@ AL_GAPS = [[1.0, 6.5], [5.0, 9.0]]
 
 @pytest.mark.parametrize("variant", TD_VARIANTS)
 def test_advantage_learning_by_hand(variant: str) -> None:
+    rule = TDRule(variant, advantage_learning=0.5)
     y = td_targets(
-        variant,
+        rule,
         Q_NEXT,
         Q_NEXT_LAGGED,
         REWARD,
@@ -201,14 +210,13 @@ def test_advantage_learning_by_hand(variant: str) -> None:
         GAMMA,
         action=AL_ACTION,
         q_lagged=Q_NEXT_LAGGED,
-        advantage_learning=0.5,
     )
     plain = torch.tensor(TARGETS[variant])
     assert_close(y, plain - 0.5 * torch.tensor(AL_GAPS))
     # The greedy action's target is the plain one (its lagged gap is 0).
     greedy = Q_NEXT_LAGGED.argmax(dim=2)[:, 0]
     y = td_targets(
-        variant,
+        rule,
         Q_NEXT,
         Q_NEXT_LAGGED,
         REWARD,
@@ -216,13 +224,10 @@ def test_advantage_learning_by_hand(variant: str) -> None:
         GAMMA,
         action=greedy,
         q_lagged=Q_NEXT_LAGGED,
-        advantage_learning=0.5,
     )
     assert_close(y[:, 0], plain[:, 0])
     with pytest.raises(ConfigError, match="advantage learning needs"):
-        td_targets(
-            variant, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA, advantage_learning=0.5
-        )
+        td_targets(rule, Q_NEXT, Q_NEXT_LAGGED, REWARD, TERMINATED, GAMMA)
 
 
 def test_advantage_learning_widens_the_gap_by_one_over_one_minus_alpha() -> None:
@@ -235,7 +240,7 @@ def test_advantage_learning_widens_the_gap_by_one_over_one_minus_alpha() -> None
         new = q.clone()
         for a, r in ((0, 0.0), (1, 1.0)):
             y = td_targets(
-                "twin",
+                TDRule("twin", advantage_learning=alpha),
                 q,
                 q,
                 torch.tensor([r]),
@@ -243,7 +248,6 @@ def test_advantage_learning_widens_the_gap_by_one_over_one_minus_alpha() -> None
                 0.99,
                 action=torch.tensor([a]),
                 q_lagged=q,
-                advantage_learning=alpha,
             )
             new[0, :, a] = y[0]
         q = new
@@ -267,3 +271,10 @@ def test_the_pessimistic_rule_acts_on_the_heads_minimum() -> None:
     assert greedy_actions(q, "min").tolist() == [0, 1, 0]
     with pytest.raises(ConfigError, match="action_heads must be one of mean, min"):
         greedy_actions(q, "max")
+
+
+def test_the_rule_is_the_run_s_settings_passed_whole() -> None:
+    from midas.learn.config import preset
+
+    config = preset("cpu", "midas", loss="huber", consistent_bellman=True, advantage_learning=0.25)
+    assert TDRule.of(config) == TDRule("twin", "huber", True, False, 0.25)

@@ -12,6 +12,7 @@ from torch import Tensor
 from midas.bench.train import collect_transitions
 from midas.learn.networks import make_network
 from midas.learn.replay import Batch
+from midas.learn.targets import TDRule
 from midas.learn.update import (
     dqn_update,
     make_optimizer,
@@ -34,7 +35,7 @@ def _setup(seed: int = 0) -> tuple[torch.nn.Module, torch.nn.Module, Batch]:
 
 def _update(net: torch.nn.Module, lagged: torch.nn.Module, batch: Batch, **kwargs: object) -> float:
     optimizer = make_optimizer(net.parameters(), 1e-3)
-    loss, _, _ = dqn_update(net, lagged, optimizer, batch, "twin", **kwargs)  # type: ignore[arg-type]
+    loss, _, _ = dqn_update(net, lagged, optimizer, batch, TDRule("twin"), **kwargs)  # type: ignore[arg-type]
     return loss
 
 
@@ -84,9 +85,11 @@ def test_huber_loss_bounds_the_gradient_of_a_large_error() -> None:
     huber, mse = copy.deepcopy(net), copy.deepcopy(net)
     far = dataclasses.replace(batch, reward=batch.reward + 1000.0)
     loss_huber, _, _ = dqn_update(
-        huber, lagged, make_optimizer(huber.parameters(), 0.0), far, "dqn", loss="huber"
+        huber, lagged, make_optimizer(huber.parameters(), 0.0), far, TDRule("dqn", loss="huber")
     )
-    loss_mse, _, _ = dqn_update(mse, lagged, make_optimizer(mse.parameters(), 0.0), far, "dqn")
+    loss_mse, _, _ = dqn_update(
+        mse, lagged, make_optimizer(mse.parameters(), 0.0), far, TDRule("dqn")
+    )
     assert 2 * 900 < loss_huber < 2 * 1100
     assert loss_mse > 2 * 900**2
 
@@ -112,14 +115,14 @@ def test_td_errors_are_each_transitions_mean_absolute_error_over_the_heads() -> 
     heads of |r − Q(s, a)|; weights 0 make the loss 0 and leave the errors as they are."""
     net, lagged, batch = _setup(3)
     ended = dataclasses.replace(batch, terminated=torch.ones_like(batch.terminated))
-    _, q_taken, td_error = td_loss(net, lagged, ended, "twin")
+    _, q_taken, td_error = td_loss(net, lagged, ended, TDRule("twin"))
     with torch.no_grad():
         q = net(batch.obs, batch.mask, batch.beta)
     by_hand = (batch.reward[:, None] - taken_values(q, batch.action)).abs().mean(dim=1)
     torch.testing.assert_close(td_error, by_hand)
     assert td_error.shape == (len(batch.action),) and not td_error.requires_grad
     unweighted = dataclasses.replace(ended, weight=torch.zeros(16))
-    zero, _, same = td_loss(net, lagged, unweighted, "twin")
+    zero, _, same = td_loss(net, lagged, unweighted, TDRule("twin"))
     assert float(zero.detach()) == 0.0
     torch.testing.assert_close(same, td_error, rtol=0, atol=0)
     assert q_taken.shape == (16, 2)

@@ -42,6 +42,7 @@ from midas.errors import ConfigError
 from midas.learn.config import TrainConfig
 from midas.learn.networks import QNetwork
 from midas.learn.replay import stack_batches
+from midas.learn.targets import TDRule
 from midas.learn.trainer import Trainer
 from midas.learn.update import make_optimizer, td_loss
 
@@ -181,13 +182,9 @@ class TrainerGroup:
             functools.partial(self._forward, online),
             functools.partial(self._forward, self.lagged),
             batch,
-            cfg.variant,
+            TDRule.of(cfg),
             torch.no_grad,  # vmap's batched tensors do not enter inference mode
             online_next=functools.partial(self._forward, frozen),
-            loss=cfg.loss,
-            consistent_bellman=cfg.consistent_bellman,
-            repeat_fixed_point=cfg.repeat_fixed_point,
-            advantage_learning=cfg.advantage_learning,
         )
         self.optimizer.zero_grad(set_to_none=True)
         losses.sum().backward()  # type: ignore[no-untyped-call]

@@ -23,6 +23,7 @@ from midas.learn.attention_fast import EvaluationOrder
 from midas.learn.config import TrainConfig
 from midas.learn.networks import QNetwork, make_network
 from midas.learn.replay import Batch
+from midas.learn.targets import TDRule
 from midas.learn.update import Forward, dqn_update, make_optimizer, soft_update
 from midas.validate import is_finite_number
 
@@ -70,6 +71,8 @@ class Learner:
         plain: bool = False,
     ) -> None:
         self.config = config
+        #: How the updates form their targets, from the run's settings, passed whole.
+        self.rule = TDRule.of(config)
         shape = (num_rows, num_features)
         order: EvaluationOrder = "plain" if plain else "fast"
         self.net: QNetwork = make_network(config.model, *shape, order).to(device)
@@ -119,21 +122,16 @@ class Learner:
     def _step(
         self, batch: Batch, no_grad: Callable[[], AbstractContextManager[Any]]
     ) -> tuple[float, float, torch.Tensor]:
-        cfg = self.config
         return dqn_update(
             self.net,
             self.lagged_forward,
             self.optimizer,
             batch,
-            cfg.variant,
-            cfg.grad_clip,
+            self.rule,
+            self.config.grad_clip,
             self.net.parameters(),
             no_grad=no_grad,
             online_next=self.online_next,
-            loss=cfg.loss,
-            consistent_bellman=cfg.consistent_bellman,
-            repeat_fixed_point=cfg.repeat_fixed_point,
-            advantage_learning=cfg.advantage_learning,
         )
 
     def follow(self) -> None:

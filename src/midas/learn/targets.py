@@ -35,6 +35,10 @@ unchanged and every other action's falls by α times its gap, so at the fixed po
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
 import torch
 from torch import Tensor
 
@@ -69,8 +73,35 @@ def repeat_values(variant: str, q_next_lagged: Tensor, action: Tensor) -> Tensor
     return taken
 
 
+@dataclass(frozen=True)
+class TDRule:
+    """How a TD update forms its target and regresses on it: passed whole from the run's
+    settings (:meth:`of` a :class:`~midas.learn.config.TrainConfig`) through the learner to
+    :func:`midas.learn.update.td_loss` and :func:`td_targets`, so that a new option is a field
+    here and its use, not an argument threaded through every call.
+
+    Attributes:
+        variant: The TD target (:data:`TD_VARIANTS`).
+        loss: The regression loss, ``mse`` or ``huber``.
+        consistent_bellman: Repeats (the action taken again) bootstrap by the consistent operator.
+        repeat_fixed_point: ... to its fixed point (with ``consistent_bellman``).
+        advantage_learning: α ≥ 0: each target loses α times the lagged copy's action gap at s.
+    """
+
+    variant: str = "twin"
+    loss: str = "mse"
+    consistent_bellman: bool = False
+    repeat_fixed_point: bool = False
+    advantage_learning: float = 0.0
+
+    @classmethod
+    def of(cls, config: Any) -> TDRule:
+        """The rule of a run's settings (any object with these fields: a ``TrainConfig``)."""
+        return cls(**{f.name: getattr(config, f.name) for f in dataclasses.fields(cls)})
+
+
 def td_targets(
-    variant: str,
+    rule: TDRule,
     q_next: Tensor,
     q_next_lagged: Tensor,
     reward: Tensor,
@@ -78,18 +109,22 @@ def td_targets(
     discount: float | Tensor,
     repeat: Tensor | None = None,
     action: Tensor | None = None,
-    fixed_point: bool = False,
     q_lagged: Tensor | None = None,
-    advantage_learning: float = 0.0,
 ) -> Tensor:
-    """y (B, 2) = r + γ (1 − terminated) · next value, one target per head (no gradient).
+    """y (B, 2) = r + γ (1 − terminated) · next value, one target per head (no gradient), by
+    ``rule``'s variant.
 
-    ``discount`` is γ, or each transition's γᵐ (B,). With ``repeat`` (B,) bool and ``action``
-    (B,) int64, the repeats bootstrap by the consistent operator, or with ``fixed_point`` take
-    its fixed point as their target. With ``advantage_learning`` α > 0, ``q_lagged`` (B, 2, 2)
-    the lagged copies' Q-values of the observation itself and ``action`` the actions taken, each
-    head's target loses α·(maxₐ′ Q̄ᵢ(s, a′) − Q̄ᵢ(s, a)) (module docstring).
+    ``discount`` is γ, or each transition's γᵐ (B,). With ``rule.consistent_bellman``,
+    ``repeat`` (B,) bool and ``action`` (B,) int64, the repeats bootstrap by the consistent
+    operator, or with ``rule.repeat_fixed_point`` take its fixed point as their target. With
+    ``rule.advantage_learning`` α > 0, ``q_lagged`` (B, 2, 2) the lagged copies' Q-values of the
+    observation itself and ``action`` the actions taken, each head's target loses
+    α·(maxₐ′ Q̄ᵢ(s, a′) − Q̄ᵢ(s, a)) (module docstring).
     """
+    variant, fixed_point = rule.variant, rule.repeat_fixed_point
+    advantage_learning = rule.advantage_learning
+    if not rule.consistent_bellman:
+        repeat = None
     with torch.no_grad():
         nxt = next_values(variant, q_next, q_next_lagged)
         if repeat is not None and not fixed_point:

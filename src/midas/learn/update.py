@@ -11,7 +11,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from midas.learn.replay import Batch
-from midas.learn.targets import td_targets
+from midas.learn.targets import TDRule, td_targets
 
 Forward = Callable[[Tensor, Tensor, Tensor], Tensor]
 
@@ -55,25 +55,21 @@ def td_loss(
     online: Forward,
     lagged: Forward,
     batch: Batch,
-    variant: str,
+    rule: TDRule,
     no_grad: Callable[[], AbstractContextManager[Any]] = torch.inference_mode,
     online_next: Forward | None = None,
-    loss: str = "mse",
-    consistent_bellman: bool = False,
-    repeat_fixed_point: bool = False,
-    advantage_learning: float = 0.0,
 ) -> tuple[Tensor, Tensor, Tensor]:
-    """The regression of both heads' Q(s, a) on the variant's target: (loss, Q(s, a), |δ|), the
+    """The regression of both heads' Q(s, a) on ``rule``'s target: (loss, Q(s, a), |δ|), the
     last each transition's TD error |y − Q(s, a)| averaged over the heads (B,), without gradient.
 
     ``online`` and ``lagged`` map (obs, mask, beta) to Q-values (B, 2, 2); they may be compiled
     forwards of the networks. ``online_next`` (default ``online``) is the online network's forward
-    on s′, which needs no gradient (a forward compiled for inference, say). ``loss`` is mse or
-    huber, each transition's weighted by ``batch.weight`` where it has one; each transition
-    bootstraps with its own ``batch.discount`` (γᵐ), and with ``consistent_bellman`` its
-    repeats by the consistent operator, to its fixed point with
-    ``repeat_fixed_point``, and with ``advantage_learning`` α > 0 every target loses α times
-    the lagged copy's action gap at s, which costs one more lagged forward, on s
+    on s′, which needs no gradient (a forward compiled for inference, say). ``rule.loss`` is mse
+    or huber, each transition's weighted by ``batch.weight`` where it has one; each transition
+    bootstraps with its own ``batch.discount`` (γᵐ), and with ``rule.consistent_bellman`` its
+    repeats by the consistent operator, to its fixed point with ``rule.repeat_fixed_point``, and
+    with ``rule.advantage_learning`` α > 0 every target loses α times the lagged copy's action
+    gap at s, which costs one more lagged forward, on s
     (:func:`midas.learn.targets.td_targets`). The forwards on s′ run under
     ``no_grad``: inference mode (no autograd bookkeeping at all), or ``torch.no_grad`` for tools
     that cannot follow inference tensors (``FlopCounterMode``).
@@ -86,7 +82,7 @@ def td_loss(
     with no_grad():
         q_next_lagged = lagged(batch.next_obs, batch.next_mask, batch.beta)
         # Only the double-Q variants pick the next action with the current parameters.
-        needs_online = variant in ("twin", "double")
+        needs_online = rule.variant in ("twin", "double")
         if needs_online:
             forward = online if online_next is None else online_next
             q_next = forward(batch.next_obs, batch.next_mask, batch.beta)
@@ -94,28 +90,26 @@ def td_loss(
             q_next = q_next_lagged
         heads, actions = q.shape[-2:]
         q_lagged = None
-        if advantage_learning > 0.0:
+        if rule.advantage_learning > 0.0:
             q_lagged = lagged(batch.obs, batch.mask, batch.beta).reshape(-1, heads, actions)
 
         def flat(x: Tensor) -> Tensor:  # one batch of transitions (a no-op for one network)
             return x.reshape(-1, *x.shape[batch.action.dim() :])
 
         y = td_targets(
-            variant,
+            rule,
             flat(q_next).view(-1, heads, actions),
             flat(q_next_lagged).view(-1, heads, actions),
             flat(batch.reward),
             flat(batch.terminated),
             flat(batch.discount),
-            flat(batch.repeat) if consistent_bellman else None,
+            flat(batch.repeat) if rule.consistent_bellman else None,
             flat(batch.action),
-            repeat_fixed_point,
             q_lagged,
-            advantage_learning,
         ).view(q_taken.shape)
     y = y.clone()  # an ordinary tensor (the loss keeps its target for the backward pass)
     td_error = (y - q_taken.detach()).abs().mean(dim=-1)
-    return regression_loss(q_taken, y, loss, batch.weight), q_taken, td_error
+    return regression_loss(q_taken, y, rule.loss, batch.weight), q_taken, td_error
 
 
 def dqn_update(
@@ -123,31 +117,16 @@ def dqn_update(
     lagged: Forward,
     optimizer: torch.optim.Optimizer,
     batch: Batch,
-    variant: str,
+    rule: TDRule,
     grad_clip: float = 0.0,
     parameters: Iterable[torch.nn.Parameter] = (),
     no_grad: Callable[[], AbstractContextManager[Any]] = torch.inference_mode,
     online_next: Forward | None = None,
-    loss: str = "mse",
-    consistent_bellman: bool = False,
-    repeat_fixed_point: bool = False,
-    advantage_learning: float = 0.0,
 ) -> tuple[float, float, Tensor]:
     """One gradient step of :func:`td_loss` (the arguments are its own); returns (loss, mean
     Q(s, a), each transition's |δ|). ``parameters`` are clipped to ``grad_clip`` (norm) when it
     is > 0."""
-    value, q_taken, td_error = td_loss(
-        online,
-        lagged,
-        batch,
-        variant,
-        no_grad,
-        online_next,
-        loss,
-        consistent_bellman,
-        repeat_fixed_point,
-        advantage_learning,
-    )
+    value, q_taken, td_error = td_loss(online, lagged, batch, rule, no_grad, online_next)
     optimizer.zero_grad(set_to_none=True)
     value.backward()  # type: ignore[no-untyped-call]
     if grad_clip > 0:
