@@ -262,3 +262,65 @@ def test_random_gymnasium_calls_work_or_fail_cleanly(calls: list[tuple[str, Any]
                     assert env.observation_space.contains(obs)
             except (MidasError, gym.error.Error):
                 continue
+
+
+CARD_DOC = json.loads(
+    (
+        Path(__file__).resolve().parents[1] / "src/midas/learn/pretrained/midas-seed0.json"
+    ).read_text()
+)
+CARD_PATHS = [p for p in _paths(CARD_DOC) if len(p) <= 3]
+
+
+@FUZZ
+@given(st.data())
+def test_mutated_policy_cards_are_read_or_refused(
+    tmp_path_factory: pytest.TempPathFactory, data: st.DataObject
+) -> None:
+    """Issue 33, class 2: a card with a field dropped, retyped or mutated is refused by the
+    readers (`policies table`, `policies list`, the loader) naming the file, or read; never a
+    traceback."""
+    from midas.learn.pretrained import list_policies, results_table
+
+    doc = _mutated(CARD_DOC, data, CARD_PATHS)
+    try:
+        text = json.dumps(doc)
+    except (ValueError, RecursionError):
+        return
+    directory = tmp_path_factory.mktemp("cards")
+    (directory / "midas-seed0.json").write_text(text)
+    try:
+        results_table(list_policies(directory))
+    except MidasError as exc:
+        # One line naming the card: its file, or the policy (model/seed) a row belongs to.
+        message = str(exc)
+        named = isinstance(doc, dict) and f"{doc.get('model')}/{doc.get('seed')}" in message
+        assert "\n" not in message and ("midas-seed0.json" in message or named), message
+
+
+RUN_RECORD_DOC = {
+    "config": {"model": "midas", "seed": 0},
+    "counters": {"env_steps": 192000, "updates": 19200, "episodes": 2800},
+    "best_validation": {
+        "success": 99.5, "collision": 0.0, "timeout": 0.5, "time_to_finish": 70.1,
+        "env_steps": 88000.0,
+    },
+    "timing": {"acting_s": 150.0, "updates_s": 1900.0, "validation_s": 230.0, "sampling_s": 12.0},
+    "history": [{"env_steps": 4000, "validation": {"success": 90.0}}],
+    "git_commit": "0" * 40,
+    "versions": {"python": "3.11.7"},
+}  # fmt: skip
+RUN_RECORD_PATHS = _paths(RUN_RECORD_DOC)
+
+
+@FUZZ
+@given(st.data())
+def test_mutated_run_records_are_judged_without_error(data: st.DataObject) -> None:
+    """Issue 33, class 2: what ``policies export`` reads of a run's record is checked before any
+    work; a mutated record is named by its problem or accepted, never a traceback."""
+    from midas.learn.pretrained import run_record_problem
+
+    doc = _mutated(RUN_RECORD_DOC, data, RUN_RECORD_PATHS)
+    problem = run_record_problem(doc)
+    assert problem is None or isinstance(problem, str)
+    assert run_record_problem(RUN_RECORD_DOC) is None
