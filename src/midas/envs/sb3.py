@@ -88,7 +88,7 @@ class NeighborhoodSB3VecEnv(VecEnv):
         single = self.vector.single_observation_space
         space = spaces.flatten_space(single) if flatten else single
         super().__init__(num_envs, space, spaces.Discrete(2))
-        self._actions: NDArray[np.int64] | None = None
+        self._actions: NDArray[Any] | None = None
 
     @property
     def world(self) -> Any:
@@ -107,19 +107,10 @@ class NeighborhoodSB3VecEnv(VecEnv):
         return flatten_observations(obs) if self.flatten else obs
 
     def step_async(self, actions: NDArray[Any]) -> None:
+        # SB3's policies give (B,) or, for a Discrete space, sometimes (B, 1); the Gymnasium
+        # vector env's step checks the values.
         a = np.asarray(actions)
-        if a.shape == (self.num_envs, 1):
-            a = a.reshape(self.num_envs)
-        if (
-            a.shape != (self.num_envs,)
-            or a.dtype.kind not in "iub"
-            or not np.all((a == 0) | (a == 1))
-        ):
-            raise ConfigError(
-                f"actions must be an array of {self.num_envs} integers, each 0 or 1, got "
-                f"{repr(actions)[:80]}"
-            )
-        self._actions = a.astype(np.int64)
+        self._actions = a.reshape(self.num_envs) if a.shape == (self.num_envs, 1) else a
 
     def step_wait(self) -> tuple[Any, NDArray[np.float32], NDArray[np.bool_], list[dict[str, Any]]]:
         if self._actions is None:
