@@ -52,7 +52,10 @@ def main(argv: list[str] | None = None) -> int:
         planner = planner_by_name(name, sim)
         records = rollout(road, eval_config(sim, options), planner, specs)
         m = episode_metrics(records.outcome, records.steps)
-        rows.append({"checkpoint": path, "episodes": len(specs), **m})
+        # Each episode run's outcome (1 success, 2 collision, 3 timeout), in the order of the
+        # trials' episodes, so that intervals can be drawn over episodes and seeds.
+        outcomes = records.outcome.astype(int).tolist()
+        rows.append({"checkpoint": path, "episodes": len(specs), **m, "outcomes": outcomes})
         print(
             f"| {path} | {m['success']:.2f} / {m['collision']:.2f} / {m['timeout']:.2f} |",
             flush=True,
