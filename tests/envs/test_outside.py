@@ -148,6 +148,31 @@ def test_a_python_policy_over_the_observation(tmp_path: Path) -> None:
     assert _eval_rows(tmp_path, f"python:{module}:make", data) == expected
 
 
+def test_an_outside_policy_gets_replay_pages(tmp_path: Path) -> None:
+    from tests.test_cli_replay import _data, _records
+
+    module = tmp_path / "cautious.py"
+    module.write_text(
+        "import numpy as np\n\n"
+        "def make(sim_config):\n"
+        "    return lambda obs: (obs['mask'].sum(axis=1) <= 2).astype(np.int64)\n"
+    )
+    data, replays, records = tmp_path / "mine.json.gz", tmp_path / "pages", tmp_path / "r.csv"
+    dataset = _dataset(data, n=3)
+    planner = f"python:{module}:make"
+    argv = ["eval", "--planner", planner, "--dataset", str(data), "--trials", "1"]
+    assert (
+        main([*argv, "--records", str(records), "--replay", str(replays), "--replay-count", "3"])
+        == 0
+    )
+    rows = {r["episode"]: r for r in _records(records)}
+    for spec in dataset.episodes:
+        page = _data(replays / f"{spec.id}.html")
+        assert page["outcome"] == rows[spec.id]["outcome"]
+        assert "".join(map(str, page["ego_action"])) == rows[spec.id]["ego_actions"]
+        assert page["q_values"] is None and dict(page["info"])["planner"] == planner
+
+
 def test_a_python_planner_object_is_used_as_it_is(tmp_path: Path) -> None:
     module = tmp_path / "always.py"
     module.write_text(

@@ -69,9 +69,16 @@ def test_parallel_api_test_on_generic_episodes() -> None:
 
 def test_parallel_api_test_with_every_possible_agent_present() -> None:
     spec = make_spec((EAST_STRAIGHT, 0.0, 0.3), [(FAR_AWAY, 0.0, -0.2), (EAST_STRAIGHT, 30.0, 0.9)])
-    env = NeighborhoodParallelEnv(controlled=3, episodes=[spec])
+    # "all" over a data set stops at its largest episode: the three vehicles of this one.
+    env = NeighborhoodParallelEnv(episodes=[spec])
+    assert env.possible_agents == ["vehicle_0", "vehicle_1", "vehicle_2"]
     said = _checked(parallel_api_test, env, num_cycles=300)
     assert said == {_PROBE_WARNING + "; known: episode, num_agents"}, said
+    # A vehicle that no episode holds would be an agent that never appears.
+    for controlled in (4, [0, 3]):
+        with pytest.raises(ConfigError, match=r"vehicle\(s\) \[3\].*more than 3 vehicles"):
+            NeighborhoodParallelEnv(controlled=controlled, episodes=[spec])
+    assert NeighborhoodParallelEnv(controlled=[2], episodes=[spec]).possible_agents == ["vehicle_2"]
 
 
 @pytest.mark.parametrize("controlled", [4, [0, 3]])

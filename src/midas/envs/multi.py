@@ -101,15 +101,42 @@ def controlled_vehicles(controlled: object, max_agents: int) -> tuple[int, ...]:
     )
 
 
+def _vehicles_that_can_appear(
+    controlled: object, vehicles: tuple[int, ...], source: EpisodeSource
+) -> tuple[int, ...]:
+    """The controlled vehicles that an episode of ``source`` can hold: with a data set, those
+    below its largest episode's vehicle count (``"all"`` is cut there; a count or an index beyond
+    it is refused, since it would name an agent that never appears); generic episodes can hold
+    every slot.
+
+    Raises:
+        ConfigError: a count or index beyond every episode of the data set.
+    """
+    if not source.specs:
+        return vehicles
+    most = max(len(spec.vehicles) for spec in source.specs)
+    if controlled == "all" or max(vehicles) < most:
+        return tuple(k for k in vehicles if k < most)
+    beyond = [k for k in vehicles if k >= most]
+    raise ConfigError(
+        f"controlled names vehicle(s) {beyond}, but no episode of the data set holds more than "
+        f"{most} vehicles (indices 0–{most - 1})"
+    )
+
+
 class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: ignore[misc]
     """Many vehicles driven by the caller at once; the others run the TTC Oracle.
 
     **Agents**: ``"vehicle_k"`` is vehicle k of the episode (its index in
     ``EpisodeSpec.vehicles``: 0 is the spec's ego, then its agents in order). ``controlled``
     picks them: ``"all"`` (default), a count k (vehicles 0 … k − 1) or a sequence of vehicle
-    indices; ``possible_agents`` lists those. An episode's ``agents`` are the controlled vehicles
-    it holds (an episode with 6 vehicles has no ``vehicle_7``); the other vehicles are driven by
-    the Oracle, with ``SimConfig.action_noise``. Agents leave ``agents`` when they end.
+    indices; ``possible_agents`` lists those that can appear: with ``episodes``, ``"all"`` stops at
+    the data set's largest episode (a count or an index beyond it is refused), so an env whose
+    episodes all hold the same vehicles has every possible agent in every episode. An episode's
+    ``agents`` are the controlled vehicles it holds (an episode with 6 vehicles has no
+    ``vehicle_7``); the other vehicles (also those of a ``reset(options={"episode": ...})`` spec
+    beyond ``possible_agents``) are driven by the Oracle, with ``SimConfig.action_noise``. Agents
+    leave ``agents`` when they end.
 
     **Action** per agent ``Discrete(2)``: 0 = stop, 1 = go (drive v = 2.7β + 8.3 m/s along its
     route for one 0.1 s step). ``step`` takes exactly one action, an integer 0 or 1, for each
@@ -197,10 +224,12 @@ class NeighborhoodParallelEnv(ParallelEnv[str, Observation, int]):  # type: igno
         )
         cfg = self.sim_config
         N, F = cfg.max_agents, cfg.num_features
-        self.vehicles = controlled_vehicles(controlled, N)
         self.world = World(self.network, cfg, num_worlds=1)
         self.episodes = EpisodeSource(
             self.network, cfg, self.generic_config, episodes, datasets_dir
+        )
+        self.vehicles = _vehicles_that_can_appear(
+            controlled, controlled_vehicles(controlled, N), self.episodes
         )
         self.possible_agents: list[str] = [agent_name(k) for k in self.vehicles]
         self.agents: list[str] = []
