@@ -135,6 +135,31 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     return data
 
 
+def _check_counters(counters: Mapping[str, int], config: Any) -> None:
+    """The counters a run can have reached: every step advances each of its ``num_worlds``
+    worlds, the loop stops at the first step at or past ``total_steps``, and an episode lasts a
+    step at least (a doctored ``env_steps`` of 10¹² would resume as a finished run)."""
+    worlds = config.get("num_worlds") if isinstance(config, Mapping) else None
+    total = config.get("total_steps") if isinstance(config, Mapping) else None
+    steps = counters["env_steps"]
+    if type(worlds) is int and worlds > 0:
+        if steps % worlds:
+            raise ValueError(
+                f"field 'counters.env_steps' ({steps}) must be a multiple of "
+                f"train_config.num_worlds ({worlds}): each step advances every world"
+            )
+        if type(total) is int and steps >= total + worlds:
+            raise ValueError(
+                f"field 'counters.env_steps' ({steps}) lies beyond the run's total_steps "
+                f"({total}): its loop stops at the first step at or past them"
+            )
+    if counters["episodes"] > steps:
+        raise ValueError(
+            f"field 'counters.episodes' ({counters['episodes']}) exceeds the {steps} environment "
+            "steps: an episode lasts a step at least"
+        )
+
+
 def check_training_state(data: Mapping[str, Any]) -> None:
     """Check the plain parts of a training checkpoint that resuming restores (those present):
     counters, episodes under way, logs and random states. The worlds, the replay buffer and
@@ -166,6 +191,7 @@ def check_training_state(data: Mapping[str, Any]) -> None:
         or not all(type(v) is int and v >= 0 for v in counters.values())
     ):
         raise ValueError(f"field 'counters' must map {', '.join(COUNTERS)} to integers ≥ 0")
+    _check_counters(counters, data["train_config"])
     if "pending_updates" in data and not (
         is_finite_number(data["pending_updates"]) and data["pending_updates"] >= 0
     ):
@@ -195,8 +221,12 @@ def check_training_state(data: Mapping[str, Any]) -> None:
                 or (value.is_floating_point() and not bool(torch.isfinite(value).all()))
             ):
                 raise ValueError(f"field 'episodes.{name}' must be {worlds} finite values")
-            elif name == "length" and (value.is_floating_point() or bool((value < 0).any())):
-                raise ValueError(f"field 'episodes.length' must be {worlds} integers ≥ 0")
+            elif name in ("length", "explore_left") and (
+                value.is_floating_point() or bool((value < 0).any())
+            ):
+                raise ValueError(f"field 'episodes.{name}' must be {worlds} integers ≥ 0")
+            elif name == "explore_action" and not bool(((value == 0) | (value == 1)).all()):
+                raise ValueError(f"field 'episodes.explore_action' must be {worlds} actions 0 or 1")
     recent = data.get("recent", [])
     if not isinstance(recent, list) or not all(
         isinstance(r, list | tuple)
