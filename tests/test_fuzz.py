@@ -8,14 +8,16 @@ from __future__ import annotations
 import contextlib
 import copy
 import gzip
+import io
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from midas.errors import MidasError
@@ -324,3 +326,139 @@ def test_mutated_run_records_are_judged_without_error(data: st.DataObject) -> No
     problem = run_record_problem(doc)
     assert problem is None or isinstance(problem, str)
     assert run_record_problem(RUN_RECORD_DOC) is None
+
+
+# ---------------------------------------------------------------------- the CLI's inputs
+def _refused_in_one_line(argv: list[str], err: str, code: int) -> None:
+    """Exit 2 with one line of error (beside argparse's usage lines), no traceback."""
+    lines = [line for line in err.strip().splitlines() if not line.startswith(("usage:", " "))]
+    assert code == 2, (argv, err)
+    assert len(lines) == 1 and "Traceback" not in err, (argv, err)
+
+
+#: The inputs of a command whose output flag may name them (the flag, then what reads the file).
+ALIASED_COMMANDS: list[tuple[str, list[str], str]] = [
+    ("dataset", ["eval", "--planner", "oracle", "--dataset", "{input}"], "--dataset"),
+    ("map", ["simulate", "--episodes", "1", "--map", "{input}"], "--map"),
+    ("map", ["map", "show", "{input}"], "--map"),
+    ("checkpoint", ["eval", "--planner", "checkpoint:{input}", "--dataset", "test"], "--planner"),
+]
+
+
+@FUZZ
+@given(
+    st.sampled_from(ALIASED_COMMANDS),
+    st.sampled_from(["--json", "--records", "--out"]),
+    st.sampled_from(["as given", "absolute", "relative", "dotted", "link", "hard link"]),
+)
+def test_an_output_spelled_as_any_input_is_refused_and_the_input_kept(
+    command: tuple[str, list[str], str], flag: str, spelling: str
+) -> None:
+    """Issue 33, class 0: whatever spelling names an input file as an output (the path, its
+    absolute or relative form, a path through ``..``, a symbolic or hard link), the command is
+    refused in one line naming both flags, and no file is changed or added."""
+    import contextlib
+    import os
+    import tempfile
+
+    from midas.cli import main
+
+    kind, template, source = command
+    if (flag == "--out") != (template[:2] == ["map", "show"]):
+        return  # --out belongs to map show; --json and --records to the others
+    if flag == "--records" and template[0] != "eval":
+        return
+    with tempfile.TemporaryDirectory() as tmp, contextlib.chdir(tmp):
+        root = Path(tmp)
+        target = root / f"mine-{kind}.json"
+        target.write_text('{"not": "overwritten"}')
+        (root / "sub").mkdir()
+        output = {
+            "as given": str(target),
+            "absolute": str(target.resolve()),
+            "relative": target.name,
+            "dotted": str(root / "sub" / ".." / target.name),
+            "link": str(root / "link.json"),
+            "hard link": str(root / "hard.json"),
+        }[spelling]
+        if spelling == "link":
+            (root / "link.json").symlink_to(target)
+        elif spelling == "hard link":
+            os.link(target, root / "hard.json")
+        before = {p.name: p.read_bytes() for p in root.iterdir() if p.is_file()}
+        argv = [a.replace("{input}", str(target)) for a in template] + [flag, output]
+        with contextlib.redirect_stderr(io.StringIO()) as err:
+            code = main(argv)
+        _refused_in_one_line(argv, err.getvalue(), code)
+        assert f"{flag} {output}: is also what {source} reads" in err.getvalue(), err.getvalue()
+        after = {p.name: p.read_bytes() for p in root.iterdir() if p.is_file()}
+        assert after == before and sorted(p.name for p in root.iterdir()) == sorted(
+            [*before, "sub"]
+        )
+
+
+@pytest.fixture(scope="module")
+def alone_suite(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from tests.learn.scenes import write_alone_suite
+
+    return write_alone_suite(tmp_path_factory.mktemp("alone-suite"))
+
+
+#: Size-like inputs, the least value each is refused at on a machine of 16 GiB (8 GiB free)
+#: and 2 usable CPUs, and what the refusal says (a pattern).
+SIZE_INPUTS: list[tuple[str, int, str]] = [
+    ("simulate --episodes", 10**7, "generic episodes needs"),
+    (
+        "eval --trials",
+        10**6,
+        r"episode runs \(.* trials of 12 episodes\) needs|trials must be an integer in \[1, 1000000\]",
+    ),
+    ("train num_worlds", 10**6, "more than this machine's"),
+    ("train buffer_size", 10**7, "more than this machine's"),
+    ("train updates_per_episode_step", 129, "updates_per_episode_step must be at most 128"),
+    ("eval --threads", 3, "--threads: must be at most 2"),
+    ("train --threads", 3, "--threads: must be at most 2"),
+]
+
+
+@settings(FUZZ, max_examples=40)
+@given(st.sampled_from(SIZE_INPUTS), st.integers(min_value=0, max_value=10**12))
+def test_sizes_beyond_the_machine_are_refused_before_any_work(
+    alone_suite: Path,
+    tmp_path_factory: pytest.TempPathFactory,
+    monkeypatch: pytest.MonkeyPatch,
+    size: tuple[str, int, str],
+    excess: int,
+) -> None:
+    """Issue 33, class 1: every size-like input beyond what the machine holds is refused in one
+    line saying what it would need, before any work (no hang, no traceback, nothing written)."""
+    import contextlib
+
+    from midas.cli import main
+
+    monkeypatch.setattr("midas.validate.memory_bytes", lambda: (16 << 30, 8 << 30))
+    monkeypatch.setattr("midas.validate.usable_cpus", lambda: 2)
+    what, least, message = size
+    value = str(least + excess)
+    out = tmp_path_factory.mktemp("out")
+    suite = ["--datasets-dir", str(alone_suite)]
+    train = ["train", "--model", "mlp", "--preset", "smoke", "--out", str(out / "runs"), *suite]
+    argv = {
+        "simulate --episodes": ["simulate", "--episodes", value],
+        "eval --trials": ["eval", "--planner", "oracle", "--dataset", "validation", *suite,
+                          "--trials", value],
+        "train num_worlds": [*train, "--set", f"num_worlds={value}"],
+        "train buffer_size": [*train, "--set", f"buffer_size={value}"],
+        "train updates_per_episode_step": [*train, "--set", f"updates_per_episode_step={value}"],
+        "eval --threads": ["eval", "--planner", "oracle", "--dataset", "validation", *suite,
+                           "--threads", value],
+        "train --threads": [*train, "--threads", value],
+    }[what]  # fmt: skip
+    with contextlib.redirect_stderr(io.StringIO()) as err:
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse's own refusals
+            code = int(exc.code or 0)
+    _refused_in_one_line(argv, err.getvalue(), code)
+    assert re.search(message, err.getvalue()), (argv, err.getvalue())
+    assert list(out.iterdir()) == []

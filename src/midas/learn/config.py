@@ -22,6 +22,10 @@ LOSSES: tuple[str, ...] = ("mse", "huber")
 SCHEDULES: tuple[str, ...] = ("episodes", "steps")
 
 
+#: The most gradient updates per environment step a run may owe (high-replay-ratio studies of
+#: DQN go to a few dozen; a million per step hung a smoke run).
+MAX_UPDATES_PER_STEP = 128
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Settings of one training run (defaults: the paper's appendix C.2).
@@ -37,7 +41,7 @@ class TrainConfig:
         total_steps: Environment steps (ego transitions) to collect.
         num_worlds: Worlds acting in parallel.
         updates_per_episode_step: Gradient updates per environment step (paper: 1), owed as
-            ``update_schedule`` says.
+            ``update_schedule`` says; at most :data:`MAX_UPDATES_PER_STEP`.
         update_schedule: When the updates are owed: ``episodes`` (the paper: when an episode
             ends, as many as it had steps, times ``updates_per_episode_step``) or ``steps``
             (after every step of the worlds, ``num_worlds`` × ``updates_per_episode_step``, once
@@ -258,6 +262,12 @@ class TrainConfig:
             raise ConfigError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
         for name in ("lr", "eps_decay_steps", "updates_per_episode_step"):
             require_positive(name, getattr(self, name))
+        if self.updates_per_episode_step > MAX_UPDATES_PER_STEP:
+            raise ConfigError(
+                f"updates_per_episode_step must be at most {MAX_UPDATES_PER_STEP} (beyond the "
+                "replay ratios DQN is run at, a run that does not end), got "
+                f"{self.updates_per_episode_step:g}"
+            )
         for name in ("save_replay", "compile", "consistent_bellman", "repeat_fixed_point"):
             require_bool(name, getattr(self, name))
         require_number("grad_clip", self.grad_clip, 0.0)
