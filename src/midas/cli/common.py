@@ -1,5 +1,5 @@
-"""What the commands share: checks of their outputs before any work, and the map and the planner
-an argument names."""
+"""What the commands share: checks of their outputs before any work, and the map an argument
+names (the planner one names: :func:`midas.reproduce.policies.named_planner`)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ from typing import Any
 from midas.cli.options import STDOUT
 from midas.errors import MidasError
 from midas.io import check_writable_directory, write_atomic
-from midas.names import LOADED_PLANNER_PREFIXES
 
 
 def check_output(path: str | None, suffix: str | None = None) -> None:
@@ -127,18 +126,6 @@ def network(map_name_or_path: str | None) -> Any:
     from midas.roads.resolve import resolve_map
 
     return resolve_map(map_name_or_path)
-
-
-def planner(name: str, sim: Any, device: str = "cpu") -> Any:
-    """A planner by name (:func:`midas.learn.pretrained.planner_by_name`); rule-based ones
-    without importing torch."""
-    if name.startswith(LOADED_PLANNER_PREFIXES):
-        from midas.learn.pretrained import planner_by_name
-
-        return planner_by_name(name, sim, device=device)
-    from midas.planners.base import make_planner
-
-    return make_planner(name)
 
 
 def apply_threads(threads: int | None) -> None:

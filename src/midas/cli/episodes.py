@@ -37,6 +37,7 @@ from midas.names import (
     SUITE_NAMES,
     TIE_BREAKS,
 )
+from midas.reproduce.policies import named_planner
 
 
 def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -381,7 +382,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         epsilon=args.epsilon,
         num_worlds=args.worlds,
     )
-    planner = common.planner(args.planner, sim, args.device)
+    planner = named_planner(args.planner, sim, args.device)
     common.apply_threads(args.threads)
     with common.progress_bar(len(dataset) * args.trials, "episodes", args.quiet) as progress:
         evaluation = evaluate(network, sim, planner, dataset, options, progress=progress)

@@ -16,7 +16,8 @@ import numpy as np
 from midas.errors import ConfigError, MidasError
 from midas.evaluate.evaluation import trial_seed
 from midas.evaluate.trace import StepTrace, trace
-from midas.names import DEFAULT_DATASETS_DIR, INTERSECTION_KINDS, LOADED_PLANNER_PREFIXES
+from midas.names import DEFAULT_DATASETS_DIR, INTERSECTION_KINDS
+from midas.reproduce.policies import named_planner
 from midas.roads.network import RoadNetwork
 from midas.scenarios.datasets import EPISODE_KINDS, with_tie_break
 from midas.sim.config import SimConfig
@@ -46,16 +47,6 @@ def load_block_dataset(
         )
     episodes = list(load_suite_dataset(name, network, datasets_dir, sim).episodes)
     return [ep for ep in episodes if ep.kind == kind] if kind else episodes
-
-
-def _planner(name: str, sim: SimConfig) -> Any:
-    if name.startswith(LOADED_PLANNER_PREFIXES):
-        from midas.learn.pretrained import planner_by_name
-
-        return planner_by_name(name, sim)
-    from midas.planners.base import make_planner
-
-    return make_planner(name)
 
 
 @dataclasses.dataclass
@@ -165,7 +156,7 @@ def run_task(config: dict[str, Any]) -> dict[str, Any]:
     tr = trace(
         network,
         sim,
-        _planner(config["planner"], sim),
+        named_planner(config["planner"], sim),
         episodes.specs,
         num_worlds=int(config.get("num_worlds", 2048)),
         epsilon=float(config.get("epsilon", 0.0)),
@@ -260,8 +251,8 @@ def shadow_task(config: dict[str, Any]) -> dict[str, Any]:
         dataclasses.replace(with_tie_break(ep.spec, mode), seed=trial_seed(ep.spec.seed, 0))
         for ep in listed
     ]
-    shadows = [_planner(name, sim) for name in config["shadows"]]
-    driver = _planner(config["driver"], sim)
+    shadows = [named_planner(name, sim) for name in config["shadows"]]
+    driver = named_planner(config["driver"], sim)
     tr = trace(network, sim, driver, specs, shadows, num_worlds=2048)
     kinds = [ep.kind for ep in listed]
     left_turn = [_turns_left_at_t_intersection(network, spec.ego.route) for spec in specs]
