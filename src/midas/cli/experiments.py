@@ -38,9 +38,13 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     )
     p.add_argument(
         "--policies",
-        default="pretrained",
-        metavar="pretrained|RUNS_DIR",
-        help="the shipped policies (default) or a directory of `midas train` runs",
+        nargs="+",
+        default=None,
+        metavar="POLICY",
+        help="one or more of: pretrained (the shipped policies; the default), a directory of "
+        "`midas train` runs, a policy made outside the package (sb3:PATH, python:MODULE:NAME "
+        "or checkpoint:PATH, each optionally =LABEL; the label defaults to the file's stem), "
+        "which joins the experiments as one more planner",
     )
     p.add_argument("--out", default="results", help="report directory (default: %(default)s)")
     p.add_argument(

@@ -46,12 +46,12 @@ from midas.reproduce.pipeline import (
     BETA_SWEEP,
     TABLE_SETS,
     EpisodeStack,
-    Policy,
     agreement_sums,
     episode_stack,
     influence_stack,
     model_groups,
 )
+from midas.reproduce.policies import Policy
 from midas.sim.config import SimConfig
 
 Verdict = Literal["holds", "does not hold", "not resolved"]
@@ -151,6 +151,7 @@ class _Data:
 
     def __init__(self, policies: Sequence[Policy], results: Mapping[str, Any]) -> None:
         self.groups = model_groups(policies)
+        self.outside = [p.label for p in policies if p.outside]
         self.results = results
 
     def runs(self, planner: str, job: str) -> list[Mapping[str, Any]]:
@@ -517,6 +518,49 @@ def reward_claims(data: _Data, largest: int = 5) -> list[Claim]:
     ]
 
 
+def outside_claims(data: _Data) -> list[Claim]:
+    """The paper's rankings of MIDAS against the other learned models (Table 1 on both sets,
+    experiment 6 at each intersection kind), each again against every policy made outside the
+    package (``--policies sb3:…``): rows of their own (the id of the paper's row, then
+    ``-vs-LABEL``), so that the paper's rows stay its own."""
+    checks = [
+        (
+            f"table1-{metric}-{block}",
+            metric,
+            block,
+            None,
+            f"fewer {metric}s than {{}} on {block} (%)",
+        )
+        for metric in ("collision", "timeout")
+        for block in TABLE_SETS
+    ] + [
+        (
+            f"intersection-safest-{kind}",
+            "collision",
+            "test",
+            kind,
+            f"fewer collisions than {{}} at {kind}s (test, %)",
+        )
+        for kind in INTERSECTION_KINDS
+    ]
+    out = []
+    for label in data.outside:
+        for key, metric, block, kind, words in checks:
+            found = _fewest(data, metric, [label], 0.0, block, kind)
+            if found is not None:
+                out.append(
+                    Claim(
+                        f"{key}-vs-{label}",
+                        "Table 1" if kind is None else "Exp. 6, Table 2",
+                        f"MIDAS has {words.format(label)}",
+                        "not in the paper: a policy of --policies",
+                        found[1],
+                        found[0],
+                    )
+                )
+    return out
+
+
 def claims(
     policies: Sequence[Policy], results: Mapping[str, Any], sim: SimConfig | None = None
 ) -> list[dict[str, str]]:
@@ -532,5 +576,6 @@ def claims(
         + driver_type_claims(data)
         + intersection_claims(data)
         + reward_claims(data)
+        + outside_claims(data)
     )
     return [asdict(c) for c in found]

@@ -24,16 +24,21 @@ from midas.reproduce.pipeline import (
     MAP_IMAGE_KEY,
     SPLITS,
     TASKS,
-    Policy,
     assemble,
     by_cost,
     dataset_name,
     plan,
-    pretrained_policies,
+)
+from midas.reproduce.policies import (
+    Policy,
+    named_planner,
+    read_policy_values,
     rule_policies,
     run_policies,
+    unique_labels,
 )
 from midas.reproduce.report import write_report
+from midas.sim.config import SimConfig
 
 #: ``--budget``: the training preset and the seeds of each model.
 BUDGETS: dict[str, tuple[str, tuple[int, ...]]] = {
@@ -109,7 +114,7 @@ def train_jobs(budget: str, runs_dir: Path, datasets_dir: str, hashes: dict[str,
 def reproduce(
     out: str | os.PathLike[str] = "results",
     *,
-    policies: str = "pretrained",
+    policies: str | Sequence[str] | None = None,
     budget: str | None = None,
     datasets_dir: str = DEFAULT_DATASETS_DIR,
     map_path: str | None = None,
@@ -127,9 +132,13 @@ def reproduce(
     Args:
         out: The report's directory; its ``cache/`` holds every job's result, so a rerun skips
             finished jobs.
-        policies: ``pretrained`` (the shipped policies) or a directory of ``midas train`` runs.
+        policies: One or more of ``pretrained`` (the shipped policies), a directory of ``midas
+            train`` runs, and policies made outside the package (``sb3:PATH``,
+            ``python:MODULE:NAME``, ``checkpoint:PATH``, each optionally ``=LABEL``:
+            :func:`midas.reproduce.policies.outside_policy`), each one more planner of the
+            experiments. Default: ``pretrained`` (with ``budget``: none).
         budget: Train the policies first (``smoke``, ``cpu`` or ``paper``) into ``out/runs``;
-            then ``policies`` must be ``pretrained`` (it is not used).
+            then ``policies`` may name only policies made outside the package.
         datasets_dir: The suite.
         map_path: A built-in map's name or a map file (None: the built-in neighborhood).
         workers, backend, ray_address: How the jobs run (:func:`midas.reproduce.jobs.run_jobs`).
@@ -159,20 +168,28 @@ def reproduce(
     if map_path is not None:
         code["map"] = map_hash
     hashes = suite_hashes(datasets_dir, wanted, map_hash)
-    if budget is not None and policies != "pretrained":
-        raise ConfigError("--budget trains the policies itself: leave --policies out")
-    chosen: list[Policy] = []
-    if budget is None:  # checked before anything is written
-        chosen = pretrained_policies() if policies == "pretrained" else run_policies(policies)
+    values = [policies] if isinstance(policies, str) else list(policies or ())
+    if not values and budget is None:
+        values = ["pretrained"]
+    chosen = read_policy_values(values)
+    if budget is not None and (chosen.pretrained or chosen.runs_dirs):
+        raise ConfigError(
+            "--budget trains the policies itself: leave --policies out (or give it only "
+            "policies made outside the package: sb3:, python:, checkpoint:)"
+        )
+    learned: list[Policy] = [] if budget is not None else chosen.learned()
+    for p in chosen.outside:  # a file that does not load fails here, not in every job
+        named_planner(p.planner, SimConfig())
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"--out {str(out_dir)!r}: cannot make it ({exc.strerror})") from None
     cache = out_dir / "cache"
     train_report = None
-    runs_dir: Path | None = None if policies == "pretrained" else Path(policies)
+    runs_dirs = list(chosen.runs_dirs)
     if budget is not None:
         runs_dir = out_dir / "runs"
+        runs_dirs = [runs_dir]
         runs_dir.mkdir(parents=True, exist_ok=True)
         train_report = run_jobs(
             train_jobs(budget, runs_dir, datasets_dir, {**hashes, **code}),
@@ -182,8 +199,8 @@ def reproduce(
             ray_address=ray_address,
             progress=progress,
         )
-        chosen = run_policies(runs_dir)
-    every = rule_policies() + chosen
+        learned = run_policies(runs_dir)
+    every = unique_labels(rule_policies() + learned + list(chosen.outside))
     jobs = by_cost(
         [
             dataclasses.replace(job, inputs={**job.inputs, **code})
@@ -204,7 +221,7 @@ def reproduce(
     data["split"] = on
     data[MAP_IMAGE_KEY] = _map_image(network)
     extra: dict[str, str] = {}
-    curves_source = _plot_training_curves(runs_dir, out_dir / "training-curves")
+    curves_source = _plot_training_curves(runs_dirs, chosen.pretrained, out_dir / "training-curves")
     if curves_source is not None:
         extra["training-curves"] = (
             "Appendix D.1, training curves: validation success, collision and timeout of the "
@@ -215,7 +232,9 @@ def reproduce(
     provenance["code_sha256"] = code["code"]
     provenance["budget"] = budget
     # Where the policies came from; provenance["policies"] keeps each one's hash.
-    provenance["policy_source"] = policies if budget is None else f"trained: {budget}"
+    provenance["policy_source"] = " ".join(
+        values if budget is None else [f"trained: {budget}", *values]
+    )
     provenance["training_curves_source"] = curves_source
     provenance["split"] = {"on": on, "sets": roles, "influence_seed": influence_seed}
     write_report(out_dir, data, provenance, extra)
@@ -240,20 +259,21 @@ def _map_image(network: Any) -> Any:
 MAP_FIGURE_PX = 1400
 
 
-def _plot_training_curves(runs_dir: Path | None, out: Path) -> str | None:
-    """The training curves of the runs under ``runs_dir`` (from their logs, ``run.json``), or
-    (None) of the shipped policies (from the histories on their cards); where they came from,
-    or None where there is none."""
+def _plot_training_curves(runs_dirs: Sequence[Path], cards: bool, out: Path) -> str | None:
+    """The training curves of the runs under ``runs_dirs`` (from their logs, ``run.json``), or
+    (with none, and ``cards``) of the shipped policies (from the histories on their cards);
+    where they came from, or None where there is none."""
     from midas.viz.curves import Histories, plot_histories, read_histories
 
-    by_model: Histories
-    if runs_dir is not None:
-        by_model = read_histories(sorted(p.parent for p in runs_dir.glob("*/run.json")))
-        source = f"recomputed from the runs' logs ({runs_dir}/*/run.json)"
-    else:
+    by_model: Histories = {}
+    source = ""
+    if runs_dirs:
+        by_model = read_histories(sorted(p.parent for d in runs_dirs for p in d.glob("*/run.json")))
+        where = ", ".join(f"{d}/*/run.json" for d in runs_dirs)
+        source = f"recomputed from the runs' logs ({where})"
+    elif cards:
         from midas.learn.pretrained import list_policies
 
-        by_model = {}
         for card in list_policies():
             if card.get("history"):
                 by_model.setdefault(card["model"], []).append(card["history"])

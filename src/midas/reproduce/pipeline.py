@@ -8,18 +8,13 @@ draws and writes them.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from midas.errors import ConfigError
 from midas.evaluate.metrics import (
     METRICS,
     episode_metrics,
@@ -29,10 +24,11 @@ from midas.evaluate.metrics import (
     with_intervals,
 )
 from midas.evaluate.stats import bootstrap_ratio
-from midas.io import read_input
-from midas.names import INTERSECTION_KINDS, MODELS, RULE_PLANNERS, TIE_BREAKS
+from midas.names import INTERSECTION_KINDS, MODELS, TIE_BREAKS
 from midas.reproduce import experiments as X
 from midas.reproduce.jobs import Job
+from midas.reproduce.policies import Policy
+from midas.reproduce.policies import rule_policies as rule_policies
 from midas.sim.config import SimConfig
 from midas.viz.curves import mean_std_over_runs
 
@@ -75,71 +71,6 @@ def dataset_name(spec: str) -> str:
     return spec.partition(":")[0]
 
 
-@dataclass(frozen=True)
-class Policy:
-    """A planner of the experiments: a rule-based one (``seed`` None) or a learned policy."""
-
-    model: str
-    seed: int | None
-    planner: str
-    sha256: str = ""
-
-    @property
-    def label(self) -> str:
-        return self.model if self.seed is None else f"{self.model}-{self.seed}"
-
-
-def rule_policies() -> list[Policy]:
-    return [Policy(name, None, name) for name in RULE_PLANNERS]
-
-
-def pretrained_policies() -> list[Policy]:
-    """The shipped policies (``pretrained:MODEL/SEED``)."""
-    from midas.learn.pretrained import list_policies
-
-    return [
-        Policy(
-            c["model"], int(c["seed"]), f"pretrained:{c['model']}/{c['seed']}", c["weights_sha256"]
-        )
-        for c in list_policies()
-    ]
-
-
-def run_policies(runs_dir: str | os.PathLike[str]) -> list[Policy]:
-    """The best checkpoints of the finished training runs under ``runs_dir`` (each directory
-    with a ``run.json`` and a ``best.pt``; ``checkpoint:PATH``).
-
-    Raises:
-        ConfigError: if ``runs_dir`` holds no finished run, or a run's record is unreadable.
-    """
-    root = Path(runs_dir)
-    if not root.is_dir():
-        raise ConfigError(f"--policies {str(root)!r}: not a directory of training runs")
-    policies = []
-    for record_path in sorted(root.glob("*/run.json")):
-        best = record_path.parent / "best.pt"
-        if not best.is_file():
-            continue
-        try:
-            config = json.loads(read_input(record_path, "run record", ConfigError))["config"]
-            model, seed = str(config["model"]), int(config["seed"])
-        except ConfigError:
-            raise
-        except (ValueError, KeyError, TypeError, RecursionError) as exc:
-            raise ConfigError(f"{record_path}: not the record of a training run ({exc})") from None
-        if model not in MODELS:
-            raise ConfigError(f"{record_path}: unknown model {model!r}")
-        digest = hashlib.sha256(best.read_bytes()).hexdigest()
-        policies.append(Policy(model, seed, f"checkpoint:{best}", digest))
-    if not policies:
-        raise ConfigError(f"--policies {str(root)!r}: no finished run (run.json and best.pt)")
-    labels = [p.label for p in policies]
-    if len(set(labels)) != len(labels):
-        dup = sorted({x for x in labels if labels.count(x) > 1})
-        raise ConfigError(f"--policies {str(root)!r}: more than one run of {', '.join(dup)}")
-    return sorted(policies, key=lambda p: (MODELS.index(p.model), p.seed))
-
-
 def plan(
     policies: Sequence[Policy],
     dataset_hashes: Mapping[str, str],
@@ -149,7 +80,9 @@ def plan(
     influence_shifts: Sequence[int] | None = None,
     influence_seed: int = INFLUENCE_SEED,
 ) -> list[Job]:
-    """Every job of the experiments for ``policies`` (rule-based and learned).
+    """Every job of the experiments for ``policies``: rule-based (over :data:`RULE_TRIALS`
+    trials, under both tie-breaks), learned and made outside (once, greedy and with ε =
+    :data:`PAPER_EPSILON`); experiment 4 (the shadow jobs) for the learned models.
 
     Args:
         policies: The planners.
@@ -174,7 +107,7 @@ def plan(
         return {"name": role, "dataset": sets[role], "trials": trials, **extra}
 
     for policy in policies:
-        trials = RULE_TRIALS if policy.seed is None else 1
+        trials = RULE_TRIALS if policy.rule_based else 1
         own = {**inputs, f"policy:{policy.label}": policy.sha256}
         base = {**common, "planner": policy.planner, "tie_break": "uniform"}
         for noise in NOISE_SWEEP:
@@ -194,7 +127,7 @@ def plan(
             jobs.append(
                 Job(f"run/{policy.label}/noise={noise:g}", f"{TASKS}:run_task", config, own)
             )
-        if policy.seed is not None:
+        if not policy.rule_based:
             config = {
                 **base,
                 "action_noise": 0.0,
@@ -209,7 +142,7 @@ def plan(
                     own,
                 )
             )
-        if policy.seed is None:
+        if policy.rule_based:
             for noise in (0.0, 0.1):
                 config = {
                     **base,
@@ -349,8 +282,9 @@ def _row(
     block: str,
     kind: int | None = None,
 ) -> dict[str, Any] | None:
-    """One model's row: over the trials of a rule-based planner, or over a learned model's
-    seeds (each seed's value kept), each metric with its interval (:func:`episode_stack`)."""
+    """One planner's row: over the trials of a rule-based planner or of a policy made outside,
+    or over a learned model's seeds (each seed's value kept), each metric with its interval
+    (:func:`episode_stack`)."""
     stack = episode_stack(policies, results, job, block, kind)
     if stack is None:
         return None
@@ -413,16 +347,20 @@ def agreement_sums(result: Mapping[str, Any], below_s: float) -> tuple[Any, Any,
 
 
 def model_groups(policies: Sequence[Policy]) -> dict[str, list[Policy]]:
-    """Planner name → its policies (one for a rule-based planner, the seeds of a model), rule
-    planners first, then the models in the paper's order."""
+    """Planner name → its policies (one for a rule-based planner, the seeds of a model, one for
+    a policy made outside under its label), rule planners first, then the models in the
+    paper's order, then the policies made outside in their order."""
     groups: dict[str, list[Policy]] = {}
     for p in policies:
-        if p.seed is None:
+        if p.rule_based:
             groups.setdefault(p.model, []).append(p)
     for model in MODELS:
         seeds = [p for p in policies if p.model == model and p.seed is not None]
         if seeds:
             groups[model] = seeds
+    for p in policies:
+        if p.outside:
+            groups[p.label] = [p]
     return groups
 
 
@@ -458,7 +396,7 @@ def assemble(
     # The tie-break modes of the rule-based planners.
     ties: dict[str, Any] = {}
     for name, members in groups.items():
-        if members[0].seed is not None:
+        if not members[0].rule_based:
             continue
         for mode in TIE_BREAKS:
             for noise in (0.0, 0.1):

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from midas.io import write_atomic
-from midas.names import DEFAULT_MAP, INTERSECTION_KINDS, RULE_PLANNERS, TIE_BREAKS, display_name
+from midas.names import DEFAULT_MAP, INTERSECTION_KINDS, MODELS, TIE_BREAKS, display_name
 from midas.reproduce import paper
 from midas.reproduce.experiments import INFLUENCE_REGIONS
 from midas.reproduce.figures import METRIC_TITLES, figures
@@ -127,7 +127,9 @@ def _tables(data: Mapping[str, Any]) -> list[Table]:
             t.add(
                 [
                     display_name(name),
-                    f"ours ({runs} {'seeds' if name not in RULE_PLANNERS else 'trials'})",
+                    f"ours ({runs} seeds)"
+                    if name in MODELS
+                    else f"ours ({runs} trial{'' if runs == 1 else 's'})",
                     *cells,
                 ]
             )
