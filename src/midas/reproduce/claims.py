@@ -1,21 +1,6 @@
 """The paper's claims, each checked against its intervals: one row per claim with the paper's
-figure, ours with its 95 % interval, and a verdict computed from the intervals.
-
-A verdict is one of :data:`VERDICTS`: *holds* where the intervals support the claim, *does not
-hold* where they contradict it, *not resolved* where they do neither at this many seeds and
-episodes. The rules (each a function below, tested on constructed data):
-
-- "X has fewer collisions than Y" (:func:`better`): the interval of mean(X) − mean(Y) from the
-  paired bootstrap (:func:`midas.evaluate.stats.compare`) lies below 0: holds; above 0: does not
-  hold; it contains 0: not resolved.
-- "X has the fewest of all" (:func:`all_of`): holds where X is resolved better than every other
-  planner, does not hold where any other is resolved better than X, else not resolved.
-- "unchanged" (:func:`within`): the difference's interval lies inside ±``UNCHANGED_MARGIN``
-  points: holds; wholly outside it: does not hold; else not resolved.
-- "flat across driver types" (:func:`flat`): every value's interval inside one band of
-  ``FLAT_WIDTH`` points: holds; two values surely further apart than that: does not hold.
-- "more than 94 %" (:func:`exceeds`): the interval lies above the bound: holds; below it: does
-  not hold; it contains the bound: not resolved.
+figure, ours with its 95 % interval, and a verdict computed from the intervals by the rules of
+:mod:`midas.reproduce.verdicts` (*holds*, *does not hold*, *not resolved*).
 
 Rates of steps (experiment 3's go %, fig. 6, experiment 4's agreement, A.1's reward per step)
 are pooled per episode and resampled with their episodes (:func:`midas.evaluate.stats.
@@ -25,43 +10,46 @@ bootstrap_ratio`): the steps of one episode are never treated as independent sam
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
-from typing import Any, Literal, cast
+from dataclasses import asdict
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from midas.evaluate.stats import (
-    Comparison,
-    Interval,
-    bootstrap_mean,
-    bootstrap_ratio,
-    compare,
-    compare_ratios,
-)
-from midas.names import CLAIM_VERDICTS, INTERSECTION_KINDS, MODELS, display_name
+from midas.evaluate.stats import bootstrap_mean, bootstrap_ratio, compare, compare_ratios
+from midas.names import INTERSECTION_KINDS, MODELS, display_name
 from midas.reproduce import experiments as X
 from midas.reproduce import paper
-from midas.reproduce.pipeline import (
-    BETA_SWEEP,
-    TABLE_SETS,
-    EpisodeStack,
-    agreement_sums,
-    episode_stack,
-    influence_stack,
-    model_groups,
-)
 from midas.reproduce.policies import Policy
+from midas.reproduce.protocol import BETA_SWEEP, TABLE_SETS, Results, RunJob, ShadowKey
+from midas.reproduce.rows import agreement_sums, influence_stack
+from midas.reproduce.verdicts import (
+    FLAT_WIDTH,
+    SUBJECT,
+    UNCHANGED_MARGIN,
+    VERDICTS,
+    Claim,
+    ClaimData,
+    all_of,
+    better,
+    ci_text,
+    exceeds,
+    fewest,
+    flat,
+    within,
+)
 from midas.sim.config import SimConfig
 
-Verdict = Literal["holds", "does not hold", "not resolved"]
-VERDICTS = cast(tuple[Verdict, ...], CLAIM_VERDICTS)
-#: A rate counts as unchanged within this many percentage points (about the paper's own std of
-#: MIDAS's test collision rate, 0.66).
-UNCHANGED_MARGIN = 0.5
-#: A rate counts as flat across the driver types when all of it lies in a band this wide,
-#: percentage points.
-FLAT_WIDTH = 1.0
+__all__ = [
+    "VERDICTS",
+    "Claim",
+    "all_of",
+    "better",
+    "claims",
+    "exceeds",
+    "flat",
+    "within",
+]
 #: The paper's bound on the ego's go % in the ambiguous region of experiment 3.
 AMBIGUOUS_GO_PCT = 94.0
 #: Fig. 6's "small TTC, collision immediate": the first bin of τ₁₁, seconds.
@@ -71,129 +59,6 @@ INTERACTIVE_TAU10_S = 1.0
 #: A.1's reward per step counts as consistent across densities when all of it lies in a band
 #: this wide (a fifth of the reward of a step going at β = 0, 1.5).
 REWARD_FLAT_WIDTH = 0.3
-_SUBJECT = "midas"
-
-
-@dataclass(frozen=True)
-class Claim:
-    """One row of the claims table.
-
-    Attributes:
-        id: A short stable key (``table1-collision-test``).
-        section: Where the paper makes the claim.
-        claim: The claim in a few words.
-        paper: The paper's figure.
-        ours: Ours, each value with its 95 % interval.
-        verdict: One of :data:`VERDICTS`.
-    """
-
-    id: str
-    section: str
-    claim: str
-    paper: str
-    ours: str
-    verdict: Verdict
-
-
-def better(comparison: Comparison | Interval, lower_is_better: bool = True) -> Verdict:
-    """Whether X (the comparison's first planner) is better than Y, from the comparison or the
-    interval of X − Y."""
-    difference = comparison.difference if isinstance(comparison, Comparison) else comparison
-    if difference.high < 0:
-        return "holds" if lower_is_better else "does not hold"
-    if difference.low > 0:
-        return "does not hold" if lower_is_better else "holds"
-    return "not resolved"
-
-
-def all_of(verdicts: Sequence[Verdict]) -> Verdict:
-    """A claim made of parts: holds where every part holds, does not hold where any does not."""
-    if not verdicts:
-        raise ValueError("a claim needs at least one part")
-    if "does not hold" in verdicts:
-        return "does not hold"
-    return "holds" if all(v == "holds" for v in verdicts) else "not resolved"
-
-
-def within(difference: Interval, margin: float = UNCHANGED_MARGIN) -> Verdict:
-    """Whether a difference is within ±``margin``."""
-    if -margin <= difference.low and difference.high <= margin:
-        return "holds"
-    if difference.low > margin or difference.high < -margin:
-        return "does not hold"
-    return "not resolved"
-
-
-def flat(intervals: Sequence[Interval], width: float = FLAT_WIDTH) -> Verdict:
-    """Whether the values lie in one band ``width`` wide."""
-    if max(ci.high for ci in intervals) - min(ci.low for ci in intervals) <= width:
-        return "holds"
-    if max(ci.low for ci in intervals) - min(ci.high for ci in intervals) > width:
-        return "does not hold"
-    return "not resolved"
-
-
-def exceeds(interval: Interval, bound: float) -> Verdict:
-    """Whether a value is above ``bound``."""
-    if interval.low > bound:
-        return "holds"
-    if interval.high < bound:
-        return "does not hold"
-    return "not resolved"
-
-
-def _ci(ci: Interval) -> str:
-    return f"{ci.estimate:.2f} [{ci.low:.2f}, {ci.high:.2f}]"
-
-
-class _Data:
-    """The per-episode stacks of every planner, looked up by planner, job and block."""
-
-    def __init__(self, policies: Sequence[Policy], results: Mapping[str, Any]) -> None:
-        self.groups = model_groups(policies)
-        self.outside = [p.label for p in policies if p.outside]
-        self.results = results
-
-    def runs(self, planner: str, job: str) -> list[Mapping[str, Any]]:
-        """The finished results of ``job`` (a template with ``{label}``) of ``planner``'s runs
-        (none unless all of them finished)."""
-        members = self.groups.get(planner, [])
-        found = [self.results.get(job.format(label=p.label)) for p in members]
-        return [r for r in found if r is not None] if all(r is not None for r in found) else []
-
-    def stack(
-        self, planner: str, noise: float, block: str, kind: str | None = None
-    ) -> EpisodeStack | None:
-        members = self.groups.get(planner)
-        if members is None:
-            return None
-        k = None if kind is None else INTERSECTION_KINDS.index(kind)
-        return episode_stack(members, self.results, f"run/{{label}}/noise={noise:g}", block, k)
-
-
-def _fewest(
-    data: _Data,
-    metric: str,
-    rivals: Sequence[str],
-    noise: float,
-    block: str,
-    kind: str | None = None,
-) -> tuple[Verdict, str] | None:
-    """MIDAS against each rival on ``metric`` (lower is better): the verdict and our figures."""
-    subject = data.stack(_SUBJECT, noise, block, kind)
-    others = {r: data.stack(r, noise, block, kind) for r in rivals}
-    if subject is None or any(s is None for s in others.values()):
-        return None
-    parts, words = [], [f"MIDAS {_ci(bootstrap_mean(subject.values[metric], subject.strata))}"]
-    for rival, stack in others.items():
-        assert stack is not None
-        c = compare(subject.values[metric], stack.values[metric], subject.strata)
-        parts.append(better(c))
-        words.append(
-            f"{display_name(rival)} {_ci(bootstrap_mean(stack.values[metric], stack.strata))} "
-            f"(MIDAS − {display_name(rival)} [{c.difference.low:.2f}, {c.difference.high:.2f}])"
-        )
-    return all_of(parts), "; ".join(words)
 
 
 def _paper_rank(metric: str, block: str) -> str:
@@ -201,14 +66,14 @@ def _paper_rank(metric: str, block: str) -> str:
     return ", ".join(f"{display_name(m)} {paper.TABLE1[m][block][metric][0]:.2f}" for m in learned)
 
 
-def table1_claims(data: _Data) -> list[Claim]:
+def table1_claims(data: ClaimData) -> list[Claim]:
     """Table 1: MIDAS has the fewest collisions and the fewest timeouts of the learned models,
     on test and on test-interaction."""
-    rivals = [m for m in MODELS if m != _SUBJECT]
+    rivals = [m for m in MODELS if m != SUBJECT]
     out = []
     for metric in ("collision", "timeout"):
         for block in TABLE_SETS:
-            found = _fewest(data, metric, rivals, 0.0, block)
+            found = fewest(data, metric, rivals, 0.0, block)
             if found is None:
                 continue
             out.append(
@@ -224,13 +89,13 @@ def table1_claims(data: _Data) -> list[Claim]:
     return out
 
 
-def noise_claims(data: _Data) -> list[Claim]:
+def noise_claims(data: ClaimData) -> list[Claim]:
     """Experiment 2: with noise 0.1 on the other agents' actions MIDAS's collision rate is
     unchanged, and lower than the Oracle's, on test and on test-interaction."""
     out = []
     for block in TABLE_SETS:
-        clean = data.stack(_SUBJECT, 0.0, block)
-        noisy = data.stack(_SUBJECT, 0.1, block)
+        clean = data.stack(SUBJECT, 0.0, block)
+        noisy = data.stack(SUBJECT, 0.1, block)
         if clean is not None and noisy is not None:
             c = compare(noisy.values["collision"], clean.values["collision"], clean.strata)
             out.append(
@@ -240,13 +105,13 @@ def noise_claims(data: _Data) -> list[Claim]:
                     f"MIDAS's collision rate on {block} is unchanged under action noise 0.1 "
                     f"(within ±{UNCHANGED_MARGIN:g} points)",
                     "similar collision rates (fig. 4 against fig. 3)",
-                    f"noise 0 {_ci(bootstrap_mean(clean.values['collision'], clean.strata))}; "
-                    f"noise 0.1 {_ci(bootstrap_mean(noisy.values['collision'], noisy.strata))}; "
-                    f"difference {_ci(c.difference)}",
+                    f"noise 0 {ci_text(bootstrap_mean(clean.values['collision'], clean.strata))}; "
+                    f"noise 0.1 {ci_text(bootstrap_mean(noisy.values['collision'], noisy.strata))}; "
+                    f"difference {ci_text(c.difference)}",
                     within(c.difference),
                 )
             )
-        found = _fewest(data, "collision", ["oracle"], 0.1, block)
+        found = fewest(data, "collision", ["oracle"], 0.1, block)
         if found is not None:
             out.append(
                 Claim(
@@ -261,14 +126,14 @@ def noise_claims(data: _Data) -> list[Claim]:
     return out
 
 
-def driver_type_claims(data: _Data) -> list[Claim]:
+def driver_type_claims(data: ClaimData) -> list[Claim]:
     """Experiment 5 and appendix D.3: MIDAS collides less than every other learned model at
     every ego driver type; its collision and timeout rates are flat across them; it finishes
     sooner as β rises."""
     blocks = [f"beta={b:g}" for b in BETA_SWEEP]
-    rivals = [m for m in MODELS if m != _SUBJECT]
+    rivals = [m for m in MODELS if m != SUBJECT]
     out = []
-    per_beta = [_fewest(data, "collision", rivals, 0.0, b) for b in blocks]
+    per_beta = [fewest(data, "collision", rivals, 0.0, b) for b in blocks]
     if all(p is not None for p in per_beta):
         parts = [p for p in per_beta if p is not None]
         out.append(
@@ -282,7 +147,7 @@ def driver_type_claims(data: _Data) -> list[Claim]:
                 all_of([v for v, _ in parts]),
             )
         )
-    stacks = [data.stack(_SUBJECT, 0.0, b) for b in blocks]
+    stacks = [data.stack(SUBJECT, 0.0, b) for b in blocks]
     if all(s is not None for s in stacks):
         found = [s for s in stacks if s is not None]
         for metric, section, words in (
@@ -297,7 +162,9 @@ def driver_type_claims(data: _Data) -> list[Claim]:
                     f"MIDAS's {metric} rate is flat across the ego driver types "
                     f"(within a {FLAT_WIDTH:g}-point band)",
                     words,
-                    "; ".join(f"β={b:g} {_ci(ci)}" for b, ci in zip(BETA_SWEEP, cis, strict=True)),
+                    "; ".join(
+                        f"β={b:g} {ci_text(ci)}" for b, ci in zip(BETA_SWEEP, cis, strict=True)
+                    ),
                     flat(cis),
                 )
             )
@@ -310,25 +177,25 @@ def driver_type_claims(data: _Data) -> list[Claim]:
                 f"MIDAS finishes sooner at β = {BETA_SWEEP[-1]:g} than at β = {BETA_SWEEP[0]:g} "
                 "(steps)",
                 "decreasing time-to-finish as the driver type increases",
-                f"β={BETA_SWEEP[0]:g} {_ci(bootstrap_mean(low.values['time_to_finish'], low.strata))}; "
-                f"β={BETA_SWEEP[-1]:g} {_ci(bootstrap_mean(high.values['time_to_finish'], high.strata))}; "
-                f"difference {_ci(c.difference)}",
+                f"β={BETA_SWEEP[0]:g} {ci_text(bootstrap_mean(low.values['time_to_finish'], low.strata))}; "
+                f"β={BETA_SWEEP[-1]:g} {ci_text(bootstrap_mean(high.values['time_to_finish'], high.strata))}; "
+                f"difference {ci_text(c.difference)}",
                 better(c),
             )
         )
     return out
 
 
-def intersection_claims(data: _Data) -> list[Claim]:
+def intersection_claims(data: ClaimData) -> list[Claim]:
     """Experiment 6 and Table 2: MIDAS's collision rate is lower than the other models' at each
     kind of intersection (the other learned models and the Car Follower)."""
-    rivals = ["car-follower", *(m for m in MODELS if m != _SUBJECT)]
+    rivals = ["car-follower", *(m for m in MODELS if m != SUBJECT)]
     out = []
     for kind in INTERSECTION_KINDS:
-        found = _fewest(data, "collision", rivals, 0.0, "test", kind)
+        found = fewest(data, "collision", rivals, 0.0, "test", kind)
         if found is None:
             continue
-        ref = paper.TABLE2.get(_SUBJECT, {}).get(kind)
+        ref = paper.TABLE2.get(SUBJECT, {}).get(kind)
         figures = (
             ", ".join(
                 f"{display_name(m)} {paper.TABLE2[m][kind]['collision'][0]:.2f}"
@@ -351,11 +218,11 @@ def intersection_claims(data: _Data) -> list[Claim]:
     return out
 
 
-def influence_claims(data: _Data, dt: float) -> list[Claim]:
+def influence_claims(data: ClaimData, dt: float) -> list[Claim]:
     """Experiment 3 (fig. 5), in the interaction window: MIDAS goes at more than 94 % of the
     steps in the ambiguous region, less where the agent comes first, more again where the site
     is clear before it arrives."""
-    members = data.groups.get(_SUBJECT)
+    members = data.groups.get(SUBJECT)
     stack = None if members is None else influence_stack(members, data.results, "window", dt)
     if stack is None:
         return []
@@ -363,7 +230,7 @@ def influence_claims(data: _Data, dt: float) -> list[Claim]:
     if any((den.sum(axis=1) == 0).any() for _, den in regions.values()):
         return []
     cis = {name: bootstrap_ratio(*r, stack.shift) for name, r in regions.items()}
-    words = "; ".join(f"{name} {_ci(ci)}" for name, ci in cis.items())
+    words = "; ".join(f"{name} {ci_text(ci)}" for name, ci in cis.items())
     out = [
         Claim(
             "influence-ambiguous",
@@ -371,7 +238,7 @@ def influence_claims(data: _Data, dt: float) -> list[Claim]:
             f"MIDAS goes at more than {AMBIGUOUS_GO_PCT:g} % of the steps where the arrivals "
             "are within 0.3 s of each other (interaction window, %)",
             f"more than {AMBIGUOUS_GO_PCT:g} % (yellow region)",
-            f"ambiguous {_ci(cis['ambiguous'])}",
+            f"ambiguous {ci_text(cis['ambiguous'])}",
             exceeds(cis["ambiguous"], AMBIGUOUS_GO_PCT),
         )
     ]
@@ -398,7 +265,7 @@ def influence_claims(data: _Data, dt: float) -> list[Claim]:
                 "Exp. 3, fig. 5",
                 f"{words_claim} (interaction window, %)",
                 paper_words,
-                f"{words}; {x} − {y} {_ci(d)}",
+                f"{words}; {x} − {y} {ci_text(d)}",
                 better(d),
             )
         )
@@ -425,10 +292,10 @@ def _small_ttc_go(runs: Sequence[Mapping[str, Any]]) -> tuple[Any, Any, Any]:
     return 100.0 * np.stack(num), np.stack(den), kinds
 
 
-def ttc_claims(data: _Data) -> list[Claim]:
+def ttc_claims(data: ClaimData) -> list[Claim]:
     """Experiment 3, fig. 6: at the smallest both-go TTC MIDAS goes less often than the MLP."""
-    subject = data.runs(_SUBJECT, "run/{label}/noise=0")
-    rival = data.runs("mlp", "run/{label}/noise=0")
+    subject = data.runs(SUBJECT, RunJob(0.0))
+    rival = data.runs("mlp", RunJob(0.0))
     if not subject or not rival or any("episode" not in r for r in (*subject, *rival)):
         return []
     x, y = _small_ttc_go(subject), _small_ttc_go(rival)
@@ -442,32 +309,32 @@ def ttc_claims(data: _Data) -> list[Claim]:
             f"where τ₁₁ < {SMALL_TTC_S:g} s with an agent in range, MIDAS goes less often than "
             "the MLP (test, % of steps)",
             "MIDAS less likely to proceed than MLP",
-            f"MIDAS {_ci(bootstrap_ratio(*x))}; MLP {_ci(bootstrap_ratio(*y))}; "
-            f"MIDAS − MLP {_ci(d)}",
+            f"MIDAS {ci_text(bootstrap_ratio(*x))}; MLP {ci_text(bootstrap_ratio(*y))}; "
+            f"MIDAS − MLP {ci_text(d)}",
             better(d),
         )
     ]
 
 
-def agreement_claims(data: _Data) -> list[Claim]:
+def agreement_claims(data: ClaimData) -> list[Claim]:
     """Experiment 4: in highly interactive situations MIDAS decides as the Oracle does more
     often than the other learned models."""
-    shadows = {m: data.results.get(f"shadow/{m}") for m in MODELS}
+    shadows = {m: data.results.get(ShadowKey(m)) if m in data.groups else None for m in MODELS}
     if any(r is None for r in shadows.values()):
         return []
     sums = {m: agreement_sums(r, INTERACTIVE_TAU10_S) for m, r in shadows.items() if r is not None}
     if any((den.sum(axis=1) == 0).any() for _, den, _ in sums.values()):
         return []
-    subject = sums[_SUBJECT]
+    subject = sums[SUBJECT]
     parts = []
-    words = [f"MIDAS {_ci(bootstrap_ratio(*subject))}"]
+    words = [f"MIDAS {ci_text(bootstrap_ratio(*subject))}"]
     for model in MODELS:
-        if model == _SUBJECT:
+        if model == SUBJECT:
             continue
         d = compare_ratios(subject[:2], sums[model][:2], subject[2])
         parts.append(better(d, lower_is_better=False))
         words.append(
-            f"{display_name(model)} {_ci(bootstrap_ratio(*sums[model]))} "
+            f"{display_name(model)} {ci_text(bootstrap_ratio(*sums[model]))} "
             f"(MIDAS − {display_name(model)} [{d.low:.2f}, {d.high:.2f}])"
         )
     return [
@@ -484,10 +351,10 @@ def agreement_claims(data: _Data) -> list[Claim]:
     ]
 
 
-def reward_claims(data: _Data, largest: int = 5) -> list[Claim]:
+def reward_claims(data: ClaimData, largest: int = 5) -> list[Claim]:
     """Appendix A.1: MIDAS's reward per step is consistent across the number of agents in the
     ego's observation range (each count's mean reward per step in one band)."""
-    runs = data.runs(_SUBJECT, "run/{label}/noise=0")
+    runs = data.runs(SUBJECT, RunJob(0.0))
     if not runs or any("episode" not in r for r in runs):
         return []
     count, kinds = _traced_test(runs[0])
@@ -512,13 +379,13 @@ def reward_claims(data: _Data, largest: int = 5) -> list[Claim]:
             "MIDAS's mean reward per step is consistent across the agents in its range (all "
             f"counts in a band {REWARD_FLAT_WIDTH:g} wide; test)",
             "consistent across situations of different difficulty (box plot)",
-            "; ".join(f"{k} agents {_ci(ci)}" for k, ci in zip(labels, cis, strict=True)),
+            "; ".join(f"{k} agents {ci_text(ci)}" for k, ci in zip(labels, cis, strict=True)),
             flat(cis, REWARD_FLAT_WIDTH),
         )
     ]
 
 
-def outside_claims(data: _Data) -> list[Claim]:
+def outside_claims(data: ClaimData) -> list[Claim]:
     """The paper's rankings of MIDAS against the other learned models (Table 1 on both sets,
     experiment 6 at each intersection kind), each again against every policy made outside the
     package (``--policies sb3:…``): rows of their own (the id of the paper's row, then
@@ -546,7 +413,7 @@ def outside_claims(data: _Data) -> list[Claim]:
     out = []
     for label in data.outside:
         for key, metric, block, kind, words in checks:
-            found = _fewest(data, metric, [label], 0.0, block, kind)
+            found = fewest(data, metric, [label], 0.0, block, kind)
             if found is not None:
                 out.append(
                     Claim(
@@ -562,11 +429,13 @@ def outside_claims(data: _Data) -> list[Claim]:
 
 
 def claims(
-    policies: Sequence[Policy], results: Mapping[str, Any], sim: SimConfig | None = None
+    policies: Sequence[Policy],
+    results: Mapping[str, Any] | Results,
+    sim: SimConfig | None = None,
 ) -> list[dict[str, str]]:
     """Every claim that the jobs' results allow checking, as plain rows (:class:`Claim`); a
     claim whose jobs have not all finished is left out."""
-    data = _Data(policies, results)
+    data = ClaimData(policies, results)
     found = (
         table1_claims(data)
         + noise_claims(data)

@@ -20,15 +20,7 @@ from midas.names import DEFAULT_DATASETS_DIR, MODELS
 from midas.provenance import PACKAGES, versions
 from midas.reproduce.claims import claims
 from midas.reproduce.jobs import Job, JobReport, run_jobs
-from midas.reproduce.pipeline import (
-    MAP_IMAGE_KEY,
-    SPLITS,
-    TASKS,
-    assemble,
-    by_cost,
-    dataset_name,
-    plan,
-)
+from midas.reproduce.pipeline import assemble, by_cost, plan
 from midas.reproduce.policies import (
     Policy,
     named_planner,
@@ -37,6 +29,7 @@ from midas.reproduce.policies import (
     run_policies,
     unique_labels,
 )
+from midas.reproduce.protocol import MAP_IMAGE_KEY, SPLITS, TASKS, Results, dataset_name
 from midas.reproduce.report import write_report
 from midas.sim.config import SimConfig
 
@@ -146,7 +139,7 @@ def reproduce(
         sets: Role → data set, for smaller suites in tests (default: those of ``on``).
         influence_shifts: Experiment 3's shifts (steps; default: −3 s … 3 s by 0.1 s).
         on: ``test`` (the paper's experiments) or ``validation``: their validation twins
-            (:data:`midas.reproduce.pipeline.SPLITS`), where a learner's choices are made.
+            (:data:`midas.reproduce.protocol.SPLITS`), where a learner's choices are made.
         argv: The command line, recorded in the report.
     """
     start = time.perf_counter()
@@ -214,8 +207,9 @@ def reproduce(
     )
     if train_report is not None:
         report.failures.update(train_report.failures)
-    data = assemble(every, report.results)
-    data["claims"] = claims(every, report.results)
+    results = Results(report.results, failed=report.failures)
+    data = assemble(every, results)
+    data["claims"] = claims(every, results)
     network = _network(map_path)
     data["map"] = network.name
     data["split"] = on

@@ -11,7 +11,7 @@ import numpy as np
 
 from midas.names import display_name
 from midas.reproduce.experiments import INFLUENCE_REGION_BOUNDS
-from midas.reproduce.pipeline import (
+from midas.reproduce.protocol import (
     BETA_SWEEP,
     FRAMES_KEY,
     MAP_IMAGE_KEY,

@@ -22,7 +22,7 @@ from midas.names import DEFAULT_MAP, INTERSECTION_KINDS, MODELS, TIE_BREAKS, dis
 from midas.reproduce import paper
 from midas.reproduce.experiments import INFLUENCE_REGIONS
 from midas.reproduce.figures import METRIC_TITLES, figures
-from midas.reproduce.pipeline import IMAGE_KEYS, PAPER_EPSILON, TABLE_SETS
+from midas.reproduce.protocol import IMAGE_KEYS, PAPER_EPSILON, TABLE_SETS
 
 
 def _cell(entry: Mapping[str, Any] | tuple[float, float] | None) -> str:

@@ -1,0 +1,35 @@
+"""The experiments of ``midas reproduce``, one module each, in the order of the report.
+
+Each module gives what it adds to the run: ``run_blocks(policy, planning)``, the blocks it
+needs of a planner's run jobs (:data:`midas.reproduce.protocol.RunBlocks`; the experiments that
+read one run job share it), ``jobs(policies, planning)``, jobs of its own, and
+``assemble(context)``, its sections of the report's data, read through typed keys. Any of them
+may be missing. :data:`midas.reproduce.pipeline.SECTIONS` lists the modules: adding an
+experiment is one new module and one entry there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from midas.reproduce.policies import Policy
+from midas.reproduce.protocol import Results
+from midas.sim.config import SimConfig
+
+
+@dataclass(frozen=True)
+class Context:
+    """What an experiment's assembly reads.
+
+    Attributes:
+        policies: Every planner of the run.
+        groups: Planner name → its policies (:func:`midas.reproduce.rows.model_groups`).
+        results: The jobs' results, by typed key.
+        sim: The simulator's settings (its step, for experiment 3).
+    """
+
+    policies: Sequence[Policy]
+    groups: dict[str, list[Policy]]
+    results: Results
+    sim: SimConfig

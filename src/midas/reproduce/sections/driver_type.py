@@ -1,0 +1,33 @@
+"""Experiment 5: the test set with the ego's driver type β fixed (once each)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from midas.reproduce.policies import Policy
+from midas.reproduce.protocol import BETA_SWEEP, Planning, RunBlocks, RunJob
+from midas.reproduce.rows import planner_row
+from midas.reproduce.sections import Context
+
+
+def beta_block(beta: float) -> str:
+    """The name of the block of driver type ``beta``."""
+    return f"beta={beta:g}"
+
+
+def run_blocks(policy: Policy, planning: Planning) -> list[RunBlocks]:
+    blocks = [
+        {**planning.block("test", 1, ego_beta=beta), "name": beta_block(beta)}
+        for beta in BETA_SWEEP
+    ]
+    return [(RunJob(0.0), blocks, {})]
+
+
+def assemble(context: Context) -> dict[str, Any]:
+    betas: dict[str, Any] = {}
+    for name, members in context.groups.items():
+        for beta in BETA_SWEEP:
+            row = planner_row(members, context.results, RunJob(0.0), beta_block(beta))
+            if row is not None:
+                betas.setdefault(name, {})[f"{beta:g}"] = row
+    return {"driver_type": betas}
