@@ -3,7 +3,11 @@
 
 The single-agent step (:func:`step_world`, the ego driven from outside) and the multi-agent step
 (:func:`step_vehicles_world`, any set of vehicles driven from outside) share the action noise,
-the stalemate breaker, the motion and the reward terms.
+the stalemate breaker, the motion and goals (:func:`_move_vehicles`), the collision rule
+(:func:`_mark_collisions`), the removal of vehicles from the world (:func:`_remove_marked`) and
+the reward terms. They differ where their episodes do: in the single step the ego's success or
+collision ends the episode with the ego (and the vehicle it hit) left in the world, and no
+collision is looked for once the ego reached its goal.
 """
 
 from __future__ import annotations
@@ -192,6 +196,76 @@ def _advance(st: WorldState, c: Constants, b: int, i: int) -> bool:
 
 
 @njit(cache=True, inline="always")
+def _move_vehicles(
+    st: WorldState, c: Constants, b: int, act: np.ndarray, reached: np.ndarray
+) -> None:
+    """Move every active vehicle of world b that goes this step (``act``: (N,) bool; its
+    ``moving`` flag set from it) along its route; mark in ``reached`` ((N,) bool, every slot
+    written) the vehicles that reached their goal."""
+    active, moving = st.active[b], st.moving[b]
+    for i in range(active.shape[0]):
+        reached[i] = False
+        if not active[i]:
+            continue
+        moving[i] = act[i]
+        if act[i] and _advance(st, c, b, i):
+            reached[i] = True
+
+
+@njit(cache=True, inline="always")
+def _mark_collisions(
+    c: Constants, active: np.ndarray, horizon: np.ndarray, hit: np.ndarray, spared: int
+) -> bool:
+    """The collision rule: mark in ``hit`` ((N,) bool, left as it is elsewhere) both vehicles of
+    every pair of active vehicles whose footprints (``horizon[:, 0]``: (N, 3) x, y in metres,
+    heading in radians) collide, except the pairs with slot ``spared`` (-1: none): neither of
+    those is marked. Whether ``spared`` collides."""
+    spared_collides = False
+    n_slots = active.shape[0]
+    for i in range(n_slots):
+        if not active[i]:
+            continue
+        for j in range(i + 1, n_slots):
+            if active[j] and collides(
+                c,
+                horizon[i, 0, 0],
+                horizon[i, 0, 1],
+                horizon[i, 0, 2],
+                horizon[j, 0, 0],
+                horizon[j, 0, 1],
+                horizon[j, 0, 2],
+            ):
+                if i == spared or j == spared:
+                    spared_collides = True
+                else:
+                    hit[i] = True
+                    hit[j] = True
+    return spared_collides
+
+
+@njit(cache=True, inline="always")
+def _remove_marked(active: np.ndarray, marked: np.ndarray, controlled: np.ndarray) -> int:
+    """Take every vehicle marked in ``marked`` ((N,) bool; unmarked after) out of the world: the
+    number of them that are Oracle-driven (not ``controlled``, (N,) bool)."""
+    oracle_driven = 0
+    for i in range(active.shape[0]):
+        if marked[i]:
+            active[i] = False
+            marked[i] = False
+            if not controlled[i]:
+                oracle_driven += 1
+    return oracle_driven
+
+
+@njit(cache=True, inline="always")
+def _record_outcome(vehicle_outcome: np.ndarray, marked: np.ndarray, outcome: int) -> None:
+    """Set ``outcome`` as the outcome of every vehicle marked in ``marked`` ((N,) bool)."""
+    for i in range(marked.shape[0]):
+        if marked[i]:
+            vehicle_outcome[i] = outcome
+
+
+@njit(cache=True, inline="always")
 def _stands_still(
     i: int,
     act: np.ndarray,
@@ -251,7 +325,7 @@ def step_world(st: WorldState, buf: Buffers, c: Constants, b: int, ego_action: i
     Order: actions (ego given, agents by their drivers), stalemate breaker, action noise, motion along
     the routes, goals, collisions, reward terms, time limit.
     """
-    active, moving, horizon = st.active[b], st.moving[b], st.horizon[b]
+    active, horizon = st.active[b], st.horizon[b]
     stop_weight = st.stop_weight[b]
     reward_terms, act = buf.reward_terms[b], buf.action_taken[b]
     forced, removed, queue, parent = buf.forced[b], buf.removed[b], buf.queue[b], buf.parent[b]
@@ -268,50 +342,18 @@ def step_world(st: WorldState, buf: Buffers, c: Constants, b: int, ego_action: i
     act[0] = ego_action != 0
     break_stalemates(stop_weight, act, active, forced, queue, parent, ego_only)
     _apply_noise(st.seed[b], st.t[b], act, active, ego_only, c.action_noise)
-    ego_done = False
-    for i in range(n_slots):
-        removed[i] = False
-        if not active[i]:
-            continue
-        moving[i] = act[i]
-        if not act[i]:
-            continue
-        if _advance(st, c, b, i):
-            if i == 0:
-                ego_done = True
-                st.outcome[b] = SUCCESS
-            else:
-                removed[i] = True
-    for i in range(1, n_slots):
-        if removed[i]:
-            active[i] = False
-            removed[i] = False
+    _move_vehicles(st, c, b, act, removed)
+    ego_done = bool(removed[0])
+    if ego_done:
+        # The ego's success ends the episode; it stays in the world (its last observation).
+        st.outcome[b] = SUCCESS
+        removed[0] = False
+    _remove_marked(active, removed, ego_only)
     ego_collision = False
     if not ego_done:
-        for i in range(n_slots):
-            if not active[i]:
-                continue
-            for j in range(i + 1, n_slots):
-                if not active[j]:
-                    continue
-                if collides(
-                    c,
-                    horizon[i, 0, 0],
-                    horizon[i, 0, 1],
-                    horizon[i, 0, 2],
-                    horizon[j, 0, 0],
-                    horizon[j, 0, 1],
-                    horizon[j, 0, 2],
-                ):
-                    if i == 0:
-                        ego_collision = True
-                    else:
-                        removed[i] = True
-                        removed[j] = True
-        for i in range(1, n_slots):
-            if removed[i]:
-                active[i] = False
-                st.bg_collisions[b] += 1
+        # The ego's collision ends the episode: the ego and the vehicle it hit stay in the world.
+        ego_collision = _mark_collisions(c, active, horizon, removed, 0)
+        st.bg_collisions[b] += _remove_marked(active, removed, ego_only)
     st.t[b] += 1
     # Stalemate: the ego and everyone in its observation range stood still this step.
     still = _stands_still(0, act, active, horizon, c)
@@ -347,7 +389,7 @@ def step_vehicles_world(
     out. The world's episode is over when no controlled vehicle is running: its outcome is then
     timeout if one timed out, else collision if one collided, else success.
     """
-    active, moving, horizon = st.active[b], st.moving[b], st.horizon[b]
+    active, horizon = st.active[b], st.horizon[b]
     stop_weight = st.stop_weight[b]
     vehicle_outcome, vehicle_stalemate = buf.vehicle_outcome[b], buf.vehicle_stalemate[b]
     vehicle_reward_terms, act, live = buf.vehicle_reward_terms[b], buf.action_taken[b], buf.live[b]
@@ -366,39 +408,12 @@ def step_vehicles_world(
             act[i] = active[i] and _agent_goes(st, c, b, i)
     break_stalemates(stop_weight, act, active, forced, queue, parent, controlled)
     _apply_noise(st.seed[b], st.t[b], act, active, controlled, c.action_noise)
-    for i in range(n_slots):
-        removed[i] = False
-        if not active[i]:
-            continue
-        moving[i] = act[i]
-        if act[i] and _advance(st, c, b, i):
-            vehicle_outcome[i] = SUCCESS
-            removed[i] = True
-    for i in range(n_slots):
-        if removed[i]:
-            active[i] = False
-            removed[i] = False
-    for i in range(n_slots):
-        if not active[i]:
-            continue
-        for j in range(i + 1, n_slots):
-            if active[j] and collides(
-                c,
-                horizon[i, 0, 0],
-                horizon[i, 0, 1],
-                horizon[i, 0, 2],
-                horizon[j, 0, 0],
-                horizon[j, 0, 1],
-                horizon[j, 0, 2],
-            ):
-                removed[i] = True
-                removed[j] = True
-    for i in range(n_slots):
-        if removed[i]:
-            active[i] = False
-            vehicle_outcome[i] = COLLISION
-            if not controlled[i]:
-                st.bg_collisions[b] += 1
+    _move_vehicles(st, c, b, act, removed)
+    _record_outcome(vehicle_outcome, removed, SUCCESS)
+    _remove_marked(active, removed, controlled)
+    _mark_collisions(c, active, horizon, removed, -1)
+    _record_outcome(vehicle_outcome, removed, COLLISION)
+    st.bg_collisions[b] += _remove_marked(active, removed, controlled)
     st.t[b] += 1
     limit = st.t[b] >= c.max_steps
     for i in range(n_slots):
