@@ -10,12 +10,13 @@ import pytest
 
 from midas.errors import ConfigError
 from midas.roads import RoadNetwork
-from midas.scenarios.interaction import (
+from midas.scenarios.influence import (
     INFLUENCE_EGO_ARRIVAL,
     InfluenceEpisode,
-    InteractionEpisode,
-    InteractionEpisodes,
+    influence_arrivals,
+    influence_episodes,
 )
+from midas.scenarios.interaction import InteractionEpisodes
 from midas.sim import SimConfig
 
 SHIFTS = (-30, -3, 0, 2, 30)
@@ -28,7 +29,7 @@ def generator(neighborhood: RoadNetwork) -> InteractionEpisodes:
 
 @pytest.fixture(scope="module")
 def episodes(generator: InteractionEpisodes) -> list[InfluenceEpisode]:
-    return generator.influence(np.random.default_rng(3), SHIFTS)
+    return influence_episodes(generator, np.random.default_rng(3), SHIFTS)
 
 
 def test_every_site_with_every_shift(
@@ -62,22 +63,7 @@ def test_arrivals_measured_alone_are_the_designed_ones(
 ) -> None:
     """Driving alone and always going, the ego reaches the site at step 40 and B at 40 + shift,
     at the nominal speed of β = 0 (8.3 m/s)."""
-    arrivals = generator.nominal_arrivals(
-        [
-            InteractionEpisode(
-                ep.spec,
-                1,
-                "essential",
-                ep.site,
-                ep.intersection,
-                ep.intersection_kind,
-                False,
-                (ep.spec.agents[0].agent_id,),
-                (),
-            )
-            for ep in episodes
-        ]
-    )
+    arrivals = influence_arrivals(generator, episodes)
     assert np.all(arrivals[:, 0] == INFLUENCE_EGO_ARRIVAL)
     np.testing.assert_array_equal(arrivals[:, 1] - arrivals[:, 0], [ep.shift for ep in episodes])
     speed = SimConfig().speed(0.0)
@@ -88,16 +74,16 @@ def test_arrivals_measured_alone_are_the_designed_ones(
 
 
 def test_same_seed_same_episodes(generator: InteractionEpisodes) -> None:
-    a = generator.influence(np.random.default_rng(5), (0, 4))
-    b = generator.influence(np.random.default_rng(5), (0, 4))
+    a = influence_episodes(generator, np.random.default_rng(5), (0, 4))
+    b = influence_episodes(generator, np.random.default_rng(5), (0, 4))
     assert [e.spec for e in a] == [e.spec for e in b]
 
 
 def test_bad_shifts_are_refused(generator: InteractionEpisodes) -> None:
     rng = np.random.default_rng(0)
     with pytest.raises(ConfigError, match="shifts"):
-        generator.influence(rng, (-INFLUENCE_EGO_ARRIVAL,))  # B would start at the site
+        influence_episodes(generator, rng, (-INFLUENCE_EGO_ARRIVAL,))  # B would start at the site
     with pytest.raises(ConfigError, match="shifts"):
-        generator.influence(rng, ())
+        influence_episodes(generator, rng, ())
     with pytest.raises(ConfigError, match="shifts"):
-        generator.influence(rng, (0.5,))  # type: ignore[arg-type]
+        influence_episodes(generator, rng, (0.5,))  # type: ignore[arg-type]

@@ -21,8 +21,8 @@ from midas.scenarios.interaction import (
     THREE_WAY_ORDERINGS,
     InteractionEpisode,
     InteractionEpisodes,
-    conflict_sites,
 )
+from midas.scenarios.sites import conflict_sites
 from midas.sim import AgentSpec, SimConfig, World
 from midas.sim import kernels as K
 

@@ -63,7 +63,7 @@ def file_name(name: str) -> str:
 def _cmd_map_check(args: argparse.Namespace) -> int:
     from midas.roads.resolve import check_map
     from midas.scenarios.generic import long_routes
-    from midas.scenarios.interaction import conflict_sites
+    from midas.scenarios.sites import conflict_sites
 
     check = check_map(args.map)
     network = check.network

@@ -159,7 +159,7 @@ def plan(
         sets: Role → data set (``NAME`` or ``NAME:KIND``, :data:`SPLITS`): ``test``,
             ``test-interaction`` (default: the suite's names; tests give smaller ones).
         influence_shifts: The agent's arrival shifts of experiment 3, steps (default:
-            :data:`midas.scenarios.interaction.INFLUENCE_SHIFTS`, −3 s … 3 s by 0.1 s).
+            :data:`midas.scenarios.influence.INFLUENCE_SHIFTS`, −3 s … 3 s by 0.1 s).
         influence_seed: Their seed.
     """
     influence: dict[str, Any] = {"name": "influence", "influence": influence_seed, "trials": 1}

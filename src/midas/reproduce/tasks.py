@@ -94,7 +94,8 @@ def _block_episodes(
 ) -> list[_Listed]:
     """The episodes of one block, before trials."""
     if block.get("influence") is not None:
-        from midas.scenarios.interaction import INFLUENCE_SHIFTS, InteractionEpisodes
+        from midas.scenarios.influence import INFLUENCE_SHIFTS, influence_episodes
+        from midas.scenarios.interaction import InteractionEpisodes
 
         rng = np.random.default_rng(int(block["influence"]))
         shifts = tuple(block.get("shifts", INFLUENCE_SHIFTS))
@@ -107,7 +108,7 @@ def _block_episodes(
                 max(0, ep.ego_arrival - sim.horizon_steps),
                 ep.ego_site_s,
             )
-            for ep in InteractionEpisodes(network, sim).influence(rng, shifts)
+            for ep in influence_episodes(InteractionEpisodes(network, sim), rng, shifts)
         ]
     beta = block.get("ego_beta")
     out = []

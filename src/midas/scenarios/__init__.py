@@ -4,13 +4,8 @@ from midas.names import SUITE_NAMES
 from midas.scenarios.collision import collision_episodes
 from midas.scenarios.datasets import Dataset, EpisodeRecord, load_dataset, save_dataset
 from midas.scenarios.generic import GenericConfig, GenericEpisodes
-from midas.scenarios.interaction import (
-    PAPER_COUNTS,
-    ConflictSite,
-    InteractionEpisode,
-    InteractionEpisodes,
-    conflict_sites,
-)
+from midas.scenarios.interaction import PAPER_COUNTS, InteractionEpisode, InteractionEpisodes
+from midas.scenarios.sites import ConflictSite, conflict_sites
 from midas.scenarios.suite import TrainingMix, build_suite, load_suite_dataset
 
 __all__ = [

@@ -5,8 +5,8 @@ unless it negotiates with the agents it meets. Recipe (the original's notebook, 
 fixed and spread over every T-intersection and roundabout of the map instead of t4 and r2 only):
 
 1. Sites: the conflict points of the map whose lanes all lie in one T-intersection or roundabout,
-   grouped by location (:func:`conflict_sites`). A site has two lanes (a merge) or three (the
-   crossing inside a T-intersection).
+   grouped by location (:func:`~midas.scenarios.sites.conflict_sites`). A site has two lanes (a
+   merge) or three (the crossing inside a T-intersection).
 2. Settings (vehicle 0 is the ego; each vehicle drives through one lane of the site):
 
    - setting 1: the ego and one agent B on another lane of the site;
@@ -37,7 +37,8 @@ fixed and spread over every T-intersection and roundabout of the map instead of 
    :class:`~midas.sim.World` and fails unless each agent's arrival step differs from the ego's by
    exactly its k.
 
-The paper's counts (1917 in all) are :data:`PAPER_COUNTS`.
+The paper's counts (1917 in all) are :data:`PAPER_COUNTS`. The influence episodes of experiment 3,
+placed with this recipe's routes and timing, are :mod:`midas.scenarios.influence`'s.
 """
 
 from __future__ import annotations
@@ -55,9 +56,9 @@ from midas.errors import ConfigError, MapError, SpecError
 from midas.names import INTERACTION_VARIANTS
 from midas.roads.network import IntersectionKind, RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
+from midas.scenarios.sites import ConflictSite, conflict_sites, site_arc_length, solo_arrivals
 from midas.sim.config import SimConfig
 from midas.sim.spec import AgentSpec, EpisodeSpec
-from midas.sim.world import World
 
 Variant = Literal["essential", "basic"]
 #: The variants, in build order.
@@ -80,19 +81,8 @@ START_MARGIN_M = 0.5
 ARRIVAL_SLACK_M = 1e-6
 #: Resolution of setting 2's set-back of C behind B, metres.
 SETBACK_STEP_M = 1e-3
-#: Conflict points closer than this are one site, metres.
-SITE_TOLERANCE_M = 1e-6
-#: Intersection kinds whose conflict points are sites.
-SITE_KINDS: tuple[str, ...] = ("t-intersection", "roundabout")
 #: Extra generic agents of an add-on episode (inclusive range).
 ADDON_AGENTS: tuple[int, int] = (5, 20)
-#: The influence experiment's shifts of the agent's arrival: −3 s … +3 s in steps of 0.1 s.
-INFLUENCE_SHIFTS: tuple[int, ...] = tuple(range(-30, 31))
-#: Step at which the ego reaches the site in the influence experiment (4 s: room for an agent
-#: 3 s earlier).
-INFLUENCE_EGO_ARRIVAL = 40
-#: Worlds stepped together when measuring arrivals.
-ROLLOUT_WORLDS = 256
 
 #: Blocks in build order, and the paper's episode counts.
 BLOCKS: tuple[Block, ...] = (
@@ -111,57 +101,6 @@ PAPER_COUNTS: Mapping[Block, int] = {
     (3, "essential"): 81,
     (3, "basic"): 324,
 }
-
-
-@dataclass(frozen=True)
-class ConflictSite:
-    """A point where two or three lanes of one intersection cross or merge.
-
-    Attributes:
-        id: ``"<intersection>:<lane>+<lane>[+<lane>]"``, e.g. ``"t4:B7+B10+B11"``.
-        intersection: Id of the intersection.
-        intersection_kind: ``"t-intersection"`` or ``"roundabout"``.
-        kind: ``"merge"`` (the lanes end here and continue into one lane) or ``"cross"``.
-        point: (x, y) of the point, metres.
-        lanes: Ids of the lanes through the point, in map order.
-        s: Arc length of the point along each lane, metres.
-    """
-
-    id: str
-    intersection: str
-    intersection_kind: IntersectionKind
-    kind: Literal["cross", "merge"]
-    point: tuple[float, float]
-    lanes: tuple[str, ...]
-    s: tuple[float, ...]
-
-
-@dataclass(frozen=True)
-class InfluenceEpisode:
-    """One episode of the influence experiment (:meth:`InteractionEpisodes.influence`).
-
-    Attributes:
-        spec: The ego and one agent B, nothing else.
-        site: Id of the :class:`ConflictSite` they meet at.
-        intersection: Id of the site's intersection.
-        intersection_kind: Its kind.
-        lanes: The site lanes of the ego and of B.
-        shift: B's arrival step at the site minus the ego's, each driving alone and always
-            going (negative: B arrives first).
-        ego_site_s: The site point's arc length along the ego's route, metres (the ego has
-            arrived once its arc length reaches it).
-        ego_arrival: The step at which the ego reaches the site point driving alone, always
-            going.
-    """
-
-    spec: EpisodeSpec
-    site: str
-    intersection: str
-    intersection_kind: IntersectionKind
-    lanes: tuple[str, str]
-    shift: int
-    ego_site_s: float
-    ego_arrival: int
 
 
 @dataclass(frozen=True)
@@ -191,53 +130,6 @@ class InteractionEpisode:
     addon: bool
     interacting: tuple[int, ...]
     arrival_offsets: tuple[int, ...]
-
-
-def conflict_sites(network: RoadNetwork) -> tuple[ConflictSite, ...]:
-    """The conflict sites of ``network``: its conflict points grouped by location.
-
-    Only points whose lanes both lie in one T-intersection or roundabout count; points closer than
-    ``SITE_TOLERANCE_M`` are one site. The sites are ordered by intersection (map order), then by
-    their lanes' map order.
-    """
-    groups: list[tuple[str, tuple[float, float], dict[str, float], set[str]]] = []
-    for cp in network.conflict_points:
-        inter_id = network.intersection_of_lane.get(cp.lane_a)
-        if inter_id is None or network.intersection_of_lane.get(cp.lane_b) != inter_id:
-            continue
-        if network.intersection(inter_id).kind not in SITE_KINDS:
-            continue
-        for inter, point, at, kinds in groups:
-            near = math.hypot(point[0] - cp.point[0], point[1] - cp.point[1]) <= SITE_TOLERANCE_M
-            if inter == inter_id and near:
-                at.setdefault(cp.lane_a, cp.s_a)
-                at.setdefault(cp.lane_b, cp.s_b)
-                kinds.add(cp.kind)
-                break
-        else:
-            groups.append((inter_id, cp.point, {cp.lane_a: cp.s_a, cp.lane_b: cp.s_b}, {cp.kind}))
-    inter_order = {it.id: i for i, it in enumerate(network.intersections)}
-    sites = []
-    for inter_id, point, lane_s, kinds in groups:
-        lanes = tuple(sorted(lane_s, key=network.index.__getitem__))
-        sites.append(
-            ConflictSite(
-                id=f"{inter_id}:{'+'.join(lanes)}",
-                intersection=inter_id,
-                intersection_kind=network.intersection(inter_id).kind,
-                kind="merge" if kinds == {"merge"} else "cross",
-                point=(float(point[0]), float(point[1])),
-                lanes=lanes,
-                s=tuple(float(lane_s[lane]) for lane in lanes),
-            )
-        )
-    sites.sort(
-        key=lambda site: (
-            inter_order[site.intersection],
-            tuple(network.index[lane] for lane in site.lanes),
-        )
-    )
-    return tuple(sites)
 
 
 @dataclass(frozen=True)
@@ -408,7 +300,7 @@ class InteractionEpisodes:
         net, sim = self.network, self.sim
         betas = [float(rng.uniform(*BETA_BINS[b])) for b in case.bins]
         offsets = tuple(_draw_offset(rng, sign) for sign in signs)
-        ego_route, ego_s = self._route_through(
+        ego_route, ego_s = self.route_through(
             rng, case.site, case.lanes[0], self._lead(betas[0], 0)
         )
         ego = AgentSpec(ego_route, ego_s, betas[0], 0)
@@ -416,11 +308,11 @@ class InteractionEpisodes:
         if setting == 2:
             # C follows B on B's route, so B's route must reach back far enough for both.
             gap_centre = sim.follow_distance + 2.0 * sim.footprint_radius
-            route, start_b = self._route_through(
+            route, start_b = self.route_through(
                 rng, case.site, case.lanes[1], lead_b, reserve=gap_centre
             )
             while (start_c := start_b - self._setback(route, start_b)) < START_MARGIN_M:
-                first = _choice(rng, net.predecessors(route[0]))
+                first = choose_lane(rng, net.predecessors(route[0]))
                 route = (first, *route)
                 start_b += net.lane(first).length
             agents = [
@@ -430,7 +322,7 @@ class InteractionEpisodes:
         else:
             agents = []
             for lane, beta, k in zip(case.lanes[1:], betas[1:], offsets, strict=True):
-                route, start = self._route_through(rng, case.site, lane, self._lead(beta, k))
+                route, start = self.route_through(rng, case.site, lane, self._lead(beta, k))
                 agents.append(AgentSpec(route, start, beta, -1))
         extra = 0
         if addon:
@@ -462,7 +354,7 @@ class InteractionEpisodes:
         """Route length from a vehicle's start to the site point, metres (before the slack)."""
         return (ARRIVAL_STEPS + offset) * self.sim.speed(beta) * self.sim.dt
 
-    def _route_through(
+    def route_through(
         self,
         rng: np.random.Generator,
         site: ConflictSite,
@@ -470,15 +362,27 @@ class InteractionEpisodes:
         lead: float,
         reserve: float = 0.0,
     ) -> tuple[tuple[str, ...], float]:
-        """A route [predecessors…, lane, successor, successor] and the start ``lead`` before the
-        site point (less the slack), with at least ``reserve + START_MARGIN_M`` of route before the
-        start."""
+        """A route through ``lane`` of ``site`` and a start on it ``lead`` before the site point.
+
+        Args:
+            rng: Source of the lane draws (uniform among the successors and predecessors).
+            site: The conflict site.
+            lane: The site lane the route passes.
+            lead: Route length from the start to the site point, metres (the start is
+                ``ARRIVAL_SLACK_M`` closer).
+            reserve: Route length needed behind the start besides ``START_MARGIN_M``, metres.
+
+        Returns:
+            The route [predecessors…, lane, successor, successor], as few predecessors as leave at
+            least ``reserve + START_MARGIN_M`` of route before the start; the start's arc length
+            along it, metres.
+        """
         net = self.network
-        after = _choice(rng, net.successors(lane))
-        route = [lane, after, _choice(rng, net.successors(after))]
+        after = choose_lane(rng, net.successors(lane))
+        route = [lane, after, choose_lane(rng, net.successors(after))]
         start = site.s[site.lanes.index(lane)] - lead + ARRIVAL_SLACK_M
         while start - reserve < START_MARGIN_M:
-            first = _choice(rng, net.predecessors(route[0]))
+            first = choose_lane(rng, net.predecessors(route[0]))
             route.insert(0, first)
             start += net.lane(first).length
         return tuple(route), start
@@ -522,112 +426,6 @@ class InteractionEpisodes:
             verified.append(replace(episode, arrival_offsets=measured))
         return verified
 
-    # ------------------------------------------------------------------ influence
-    def influence(
-        self,
-        rng: np.random.Generator,
-        shifts: Sequence[int] = INFLUENCE_SHIFTS,
-        ego_arrival: int = INFLUENCE_EGO_ARRIVAL,
-        beta: float = 0.0,
-    ) -> list[InfluenceEpisode]:
-        """The episodes of the paper's experiment 3: the ego and one agent B meet at a site.
-
-        For every site, one ordered pair of its lanes (the ego's, B's; drawn), and for every
-        shift k of ``shifts`` one episode: both vehicles of driver type ``beta`` (at their nominal speed),
-        no other agent; driving alone and always going, the ego reaches the site point at step
-        ``ego_arrival`` and B at step ``ego_arrival + k`` (k < 0: B arrives first, by −k steps).
-        Routes, agent ids, the ego's tie-break rank and the seed are drawn from ``rng``, once
-        per site, so that the episodes of one site differ in B's start only.
-
-        Raises:
-            ConfigError: if a shift would start B at or past the site (``ego_arrival + k`` < 1),
-                or the map has no site.
-            RuntimeError: if an episode's arrivals, measured by rollout, differ from their design.
-        """
-        if not self.sites:
-            raise ConfigError(
-                f"map {self.network.name!r} has no conflict site at a T-intersection or roundabout"
-            )
-        bad = [k for k in shifts if isinstance(k, bool) or not isinstance(k, int | np.integer)]
-        if bad or not shifts or ego_arrival + min(shifts) < 1:
-            raise ConfigError(
-                f"influence shifts must be integers (steps) with ego_arrival + shift ≥ 1; got "
-                f"ego_arrival {ego_arrival} and shifts {list(shifts)[:5]}…"
-            )
-        speed = self.sim.speed(beta)
-        drafts: list[InfluenceEpisode] = []
-        for site in self.sites:
-            pairs = list(itertools.permutations(site.lanes, 2))
-            for ego_lane, b_lane in (pairs[int(rng.integers(len(pairs)))],):
-                ego_route, ego_s = self._route_through(
-                    rng, site, ego_lane, ego_arrival * speed * self.sim.dt
-                )
-                ego = AgentSpec(ego_route, ego_s, beta, 0)
-                ego_site_s = self._site_arc_length(site, ego_route, len(drafts))
-                base = self._route_through(rng, site, b_lane, 0.0)[0]
-                template = self.generic.populate(rng, ego, [AgentSpec(base, 0.0, beta, -1)], 0)
-                # One route for every shift: long enough for the latest arrival.
-                longest = (ego_arrival + max(shifts)) * speed * self.sim.dt
-                route, start = self._extend_back(rng, site, base, b_lane, longest)
-                for k in shifts:
-                    lead = (ego_arrival + int(k)) * speed * self.sim.dt
-                    agent = replace(template.agents[0], route=route, start_s=start + longest - lead)
-                    drafts.append(
-                        InfluenceEpisode(
-                            spec=replace(template, agents=(agent,)),
-                            site=site.id,
-                            intersection=site.intersection,
-                            intersection_kind=site.intersection_kind,
-                            lanes=(ego_lane, b_lane),
-                            shift=int(k),
-                            ego_site_s=ego_site_s,
-                            ego_arrival=ego_arrival,
-                        )
-                    )
-        arrivals = self.nominal_arrivals(
-            [
-                InteractionEpisode(
-                    d.spec,
-                    1,
-                    "essential",
-                    d.site,
-                    d.intersection,
-                    d.intersection_kind,
-                    False,
-                    (d.spec.agents[0].agent_id,),
-                    (),
-                )
-                for d in drafts
-            ]
-        )
-        for d, arrival in zip(drafts, arrivals, strict=True):
-            if arrival[0] != ego_arrival or arrival[1] - arrival[0] != d.shift:
-                raise RuntimeError(
-                    f"influence episode at {d.site} (shift {d.shift}): arrival steps "
-                    f"{arrival[:2].tolist()}, designed {[ego_arrival, ego_arrival + d.shift]}"
-                )
-        return drafts
-
-    def _extend_back(
-        self,
-        rng: np.random.Generator,
-        site: ConflictSite,
-        route: tuple[str, ...],
-        lane: str,
-        lead: float,
-    ) -> tuple[tuple[str, ...], float]:
-        """``route`` (through ``lane`` of ``site``) with the start ``lead`` before the site point,
-        predecessors prepended where the route is too short."""
-        at = route.index(lane)
-        start = self.network.route_length(route[:at]) + site.s[site.lanes.index(lane)]
-        start += ARRIVAL_SLACK_M - lead
-        lanes = list(route)
-        while start < START_MARGIN_M:
-            first = _choice(rng, self.network.predecessors(lanes[0]))
-            lanes.insert(0, first)
-            start += self.network.lane(first).length
-        return tuple(lanes), start
-
     # ------------------------------------------------------------------ measuring
     def nominal_arrivals(self, episodes: Sequence[InteractionEpisode]) -> NDArray[np.int64]:
         """Steps at which the ego, B and C reach the site point, each driving alone, always going.
@@ -643,7 +441,7 @@ class InteractionEpisodes:
             SpecError: if an episode names an unknown site or interacting agent, or a vehicle's
                 route does not pass through the site.
         """
-        solo: list[EpisodeSpec] = []
+        vehicles: list[AgentSpec] = []
         site_s: list[float] = []
         slot: list[tuple[int, int]] = []
         for e, episode in enumerate(episodes):
@@ -657,46 +455,18 @@ class InteractionEpisodes:
                     f"episode {e}: interacting agents {episode.interacting} must be at most 2 ids "
                     "of its agents"
                 )
-            vehicles = [episode.spec.ego, *(by_id[i] for i in episode.interacting)]
-            for k, vehicle in enumerate(vehicles):
-                solo.append(
-                    EpisodeSpec(AgentSpec(vehicle.route, vehicle.start_s, vehicle.beta, 0), (), 0.5)
-                )
-                site_s.append(self._site_arc_length(site, vehicle.route, e))
+            for k, vehicle in enumerate(
+                [episode.spec.ego, *(by_id[i] for i in episode.interacting)]
+            ):
+                vehicles.append(vehicle)
+                site_s.append(site_arc_length(self.network, site, vehicle.route, e))
                 slot.append((e, k))
         arrivals = np.full((len(episodes), 3), -1, np.int64)
-        if not solo:
-            return arrivals
-        # One vehicle per world is light work: the serial kernels are as fast here and spare the
-        # compilation of the multi-threaded ones.
-        world = World(
-            self.network, self.sim, num_worlds=min(ROLLOUT_WORLDS, len(solo)), parallel=False
-        )
-        go = np.ones(world.num_worlds, np.int64)
-        for start in range(0, len(solo), world.num_worlds):
-            batch = solo[start : start + world.num_worlds]
-            n = len(batch)
-            target = np.full(world.num_worlds, np.inf)
-            target[:n] = site_s[start : start + n]
-            world.reset(batch + [batch[0]] * (world.num_worlds - n))
-            reached = np.full(world.num_worlds, -1, np.int64)
-            reached[n:] = 0
-            for t in range(1, self.sim.max_steps + 1):
-                world.step(go, observe=False)
-                reached[(reached < 0) & (world.state.s[:, 0] >= target)] = t
-                if np.all(reached >= 0) or np.all(world.done):
-                    break
-            for i in range(n):
-                arrivals[slot[start + i]] = reached[i]
+        for where, step in zip(
+            slot, solo_arrivals(self.network, self.sim, vehicles, site_s), strict=True
+        ):
+            arrivals[where] = step
         return arrivals
-
-    def _site_arc_length(self, site: ConflictSite, route: tuple[str, ...], episode: int) -> float:
-        """Route arc length of the site point: at the last site lane of the route, metres."""
-        on_site = [i for i, lane in enumerate(route) if lane in site.lanes]
-        if not on_site:
-            raise SpecError(f"episode {episode}: route {route} does not pass site {site.id}")
-        i = on_site[-1]
-        return self.network.route_length(route[:i]) + site.s[site.lanes.index(route[i])]
 
 
 def _sign_patterns(setting: int, variant: Variant) -> tuple[tuple[int, ...], ...]:
@@ -714,5 +484,6 @@ def _draw_offset(rng: np.random.Generator, sign: int) -> int:
     return options[int(rng.integers(len(options)))]
 
 
-def _choice(rng: np.random.Generator, options: tuple[str, ...]) -> str:
+def choose_lane(rng: np.random.Generator, options: tuple[str, ...]) -> str:
+    """One lane id of ``options`` (a lane's successors or predecessors), drawn uniformly."""
     return options[int(rng.integers(len(options)))]
