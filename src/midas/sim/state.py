@@ -238,21 +238,43 @@ class Buffers(NamedTuple):
 class Constants(NamedTuple):
     """What stays fixed for a World's life: the map, the settings, the footprint, the observation's
     layout. One flat record (numba's parallel loops take named tuples of arrays and scalars, not
-    nested ones); the scalar settings are float64, counts included, in the units of
-    :class:`~midas.sim.config.SimConfig`, whose fields of the same name they copy.
+    nested ones); the scalar settings copy the :class:`~midas.sim.config.SimConfig` fields of the
+    same name, as float64 (counts included) in the same units.
 
     Attributes:
         lane_params: (L, 5) float64: the map's packed lane table (``RoadNetwork.lane_params``).
         feat_off: (len(FEATURE_GROUPS),) int64: first column of each feature group in an
             observation row, −1 for a group that is off.
-        num_waypoints: Waypoints per row.
+        num_waypoints: int: waypoints per route in an observation row (K).
         ego_only: (N,) bool: slot 0 only (the vehicles the single-agent step never forces).
-        time_w … collision_b: (w, b) of the reward terms (:class:`~midas.sim.config.RewardConfig`);
-            ``follow_weight`` scales the follow penalty.
-        shape: ``CIRCLE`` or ``RECTANGLE``.
-        reach2: Square of the centre distance (metres²) beyond which two footprints never touch.
-        half_length, half_width: A rectangle's half extents, grown by half the collision margin.
-        radius: Radius of a footprint's circumscribed circle, metres.
+        dt: float64, seconds: step length.
+        max_steps: float64, steps: the episode's time limit T_max.
+        goal_tolerance: float64, metres: a vehicle has reached its goal within this arc length of
+            its route's end.
+        action_noise: float64, probability: that an Oracle-driven agent's action is flipped in a
+            step.
+        observation_range: float64, metres of footprint gap: the ego observes agents within it.
+        stalemate_steps: float64, steps: consecutive standstill steps that make a stalemate.
+        follow_distance: float64, metres of footprint gap: the Car Follower stops while the car
+            ahead is within it.
+        follow_reward_range: float64, metres of footprint gap: range of the follow penalty.
+        front_lookahead: float64, metres of route: how far ahead a vehicle looks for the car ahead.
+        position_scale: float64, metres: positions and waypoints are divided by it in an
+            observation.
+        velocity_scale: float64, m/s: velocities are divided by it in an observation.
+        waypoint_spacing: float64, metres: arc-length spacing of the route waypoints.
+        time_w, time_b, speed_w, speed_b, timeout_w, timeout_b, stalemate_w, stalemate_b,
+            collision_w, collision_b: float64, reward: (w, b) of each reward term, paid in a step
+            as w·β + b (:class:`~midas.sim.config.RewardConfig`).
+        follow_weight: float64: scale of the follow penalty weight·(tanh(d/2) − 1), d the footprint
+            gap in metres.
+        shape: int: the collision shape's code, ``CIRCLE`` or ``RECTANGLE``
+            (``midas.sim.kernels.layout``).
+        reach2: float64, metres²: square of the centre distance beyond which two footprints never
+            collide.
+        half_length, half_width: float64, metres: a rectangle's half extents, grown by half the
+            collision margin.
+        radius: float64, metres: radius of a footprint's circumscribed circle.
     """
 
     lane_params: NDArray[np.float64]
