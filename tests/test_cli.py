@@ -70,27 +70,82 @@ def test_bench_json_to_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 
 
 def test_render_writes_a_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """One frame before the first step and one after each step of the episode, at --fps."""
+    import numpy as np
+
+    from midas.planners.oracle import Oracle
+    from midas.roads import builtin_map
+    from midas.scenarios.generic import GenericEpisodes
+    from midas.sim.config import SimConfig
+    from midas.sim.world import OUTCOMES, World
+
     gif = tmp_path / "ep.gif"
-    assert main(["render", "--seed", "2", "--agents", "3", "--out", str(gif), "--view", "ego"]) == 0
-    assert "frames" in capsys.readouterr().out
+    argv = ["render", "--seed", "2", "--agents", "3", "--out", str(gif), "--view", "ego"]
+    assert main([*argv, "--fps", "20"]) == 0
+    network, sim = builtin_map(), SimConfig()
+    spec = GenericEpisodes(network, sim).draw(np.random.default_rng(2), 3)
+    world = World(network, sim, num_worlds=1)
+    world.load(0, spec)
+    steps = 0
+    while not world.done[0]:
+        world.step(Oracle().act(world), observe=False)
+        steps += 1
+    outcome = OUTCOMES[int(world.state.outcome[0])]
+    assert f"wrote {gif}: {steps + 1} frames, outcome {outcome}" in capsys.readouterr().out
     with Image.open(gif) as im:
-        assert im.format == "GIF" and im.n_frames > 1
+        assert im.format == "GIF" and im.n_frames == steps + 1 > 1
+        size = im.size
+        for k in range(im.n_frames):
+            im.seek(k)
+            assert im.size == size and im.info["duration"] == 50  # ms: 20 frames per second
 
 
 def test_bench_sim_prints_one_json_object(capsys: pytest.CaptureFixture[str]) -> None:
+    """The documented keys; every configured batch size; counts that agree with each other (every
+    world runs every step, 1 to 26 vehicles each; a vehicle-second is 10 agent-steps)."""
     code = main(
         ["bench", "sim", "--json", "--worlds", "1,2", "--seconds", "0.05", "--peer-seconds", "0.2"]
     )
     assert code == 0
     result = json.loads(capsys.readouterr().out)
+    peers = {"highway_env", "speedup_vs_highway_env"}
+    assert set(result) - peers == {"results", "gym_env", "vector_env", "sb3_vec_env"}
+    assert ("speedup_vs_highway_env" in result) == (result["highway_env"] is not None)
+    world_keys = {"worlds", "agents", "steps", "wall_s", "agent_steps_per_s"}
+    world_keys |= {"world_steps_per_s", "vehicle_seconds_per_s"}
     assert [r["worlds"] for r in result["results"]] == [1, 2]
     for r in result["results"]:
-        assert r["agents"] == 26 and r["agent_steps_per_s"] > 0
-    assert result["gym_env"]["env_steps_per_s"] > 0
-    vector = result["vector_env"]
-    assert vector["envs"] == 2 and vector["env_steps_per_s"] > 0 and vector["share_of_world"] > 0
+        assert set(r) == world_keys and r["agents"] == 26 and r["steps"] >= 10
+        world_steps = r["world_steps_per_s"] * r["wall_s"]
+        agent_steps = r["agent_steps_per_s"] * r["wall_s"]
+        assert world_steps == pytest.approx(r["worlds"] * r["steps"])
+        assert agent_steps == pytest.approx(round(agent_steps))
+        assert world_steps <= agent_steps + 1e-6 <= 26 * world_steps + 1e-6
+        assert r["vehicle_seconds_per_s"] == pytest.approx(r["agent_steps_per_s"] * 0.1)
+    gym_env = result["gym_env"]
+    assert set(gym_env) == {"env_steps_per_s", "steps", "wall_s", "vehicle_seconds_per_s"}
+    assert gym_env["steps"] >= 10
+    assert gym_env["env_steps_per_s"] * gym_env["wall_s"] == pytest.approx(gym_env["steps"])
+    assert gym_env["vehicle_seconds_per_s"] <= 26 * 0.1 * gym_env["env_steps_per_s"] + 1e-6
+    widest = result["results"][-1]
+    for name in ("vector_env", "sb3_vec_env"):
+        vector = result[name]
+        if vector is None:
+            assert name == "sb3_vec_env"  # without Stable-Baselines3
+            continue
+        assert set(vector) == {"envs", "env_steps_per_s", "steps", "wall_s", "share_of_world"}
+        assert vector["envs"] == 2 and vector["steps"] >= 10
+        env_steps = vector["env_steps_per_s"] * vector["wall_s"]
+        assert 0 < env_steps <= vector["envs"] * vector["steps"] + 1e-6
+        assert vector["share_of_world"] == pytest.approx(
+            vector["env_steps_per_s"] / widest["world_steps_per_s"]
+        )
     if result["highway_env"] is not None:
-        assert result["speedup_vs_highway_env"]["batched"] > 1
+        best = max(r["vehicle_seconds_per_s"] for r in result["results"])
+        speedup = result["speedup_vs_highway_env"]
+        assert speedup["batched"] == pytest.approx(
+            best / result["highway_env"]["vehicle_seconds_per_s"]
+        )
 
 
 @pytest.mark.parametrize(
@@ -194,12 +249,14 @@ def test_eval_without_a_suite_says_how_to_build_it(
 
 
 def test_bench_train_prints_one_json_object(capsys: pytest.CaptureFixture[str]) -> None:
+    """One row per requested model and variant (eager and optimized; --no-compile leaves out the
+    compiled one), each with the documented fields, at the requested batch and threads."""
     argv = [
         "bench",
         "train",
         "--json",
         "--models",
-        "mlp",
+        "mlp,deepset",
         "--batch",
         "8",
         "--repeats",
@@ -210,8 +267,22 @@ def test_bench_train_prints_one_json_object(capsys: pytest.CaptureFixture[str]) 
     ]
     assert main(argv) == 0
     result = json.loads(capsys.readouterr().out)
-    assert {r["variant"] for r in result["results"]} == {"eager", "optimized"}
-    assert result["gemm_peak_gflops"] > 0
+    assert set(result) == {"results", "gemm_peak_gflops", "threads", "transitions"}
+    assert result["threads"] == 1 and result["transitions"] > 8
+    assert [(r["model"], r["variant"]) for r in result["results"]] == [
+        ("mlp", "eager"),
+        ("mlp", "optimized"),
+        ("deepset", "eager"),
+        ("deepset", "optimized"),
+    ]
+    fields = {"model", "batch", "variant", "rows", "ms_per_update", "gflops_per_s"}
+    for r in result["results"]:
+        assert set(r) == fields | {"gflop_per_update"} and r["batch"] == 8
+        # Eager pads every batch to all 26 rows; ours only to the largest present row count.
+        assert r["rows"] == 26 if r["variant"] == "eager" else 1 <= r["rows"] <= 26
+        assert r["gflops_per_s"] == pytest.approx(
+            r["gflop_per_update"] / (r["ms_per_update"] / 1e3)
+        )
     with pytest.raises(SystemExit):
         main(["bench", "train", "--models", "resnet"])
 

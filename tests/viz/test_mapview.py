@@ -15,6 +15,7 @@ from midas.roads.neighborhood import CENTER as C
 from midas.roads.resolve import example_map_path
 from midas.roads.twin_roundabouts import EAST_OFFSET as D
 from midas.viz.mapview import CROSS_RGB, KIND_RGB, MARGIN_M, MERGE_RGB, draw_map, save_map_png
+from midas.viz.render import lane_polyline
 
 EXAMPLE = example_map_path("loop")
 WIDTH = 600
@@ -52,9 +53,9 @@ def test_kinds_and_conflict_points_are_drawn(
         assert not _has_colour(loop, rgb), rgb
 
 
-def test_lane_labels_change_the_drawing(tmp_path: Path) -> None:
-    net = load_map(EXAMPLE)
-    renamed = RoadNetwork(
+def _lowercased(net: RoadNetwork) -> RoadNetwork:
+    """``net`` with every lane id in lower case: the same drawing but for the lane labels."""
+    return RoadNetwork(
         net.name,
         [
             type(ln)(ln.id.lower(), ln.start, ln.heading, ln.curvature, ln.length)
@@ -63,18 +64,43 @@ def test_lane_labels_change_the_drawing(tmp_path: Path) -> None:
         {ln.id.lower(): [s.lower() for s in net.successors(ln.id)] for ln in net.lanes},
         [type(it)(it.id, it.kind, tuple(i.lower() for i in it.lanes)) for it in net.intersections],
     )
-    assert not np.array_equal(draw_map(net, WIDTH), draw_map(renamed, WIDTH))
-    assert np.array_equal(draw_map(net, WIDTH), draw_map(net, WIDTH))
 
 
-def test_png_is_written_atomically(tmp_path: Path) -> None:
+def test_each_lane_id_is_drawn_beside_its_lane_on_its_right() -> None:
+    """Renaming the lanes changes the drawing only at the lane labels: at each lane, 40 % along
+    it, 1.1 m to the right of its direction of travel (its mirror on the left is 2.2 m away)."""
+    net = load_map(EXAMPLE)
+    drawn = draw_map(net, WIDTH)
+    assert np.array_equal(drawn, draw_map(net, WIDTH))
+    rows, cols = np.nonzero(np.any(drawn != draw_map(_lowercased(net), WIDTH), axis=-1))
+    # Pixel centres in metres of the map: the map fills the image below the title band.
+    points = np.concatenate([lane_polyline(ln) for ln in net.lanes])
+    lo = points.min(axis=0) - MARGIN_M
+    px_per_m = WIDTH / float(points.max(axis=0)[0] + MARGIN_M - lo[0])
+    x = lo[0] + (cols + 0.5) / px_per_m
+    y = lo[1] + (drawn.shape[0] - rows - 0.5) / px_per_m
+    anchors = []
+    for lane in net.lanes:
+        ax, ay, heading = lane.pose_at(0.4 * lane.length)
+        anchors.append((ax + 1.1 * np.sin(heading), ay - 1.1 * np.cos(heading)))
+    anchor = np.array(anchors)
+    dist = np.hypot(x[:, None] - anchor[None, :, 0], y[:, None] - anchor[None, :, 1])
+    # A label "S0" at 0.85 m is about 1.3 m × 0.9 m: every changed pixel lies within 1.2 m of a
+    # label's spot, and every lane's label changed.
+    assert rows.size > 0 and np.all(dist.min(axis=1) <= 1.2)
+    assert set(np.argmin(dist, axis=1).tolist()) == set(range(len(net.lanes)))
+
+
+def test_png_holds_the_drawing_and_is_written_atomically(tmp_path: Path) -> None:
     path = tmp_path / "map.png"
     size = save_map_png(builtin_map(), path, WIDTH)
     with Image.open(path) as im:
-        assert im.format == "PNG" and im.size == size and size[0] == WIDTH
+        assert im.format == "PNG" and im.mode == "RGB" and im.size == size and size[0] == WIDTH
+        np.testing.assert_array_equal(np.asarray(im), draw_map(builtin_map(), WIDTH))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["map.png"]
     with pytest.raises(ConfigError, match="does not exist"):
         save_map_png(builtin_map(), tmp_path / "missing" / "map.png", WIDTH)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["map.png"]
 
 
 @pytest.mark.parametrize("width", [100, 10_000, 600.0, True])
