@@ -462,3 +462,37 @@ def test_sizes_beyond_the_machine_are_refused_before_any_work(
     _refused_in_one_line(argv, err.getvalue(), code)
     assert re.search(message, err.getvalue()), (argv, err.getvalue())
     assert list(out.iterdir()) == []
+
+
+RESULTS_DOC = json.loads((Path(__file__).parents[1] / "docs/results/results.json").read_text())
+RESULTS_PATHS = _paths(RESULTS_DOC)
+
+
+@settings(FUZZ, max_examples=40)
+@given(st.data())
+def test_mutated_results_files_draw_the_docs_or_are_refused(
+    tmp_path_factory: pytest.TempPathFactory, data: st.DataObject
+) -> None:
+    """Issue 33, class 2, the results file: every block the docs draw from a mutated
+    ``results.json`` of ``midas reproduce`` is drawn, or refused in one line naming the file
+    (and the block, where the damage lies inside an entry), never a traceback."""
+    from midas.reproduce import docs as D
+
+    doc = _mutated(RESULTS_DOC, data, RESULTS_PATHS)
+    path = tmp_path_factory.mktemp("report") / "results.json"
+    try:
+        path.write_text(json.dumps(doc))
+    except (ValueError, RecursionError):
+        return
+    names = sorted(
+        {n for f in D.FILES for n in D.block_names((D.ROOT / f).read_text()) if "/" not in n}
+    )
+    sources = D.Sources(path, cards=lambda: [])
+    for name in names:
+        if name in ("validation", "validation-timeouts"):
+            continue  # drawn from the cards
+        try:
+            assert isinstance(sources.block(name), str)
+        except MidasError as exc:
+            message = str(exc)
+            assert message.startswith(str(path)) and "\n" not in message, message

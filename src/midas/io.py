@@ -79,6 +79,7 @@ MAX_INPUT_BYTES: dict[str, int] = {
     "policy card": 16 << 20,
     "run record": 64 << 20,
     "suite manifest": 16 << 20,
+    "results file": 64 << 20,
     "checkpoint": 8 << 30,
 }
 #: A gzipped data set decompresses to at most this many bytes.

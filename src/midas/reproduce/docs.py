@@ -30,8 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from midas.errors import ConfigError
-from midas.io import write_atomic
-from midas.names import MODELS, RULE_PLANNERS, display_name
+from midas.io import read_input, write_atomic
+from midas.names import CLAIM_VERDICTS, MODELS, RULE_PLANNERS, display_name
 from midas.reproduce import paper
 from midas.reproduce.report import Table, tables
 
@@ -195,6 +195,40 @@ BLOCKS: dict[str, tuple[str, Callable[..., str]]] = {
 }
 
 
+#: The sections of a report's results that are not one entry per planner.
+_LISTED_SECTIONS = {"claims": list, "interaction_settings": list, "map": str, "split": str}
+
+
+def results_problem(record: Any) -> str | None:
+    """What makes ``record`` not the ``results.json`` of ``midas reproduce`` as the docs read
+    it (None where nothing does): an object of ``provenance`` and ``results``; each section of
+    the results an object of one entry per planner, but the claims (a list of rows, each with an
+    ``id`` and a verdict of :data:`midas.names.CLAIM_VERDICTS`), the interaction settings (a
+    list), the map (its name) and the split (``test`` or ``validation``). What a table reads
+    inside an entry is checked as it is drawn (:meth:`Sources.block`)."""
+    if not isinstance(record, Mapping):
+        return "not a JSON object"
+    for key in ("provenance", "results"):
+        if not isinstance(record.get(key), Mapping):
+            return f"field {key!r} must be an object"
+    for name, section in record["results"].items():
+        kind = _LISTED_SECTIONS.get(name, Mapping)
+        if not isinstance(section, kind):
+            what = {list: "a list", str: "a string"}.get(kind, "an object of one entry per planner")
+            return f"field 'results.{name}' must be {what}"
+    for k, row in enumerate(record["results"].get("claims", [])):
+        if not (
+            isinstance(row, Mapping)
+            and isinstance(row.get("id"), str)
+            and row.get("verdict") in CLAIM_VERDICTS
+        ):
+            return (
+                f"field 'results.claims[{k}]' must be a claim with an id and a verdict "
+                f"({', '.join(CLAIM_VERDICTS)})"
+            )
+    return None
+
+
 class Sources:
     """The results and the cards, each read once when first asked for.
 
@@ -214,17 +248,25 @@ class Sources:
     def results_of(self, name: str | None = None) -> dict[str, Any]:
         """The results of the main report (None) or of the report kept as ``name``."""
         if name not in self._results:
-            path = self.results_path
-            if name is not None:
-                path = path.parent / name / path.name
+            path = self._path_of(name)
+            data = read_input(path, "results file", ConfigError)
             try:
-                record = json.loads(path.read_text())
-                self._results[name] = dict(record["results"])
-            except (OSError, ValueError, KeyError, TypeError) as exc:
+                record = json.loads(data)
+            except (ValueError, RecursionError) as exc:
                 raise ConfigError(
                     f"{path}: not the results.json of midas reproduce ({exc})"
                 ) from None
+            problem = results_problem(record)
+            if problem is not None:
+                raise ConfigError(f"{path}: not the results.json of midas reproduce: {problem}")
+            self._results[name] = dict(record["results"])
         return self._results[name]
+
+    def _path_of(self, report: str | None) -> Path:
+        """The results file of the main report (None) or of the report kept as ``report``."""
+        if report is None:
+            return self.results_path
+        return self.results_path.parent / report / self.results_path.name
 
     @property
     def results(self) -> dict[str, Any]:
@@ -242,7 +284,25 @@ class Sources:
         return self._cards
 
     def block(self, name: str) -> str:
-        """The Markdown of block ``name``."""
+        """The Markdown of block ``name``.
+
+        Raises:
+            ConfigError: an unknown block, or results it cannot be drawn from (naming the
+                file, the block and the entry it missed).
+        """
+        report = name.rpartition("report:")[0].removesuffix("/") or None
+        reads_results = "report:" in name or BLOCKS.get(name, ("results",))[0] == "results"
+        try:
+            return self._block(name)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+            if not reads_results or isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(
+                f"{self._path_of(report)}: block {name!r} cannot be drawn from it "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
+
+    def _block(self, name: str) -> str:
         prefix, marker, table_name = name.rpartition("report:")
         if marker:
             report = prefix.removesuffix("/") or None
@@ -281,10 +341,13 @@ def copy_report(report_dir: Path, root: Path = ROOT, name: str | None = None) ->
         raise ConfigError(f"--from {str(report_dir)!r}: no results.json (run midas reproduce)")
     if name is not None and not re.fullmatch(r"[a-z0-9][a-z0-9-]*", name):
         raise ConfigError(f"--name {name!r}: lower-case letters, digits and hyphens only")
+    data = read_input(source, "results file", ConfigError)
     try:
-        json.loads(source.read_text())["results"]
-    except (ValueError, KeyError, TypeError) as exc:
-        raise ConfigError(f"{source}: not the results.json of midas reproduce ({exc})") from None
+        problem = results_problem(json.loads(data))
+    except (ValueError, RecursionError) as exc:
+        problem = str(exc)
+    if problem is not None:
+        raise ConfigError(f"{source}: not the results.json of midas reproduce: {problem}")
     target = root / RESULTS_PATH
     if name is not None:
         target = target.parent / name / target.name
