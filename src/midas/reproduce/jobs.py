@@ -79,10 +79,15 @@ def check_ray_address(address: str | None, timeout: float = RAY_CONNECT_TIMEOUT_
     try:
         with socket.create_connection((host.strip("[]"), int(port_text)), timeout=timeout):
             pass
-    except OSError as exc:
+    except UnicodeError:  # a host name the IDNA codec refuses: an empty or too long label
         raise ConfigError(
-            f"--ray-address {address}: nothing answers there within {timeout:g} s "
-            f"({exc.strerror or exc}); is the head node running (`ray start --head`)?"
+            f"--ray-address {address!r}: {host!r} is not a host name (labels of 1–63 characters)"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise ConfigError(
+            f"--ray-address {address!r}: nothing answers there within {timeout:g} s "
+            f"({getattr(exc, 'strerror', None) or exc}); is the head node running "
+            "(`ray start --head`)?"
         ) from None
 
 
