@@ -136,6 +136,7 @@ def _train_and_evaluate(job: tuple[str, str, int, str, str, dict[str, Any]]) -> 
     import torch
 
     from midas.evaluate.evaluation import EvalOptions, evaluate
+    from midas.learn.acting import TrainingSets
     from midas.learn.config import preset
     from midas.learn.planner import QNetworkPlanner
     from midas.learn.trainer import Trainer
@@ -148,7 +149,8 @@ def _train_and_evaluate(job: tuple[str, str, int, str, str, dict[str, Any]]) -> 
     config = preset("cpu", model, seed=seed, threads=1).with_settings(BASE | settings)
     if not (run_dir / "run.json").is_file():
         resume = (run_dir / "last.pt").is_file()
-        Trainer(config, run_dir, datasets_dir=datasets, resume=resume, progress=False).train()
+        sets = TrainingSets.load(datasets)
+        Trainer(config, run_dir, sets, resume=resume, progress=False).train()
     record = json.loads((run_dir / "run.json").read_text())
     road, sim = builtin_map(), SimConfig()
     validation = load_suite_dataset("validation", road, datasets, sim)

@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 
 from midas.errors import MidasError
 from midas.learn import QNetworkPlanner, Trainer, preset
+from midas.learn.acting import TrainingSets
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
 from midas.sim import SimConfig, World
 from tests.fuzzing import FUZZ as SHARED_FUZZ
@@ -53,7 +54,9 @@ def _config(total_steps: int) -> Any:
 def run(tmp_path_factory: pytest.TempPathFactory, suite: Path) -> Path:
     """A finished tiny run (``last.pt`` with its replay buffer, ``final.pt``)."""
     run_dir = tmp_path_factory.mktemp("fuzz-run") / "run"
-    Trainer(_config(40), run_dir, datasets_dir=suite, progress=False, tensorboard=False).train()
+    Trainer(
+        _config(40), run_dir, TrainingSets.load(suite), progress=False, tensorboard=False
+    ).train()
     return run_dir
 
 
@@ -155,7 +158,7 @@ def test_mutated_checkpoint_fields_are_refused_by_eval_and_resume(
         trainer = Trainer(
             _config(48),
             run_copy,
-            datasets_dir=suite,
+            TrainingSets.load(suite),
             resume=True,
             progress=False,
             tensorboard=False,

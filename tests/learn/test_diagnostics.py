@@ -10,6 +10,7 @@ from types import ModuleType
 import pytest
 
 from midas.learn import Trainer, preset
+from midas.learn.acting import TrainingSets
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -48,7 +49,7 @@ def test_unseen_noise_trial_0_is_the_trainers_noisy_validation(
     """Trial 0 holds the draws a ``validation_noise`` run chose on; trials 1… others."""
     config = preset("smoke", "mlp", seed=1, total_steps=200, mix=(0.0, 0.0, 1.0))
     suite = must_stop_suite
-    trainer = Trainer(config, tmp_path / "run", datasets_dir=suite, progress=False)
+    trainer = Trainer(config, tmp_path / "run", TrainingSets.load(suite), progress=False)
     trainer.train()
     out = tmp_path / "rows.json"
     script = _script("unseen_noise")

@@ -86,12 +86,13 @@ def test_a_failed_checkpoint_write_keeps_the_previous_checkpoint(
     tmp_path: Path, suite: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from midas.learn import Trainer
+    from midas.learn.acting import TrainingSets
     from tests.learn.test_trainer import _config
 
     trainer = Trainer(
         _config(checkpoint_every=0, total_steps=80),  # type: ignore[arg-type]
         tmp_path / "run",
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )

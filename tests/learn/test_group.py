@@ -14,6 +14,7 @@ import torch
 from midas.cli import main
 from midas.errors import ConfigError
 from midas.learn import Trainer, preset
+from midas.learn.acting import TrainingSets
 from midas.learn.checkpoint import load_checkpoint
 from midas.learn.config import TrainConfig
 from midas.learn.group import TrainerGroup, check_group
@@ -40,7 +41,7 @@ def _config(model: str = "mlp", seed: int = 0, **overrides: object) -> TrainConf
 
 def _trainer(run_dir: Path, suite: Path, config: TrainConfig, resume: bool = False) -> Trainer:
     return Trainer(
-        config, run_dir, datasets_dir=suite, resume=resume, progress=False, tensorboard=False
+        config, run_dir, TrainingSets.load(suite), resume=resume, progress=False, tensorboard=False
     )
 
 

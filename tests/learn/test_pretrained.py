@@ -12,6 +12,7 @@ import torch
 from midas.cli import main
 from midas.errors import CheckpointError
 from midas.learn import Trainer, preset
+from midas.learn.acting import TrainingSets
 from midas.learn.pretrained import (
     CARD_ROWS,
     card_episode_values,
@@ -96,7 +97,7 @@ def test_export_load_and_check_round_trip(
     suite = _full_suite(tmp_path / "suite")
     run = tmp_path / "run"
     config = preset("smoke", "mlp", seed=5, mix=(0.0, 0.0, 1.0), total_steps=200, policy_ema=0.9)
-    Trainer(config, run, datasets_dir=suite, progress=False, tensorboard=False).train()
+    Trainer(config, run, TrainingSets.load(suite), progress=False, tensorboard=False).train()
     shipped = tmp_path / "policies"
     card = export_policy(run, datasets_dir=suite, directory=shipped)
     assert (card["model"], card["seed"]) == ("mlp", 5)

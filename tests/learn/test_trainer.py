@@ -17,6 +17,7 @@ from midas.cli import main
 from midas.errors import CheckpointError, ConfigError, TrainingError
 from midas.evaluate import rollout
 from midas.learn import QNetworkPlanner, Trainer, preset
+from midas.learn.acting import TrainingSets
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
 from midas.learn.replay import PrioritizedReplayBuffer
 from midas.learn.trainer import spread_indices
@@ -33,7 +34,7 @@ def _config(**overrides: object) -> object:
 
 def _train(run_dir: Path, suite: Path, **overrides: object) -> Trainer:
     trainer = Trainer(
-        _config(**overrides), run_dir, datasets_dir=suite, progress=False, tensorboard=False
+        _config(**overrides), run_dir, TrainingSets.load(suite), progress=False, tensorboard=False
     )  # type: ignore[arg-type]
     trainer.train()
     return trainer
@@ -43,7 +44,7 @@ def _resumed(run_dir: Path, suite: Path, **overrides: object) -> Trainer:
     return Trainer(
         _config(**overrides),  # type: ignore[arg-type]
         run_dir,
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         resume=True,
         progress=False,
         tensorboard=False,
@@ -356,7 +357,7 @@ def _killed_at(step: int, run_dir: Path, suite: Path, **overrides: object) -> No
     trainer = Trainer(
         _config(checkpoint_every=step, **overrides),  # type: ignore[arg-type]
         run_dir,
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )
@@ -412,7 +413,7 @@ def test_the_policy_average_follows_the_online_weights(tmp_path: Path, suite: Pa
     trainer = Trainer(
         _config(policy_ema=0.75, learning_starts=0),  # type: ignore[arg-type]
         tmp_path / "run",
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )
@@ -420,7 +421,7 @@ def test_the_policy_average_follows_the_online_weights(tmp_path: Path, suite: Pa
         for p in trainer.learner.policy.parameters():
             p.fill_(1.0)
     for _ in range(3):
-        trainer._act()
+        trainer.act()
     trainer._update()
     for avg, cur in zip(
         trainer.learner.policy.parameters(), trainer.learner.net.parameters(), strict=True
@@ -506,7 +507,7 @@ def test_learns_to_stop_where_going_always_collides(tmp_path: Path, must_stop_su
             consistent_bellman=True,
         ),
         tmp_path / "run",
-        datasets_dir=must_stop_suite,
+        TrainingSets.load(must_stop_suite),
         progress=False,
         tensorboard=False,
     )
@@ -548,7 +549,7 @@ def test_exploratory_actions_are_kept_for_their_drawn_runs(tmp_path: Path, suite
     trainer = Trainer(
         _config(explore_repeat=3.0, eps_start=1.0, eps_end=1.0),  # type: ignore[arg-type]
         tmp_path / "run",
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )
@@ -557,7 +558,7 @@ def test_exploratory_actions_are_kept_for_their_drawn_runs(tmp_path: Path, suite
     left, action = np.zeros(4, np.int64), np.zeros(4, np.int64)
     taken, expected, lengths = [], [], []
     for _ in range(30):
-        assert not trainer.world.done.any()
+        assert not trainer.actor.world.done.any()
         rng.random(4)  # everyone explores (ε = 1)
         coin = rng.integers(0, 2, size=4)
         runs = rng.geometric(1 / 3.0, size=4)
@@ -567,13 +568,13 @@ def test_exploratory_actions_are_kept_for_their_drawn_runs(tmp_path: Path, suite
                 lengths.append(int(runs[b]))
         expected.append(action.copy())
         left -= 1
-        trainer._act()
+        trainer.act()
         taken.append(trainer.buffer.action[trainer.buffer.cursor - 4 : trainer.buffer.cursor])
-        if trainer.world.done.any():
+        if trainer.actor.world.done.any():
             break
     np.testing.assert_array_equal(np.array(taken), np.array(expected))
     assert np.mean(lengths) > 1.5, "runs longer than one step"
-    np.testing.assert_array_equal(trainer.explore_left, left)
+    np.testing.assert_array_equal(trainer.actor.explore_left, left)
     with pytest.raises(ConfigError, match="explore_repeat"):
         _config(explore_repeat=0.5)
     with pytest.raises(ConfigError, match="explore_repeat"):
@@ -589,7 +590,7 @@ def test_training_episodes_carry_the_action_noise_and_validation_does_not(
     trainer = Trainer(
         _config(action_noise=0.5, mix=(1.0, 0.0, 0.0)),  # type: ignore[arg-type]
         tmp_path / "run",
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )
@@ -598,9 +599,9 @@ def test_training_episodes_carry_the_action_noise_and_validation_does_not(
     stream = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(4)[0])
     specs = []
     for b in range(cfg.num_worlds):
-        _, spec = trainer.mix.draw(stream)
+        _, spec = trainer.actor.mix.draw(stream)
         seed = int(stream.integers(0, 2**64 - 1, dtype=np.uint64, endpoint=True))
-        assert trainer.world.state.seed[b] == seed != spec.seed
+        assert trainer.actor.world.state.seed[b] == seed != spec.seed
         specs.append(dataclasses.replace(spec, seed=seed))
     noisy = World(NET, SimConfig(action_noise=0.5), num_worlds=cfg.num_worlds)
     calm = World(NET, SimConfig(), num_worlds=cfg.num_worlds)
@@ -609,10 +610,10 @@ def test_training_episodes_carry_the_action_noise_and_validation_does_not(
         calm.load(b, spec)
     actions = np.ones(cfg.num_worlds, np.int64)
     for _ in range(10):
-        for world in (trainer.world, noisy, calm):
+        for world in (trainer.actor.world, noisy, calm):
             world.step(actions)
-    np.testing.assert_array_equal(trainer.world.state.s, noisy.state.s)
-    assert not np.array_equal(trainer.world.state.s, calm.state.s), "the noise moved someone"
+    np.testing.assert_array_equal(trainer.actor.world.state.s, noisy.state.s)
+    assert not np.array_equal(trainer.actor.world.state.s, calm.state.s), "the noise moved someone"
     with pytest.raises(ConfigError, match="action_noise"):
         _config(action_noise=1.5)
 
@@ -649,7 +650,7 @@ def test_policy_worlds_act_greedily_with_the_evaluated_policy(tmp_path: Path, su
     trainer = Trainer(
         _config(policy_worlds=2, policy_ema=0.5, eps_start=1.0, eps_end=1.0),  # type: ignore[arg-type]
         tmp_path / "run",
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )
@@ -660,7 +661,7 @@ def test_policy_worlds_act_greedily_with_the_evaluated_policy(tmp_path: Path, su
         trainer.learner.policy.heads[1][-1].bias.copy_(torch.tensor([1.0, 0.0]))
     actions = []
     for _ in range(30):
-        trainer._act()
+        trainer.act()
         actions.append(trainer.buffer.action[trainer.buffer.cursor - 4 : trainer.buffer.cursor])
     taken = np.array(actions)  # (steps, 4 worlds), while no episode ended
     assert np.all(taken[:, 2:] == 0), "the policy worlds follow the policy: stop"
@@ -749,7 +750,7 @@ def test_a_diverging_run_stops_and_keeps_its_last_good_checkpoint(
     trainer = Trainer(
         _config(checkpoint_every=100),  # type: ignore[arg-type]
         run,
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )
@@ -881,21 +882,21 @@ def test_the_junction_stop_penalty_reaches_the_replay_buffer(tmp_path: Path, sui
     trainer = Trainer(
         _config(junction_stop_penalty=0.75, eps_start=1.0, eps_end=1.0),  # type: ignore[arg-type]
         tmp_path / "run",
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )
     seen = 0
     for _ in range(60):
-        st = trainer.world.state
-        inside = ego_in_junction(st.route_lane, st.lane_slot, trainer.junction).copy()
-        trainer._act()
+        st = trainer.actor.world.state
+        inside = ego_in_junction(st.route_lane, st.lane_slot, trainer.actor.junction).copy()
+        trainer.act()
         rows = slice(trainer.buffer.cursor - 4, trainer.buffer.cursor)
         actions = trainer.buffer.action[rows]
         term = junction_stop_penalty(inside, actions, 0.75)
-        np.testing.assert_allclose(trainer.buffer.reward[rows], trainer.world.reward + term)
+        np.testing.assert_allclose(trainer.buffer.reward[rows], trainer.actor.world.reward + term)
         seen += int((term != 0).sum())
-        if trainer.world.done.any():
+        if trainer.actor.world.done.any():
             break
     assert seen > 0, "some exploratory stop inside a junction"
 
@@ -913,7 +914,7 @@ def test_varied_traffic_redraws_the_agents_of_the_same_training_episodes(
     plain = Trainer(
         _config(**generic),  # type: ignore[arg-type]
         tmp_path / "plain",
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )
@@ -925,12 +926,12 @@ def test_varied_traffic_redraws_the_agents_of_the_same_training_episodes(
             **generic,
         ),  # type: ignore[arg-type]
         tmp_path / "varied",
-        datasets_dir=suite,
+        TrainingSets.load(suite),
         progress=False,
         tensorboard=False,
     )
     assert "traffic" not in plain.rngs and "traffic" in varied.rngs
-    a, b = plain.world.state, varied.world.state
+    a, b = plain.actor.world.state, varied.actor.world.state
     for name in ("route_lane", "s", "beta", "agent_id", "active", "priority"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     assert not a.driver.any()
@@ -950,7 +951,7 @@ def test_varied_traffic_redraws_the_agents_of_the_same_training_episodes(
         np.testing.assert_allclose(b.ttc_threshold[w, 1 : n + 1], expected, rtol=1e-12)
         np.testing.assert_array_equal(b.reaction[w, 1 : n + 1], (draws[:, 2] * 4).astype(np.int8))
     assert followers > 0
-    assert varied.traffic == TrafficVariety(0.4, (0.5, 2.0), (0, 3))
+    assert varied.actor.traffic == TrafficVariety(0.4, (0.5, 2.0), (0, 3))
     assert not a.reaction.any()
     with pytest.raises(ConfigError, match="agent_ttc_scale must be a pair"):
         _config(agent_ttc_scale=(2.0, 1.0))

@@ -118,6 +118,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    from midas.learn.acting import TrainingSets
     from midas.learn.config import preset
     from midas.learn.group import TrainerGroup, check_group
     from midas.learn.trainer import Trainer
@@ -162,13 +163,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
         run_dirs.append(run_dir)
     if args.seeds is not None:
         check_group(configs)  # before any run directory is made
-    network = common.network(args.map)
+    sets = TrainingSets.load(args.datasets_dir, common.network(args.map))
     trainers = [
         Trainer(
             config,
             run_dir,
-            network=network,
-            datasets_dir=args.datasets_dir,
+            sets,
             device=args.device,
             resume=args.resume,
             progress=not args.quiet and args.seeds is None,

@@ -1,10 +1,9 @@
 """The trainer: batched acting, replay, twin double-DQN updates, validation, checkpoints, logs.
 
-One iteration: the Q-network picks ε-greedy actions for the egos of all worlds at once (greedy in
-the average of the two heads); the worlds step; every transition goes to the replay buffer (as an
-n-step transition once its window is complete, :mod:`midas.learn.nstep`); each finished episode
-is replaced by a new one from the training mix and adds as many updates as it had steps (the
-paper's schedule; under ``update_schedule`` ``steps`` every step of the worlds adds
+One iteration: the worlds take one ε-greedy step (:class:`~midas.learn.acting.Actor`: greedy in
+the average of the two heads; the transitions go to the replay buffer as n-step transitions once
+their windows are complete; each finished episode is replaced by a new one from the training
+mix); each finished episode adds as many updates as it had steps (the paper's schedule; under ``update_schedule`` ``steps`` every step of the worlds adds
 ``num_worlds`` instead); the updates run; the lagged copies follow softly every ``target_every``
 updates, and a Polyak average of the online weights (the evaluated policy) after every update
 where ``policy_ema`` asks for one. Validation runs on the validation set every
@@ -24,7 +23,6 @@ import math
 import re
 import sys
 import time
-from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +34,7 @@ from midas.evaluate.evaluation import EvalOptions, eval_config, trial_specs
 from midas.evaluate.metrics import episode_metrics
 from midas.evaluate.runner import rollout
 from midas.io import write_atomic
+from midas.learn.acting import Actor, TrainingSets, episode_rates
 from midas.learn.checkpoint import (
     COUNTERS,
     RESUME_KEYS,
@@ -46,20 +45,11 @@ from midas.learn.checkpoint import (
 from midas.learn.config import TrainConfig
 from midas.learn.learner import Learner
 from midas.learn.memory import keep_freed_memory
-from midas.learn.networks import greedy_actions
-from midas.learn.nstep import NStepWindows
-from midas.learn.planner import QNetworkPlanner, q_values
+from midas.learn.planner import QNetworkPlanner
 from midas.learn.replay import Batch, PrioritizedReplayBuffer, ReplayBuffer
-from midas.learn.shaping import ego_in_junction, junction_lanes, junction_stop_penalty
-from midas.names import DEFAULT_DATASETS_DIR, DEVICES
+from midas.names import DEVICES
 from midas.provenance import git_commit, versions
-from midas.roads.network import RoadNetwork
-from midas.scenarios.generic import GenericEpisodes
-from midas.scenarios.suite import TrainingMix, load_suite_dataset
-from midas.sim import kernels as K
-from midas.sim.config import SimConfig
-from midas.sim.spec import MAX_SEED
-from midas.sim.world import World, set_simulator_threads
+from midas.sim.world import set_simulator_threads
 from midas.validate import usable_cpus
 
 _STREAMS = ("episodes", "exploration", "replay")
@@ -71,9 +61,8 @@ class Trainer:
     Args:
         config: Training settings.
         run_dir: Where the run writes; with ``resume``, where it reads ``last.pt`` from.
-        network: Road network (default: the built-in map).
-        sim: Simulator settings.
-        datasets_dir: The suite written by ``midas datasets build``.
+        sets: The training and validation data sets, with their map and simulator settings
+            (:meth:`TrainingSets.load <midas.learn.acting.TrainingSets.load>` reads a suite).
         device: ``cpu`` or ``cuda``.
         resume: Continue the run in ``run_dir`` from its ``last.pt`` (``total_steps`` may grow).
         progress: Print a progress line with ETA to stderr.
@@ -84,16 +73,12 @@ class Trainer:
         self,
         config: TrainConfig,
         run_dir: str | Path,
-        network: RoadNetwork | None = None,
-        sim: SimConfig | None = None,
-        datasets_dir: str | Path = DEFAULT_DATASETS_DIR,
+        sets: TrainingSets,
         device: str = "cpu",
         resume: bool = False,
         progress: bool = True,
         tensorboard: bool = True,
     ) -> None:
-        from midas.roads.resolve import builtin_map
-
         if device not in DEVICES and not device.startswith("cuda:"):
             raise ConfigError(f"device must be {' or '.join(map(repr, DEVICES))}, got {device!r}")
         if device.startswith("cuda") and not torch.cuda.is_available():
@@ -103,63 +88,35 @@ class Trainer:
         #: while a long run goes on is not the code it ran).
         self.source_commit = git_commit()
         self.run_dir = Path(run_dir)
-        self.road = network if network is not None else builtin_map()
-        self.sim = sim if sim is not None else SimConfig()
+        self.road, self.sim = sets.road, sets.sim
         self.device = torch.device(device)
         self.progress = progress
-        collision = load_suite_dataset("train-collision", self.road, datasets_dir, self.sim)
-        interaction = load_suite_dataset("train-interaction", self.road, datasets_dir, self.sim)
-        validation = load_suite_dataset("validation", self.road, datasets_dir, self.sim)
-        self.dataset_hashes = {
-            d.name: d.content_hash() for d in (collision, interaction, validation)
-        }
-        self.validation = validation.subset(
-            "validation", spread_indices(len(validation), config.validation_episodes)
+        self.dataset_hashes = sets.hashes()
+        self.validation = sets.validation.subset(
+            "validation", spread_indices(len(sets.validation), config.validation_episodes)
         )
-        self.mix = TrainingMix(
-            GenericEpisodes(self.road, self.sim), collision, interaction, config.mix
-        )
-
         seeds = np.random.SeedSequence(config.seed).spawn(len(_STREAMS) + 2)
         self.rngs = {
             name: np.random.default_rng(s) for name, s in zip(_STREAMS, seeds, strict=False)
         }
         torch.manual_seed(int(seeds[len(_STREAMS)].generate_state(1)[0]))
-        #: The training episodes' varied traffic (TrainConfig.car_follower_agents,
-        #: agent_ttc_scale), drawn from a stream of its own, there only when it varies anything
-        #: (so that a run of the paper's traffic keeps the streams it always had).
-        self.traffic = config.traffic_variety()
-        if self.traffic.varies:
+        # The varied traffic's stream is there only when it varies anything, so that a run of the
+        # paper's traffic keeps the streams it always had.
+        if config.traffic_variety().varies:
             self.rngs["traffic"] = np.random.default_rng(seeds[len(_STREAMS) + 1])
         N, Fdim = self.sim.max_agents, self.sim.num_features
         keep_freed_memory()
         self.learner = Learner(config, N, Fdim, self.device)
         #: The seeds this run was trained with in one process (None: alone).
         self.group_seeds: list[int] | None = None
-        self.buffer = (
+        self.buffer: ReplayBuffer = (
             PrioritizedReplayBuffer(config.buffer_size, N, Fdim, config.priority_alpha)
             if config.priority_alpha > 0
             else ReplayBuffer(config.buffer_size, N, Fdim)
         )
-        self.windows = NStepWindows(config.n_step, config.gamma, config.num_worlds, N, Fdim)
-        # Serial kernels: acting is a small part of the work, and the parallel kernels' OpenMP
-        # workers spin after each step, starving torch's updates on a small machine.
-        training_sim = self.sim
-        if config.action_noise:  # TrainConfig.action_noise: training episodes only, not validation
-            training_sim = dataclasses.replace(self.sim, action_noise=config.action_noise)
-        self.world = World(self.road, training_sim, num_worlds=config.num_worlds, parallel=False)
-        self.junction = junction_lanes(self.road)
-        B = config.num_worlds
-        self.ep_len = np.zeros(B, np.int64)
-        self.ep_return = np.zeros(B)
-        self.ep_kind = [""] * B
-        # εz-greedy (TrainConfig.explore_repeat): steps left of each world's exploratory run.
-        self.explore_left = np.zeros(B, np.int64)
-        self.explore_action = np.zeros(B, np.int64)
+        self.actor = Actor(config, sets, self.rngs, self.buffer)
         self.counters = dict.fromkeys(COUNTERS, 0)
         self.pending_updates = 0.0
-        # The last 100 training episodes: (outcome, length, kind, return).
-        self.recent: deque[tuple[int, int, str, float]] = deque(maxlen=100)
         # One entry per validation: the step, the validation metrics, the training episodes'.
         self.history: list[dict[str, Any]] = []
         self.best: dict[str, float] | None = None
@@ -172,8 +129,7 @@ class Trainer:
             self._resume()
         else:
             self.run_dir.mkdir(parents=True, exist_ok=True)
-            for b in range(B):
-                self._start_episode(b)
+            self.actor.start_episodes()
         remove_stale_temporaries(self.run_dir)
         self.writer: Any = None
         if tensorboard:
@@ -184,22 +140,6 @@ class Trainer:
                 f"| {k} | {json.dumps(v)} |" for k, v in self.config.to_dict().items()
             )
             self.writer.add_text("config", "| setting | value |\n|---|---|\n" + settings, 0)
-
-    # ------------------------------------------------------------------ episodes
-    def _start_episode(self, b: int) -> None:
-        kind, spec = self.mix.draw(self.rngs["episodes"])
-        if self.config.action_noise:
-            # The noise is a hash of the episode's seed: a data-set episode drawn again gets
-            # other flips.
-            seed = int(self.rngs["episodes"].integers(0, MAX_SEED, dtype=np.uint64, endpoint=True))
-            spec = dataclasses.replace(spec, seed=seed)
-        if self.traffic.varies:
-            spec = self.traffic.apply(spec, self.rngs["traffic"])
-        self.world.load(b, spec, validate=False)
-        self.ep_len[b] = 0
-        self.ep_return[b] = 0.0
-        self.ep_kind[b] = kind
-        self.explore_left[b] = 0
 
     # ------------------------------------------------------------------ learning
     def updates_due(self) -> int:
@@ -249,67 +189,6 @@ class Trainer:
         self.counters["updates"] += 1
         self.pending_updates -= 1.0
         return self.counters["updates"] % self.config.target_every == 0
-
-    def _act(self) -> None:
-        cfg, world = self.config, self.world
-        B = cfg.num_worlds
-        net, policy = self.learner.net, self.learner.policy
-        net.eval()
-        rule = cfg.action_heads
-        greedy = greedy_actions(q_values(net, world, self.device), rule).cpu().numpy()
-        net.train()
-        eps = cfg.epsilon(self.counters["env_steps"])
-        rng = self.rngs["exploration"]
-        explore = rng.random(B) < eps
-        if cfg.policy_worlds:
-            # The last worlds: the evaluated policy, greedy (TrainConfig.policy_worlds).
-            own = slice(B - cfg.policy_worlds, B)
-            if policy is not net:
-                q = q_values(policy, world, self.device)
-                greedy[own] = greedy_actions(q, rule).cpu().numpy()[own]
-            explore[own] = False
-        random_action = rng.integers(0, 2, size=B)
-        if cfg.explore_repeat > 1.0:
-            # εz-greedy: a world exploring keeps its random action for its drawn run of steps.
-            start = explore & (self.explore_left == 0)
-            runs = rng.geometric(1.0 / cfg.explore_repeat, size=B)
-            self.explore_left[start] = runs[start]
-            self.explore_action[start] = random_action[start]
-            explore = self.explore_left > 0
-            random_action = self.explore_action
-            self.explore_left[explore] -= 1
-        actions = np.where(explore, random_action, greedy).astype(np.int64)
-        obs, mask = world.obs.copy(), world.mask.copy()
-        beta = world.ego_beta.astype(np.float32)
-        st = world.state
-        in_junction = ego_in_junction(st.route_lane, st.lane_slot, self.junction)
-        world.step(actions)
-        reward = world.reward
-        if cfg.junction_stop_penalty:
-            reward = reward + junction_stop_penalty(in_junction, actions, cfg.junction_stop_penalty)
-        done = world.done
-        completed = self.windows.push(
-            obs, mask, beta, actions, reward, world.obs, world.mask, world.terminated, done
-        )
-        self.buffer.add(**completed)
-        self.counters["env_steps"] += B
-        self.ep_len += 1
-        self.ep_return += reward
-        for b in np.flatnonzero(done):
-            outcome = int(world.state.outcome[b])
-            self.recent.append(
-                (outcome, int(self.ep_len[b]), self.ep_kind[b], float(self.ep_return[b]))
-            )
-            self.counters["episodes"] += 1
-            if cfg.update_schedule == "episodes":
-                self.pending_updates += float(self.ep_len[b]) * cfg.updates_per_episode_step
-            if self.writer is not None:
-                step = self.counters["env_steps"]
-                self.writer.add_scalar("train/episode_return", self.ep_return[b], step)
-                self.writer.add_scalar("train/episode_length", self.ep_len[b], step)
-            self._start_episode(int(b))
-        if cfg.update_schedule == "steps":
-            self.pending_updates += B * cfg.updates_per_episode_step
 
     def diverged(self, what: str) -> None:
         """Stop the run: ``what`` went NaN or infinite. Nothing more is written, so the last
@@ -386,7 +265,8 @@ class Trainer:
         self.timing["validation_s"] += time.perf_counter() - start
         step = self.counters["env_steps"]
         self.last_validation = (step, metrics)
-        self.history.append({"env_steps": step, **entry, "training": self._training_metrics()})
+        training = episode_rates(self.actor.recent)
+        self.history.append({"env_steps": step, **entry, "training": training})
         if self.writer is not None:
             for which in ("validation", "validation_noise"):
                 for name, value in entry.get(which, {}).items():
@@ -413,10 +293,6 @@ class Trainer:
         counters, every random state, the worlds, the episodes under way, the n-step windows,
         logs, and with ``include_replay`` the replay buffer (what resuming needs);
         :meth:`load_state_dict` restores it."""
-        snapshot = {
-            k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in self.world.snapshot().items()
-        }
-        snapshot["seed"] = snapshot["seed"].view(torch.int64)
         payload: dict[str, Any] = {
             "train_config": self.config.to_dict(),
             "sim_config": dataclasses.asdict(self.sim),
@@ -427,16 +303,7 @@ class Trainer:
             "pending_updates": self.pending_updates,
             "rng": {name: rng.bit_generator.state for name, rng in self.rngs.items()},
             "torch_rng": torch.get_rng_state(),
-            "world": snapshot,
-            "episodes": {
-                "length": torch.from_numpy(self.ep_len.copy()),
-                "return": torch.from_numpy(self.ep_return.copy()),
-                "kind": list(self.ep_kind),
-                "explore_left": torch.from_numpy(self.explore_left.copy()),
-                "explore_action": torch.from_numpy(self.explore_action.copy()),
-            },
-            "nstep": self.windows.state_dict(),
-            "recent": [list(r) for r in self.recent],
+            **self.actor.state_dict(),
             "history": self.history,
             "best": self.best,
             "timing": dict(self.timing),
@@ -536,29 +403,12 @@ class Trainer:
         for name, state in data["rng"].items():
             self.rngs[name].bit_generator.state = state
         torch.set_rng_state(data["torch_rng"])
-        world = {k: v.numpy() for k, v in data["world"].items()}
-        if "seed" not in world:
-            raise CheckpointError(f"{source}: the saved worlds lack field 'seed'; cannot resume")
-        world["seed"] = world["seed"].view(np.uint64)
-        try:
-            self.world.restore(world)
-        except ConfigError as error:
-            raise CheckpointError(f"{source}: the saved worlds: {error}; cannot resume") from None
-        self.ep_len[:] = data["episodes"]["length"].numpy()
-        self.ep_return[:] = data["episodes"]["return"].numpy()
-        self.ep_kind = list(data["episodes"]["kind"])
-        if "explore_left" in data["episodes"]:  # absent before explore_repeat existed (all 0)
-            self.explore_left[:] = data["episodes"]["explore_left"].numpy()
-            self.explore_action[:] = data["episodes"]["explore_action"].numpy()
-        self.recent = deque(
-            ((int(o), int(n), str(k), float(g)) for o, n, k, g in data["recent"]), maxlen=100
-        )
+        self.actor.load_state_dict(data, source)
         self.history = list(data["history"])
         self.best = data["best"]
         self.timing = {**self.timing, **data["timing"]}
         try:
             self.buffer.load_state_dict(data["replay"])
-            self.windows.load_state_dict(data["nstep"])
         except ConfigError as error:
             raise CheckpointError(f"{source}: {error}; cannot resume") from None
 
@@ -602,9 +452,23 @@ class Trainer:
         return self.counters["env_steps"] >= self.config.total_steps
 
     def act(self) -> None:
-        """One step of every world (timed as acting)."""
+        """One step of every world; the finished episodes counted, and the updates they owe
+        (timed as acting)."""
         start = time.perf_counter()
-        self._act()
+        cfg = self.config
+        epsilon = cfg.epsilon(self.counters["env_steps"])
+        finished = self.actor.step(self.learner.net, self.learner.policy, self.device, epsilon)
+        self.counters["env_steps"] += cfg.num_worlds
+        for episode in finished:
+            self.counters["episodes"] += 1
+            if cfg.update_schedule == "episodes":
+                self.pending_updates += float(episode.length) * cfg.updates_per_episode_step
+            if self.writer is not None:
+                step = self.counters["env_steps"]
+                self.writer.add_scalar("train/episode_return", episode.total_reward, step)
+                self.writer.add_scalar("train/episode_length", episode.length, step)
+        if cfg.update_schedule == "steps":
+            self.pending_updates += cfg.num_worlds * cfg.updates_per_episode_step
         self.timing["acting_s"] += time.perf_counter() - start
 
     def after_updates(self, loop: _Loop) -> None:
@@ -661,28 +525,15 @@ class Trainer:
         w.add_scalar("train/loss", self.last_loss, step)
         w.add_scalar("train/q_mean", self.last_q, step)
         w.add_scalar("train/epsilon", self.config.epsilon(step), step)
-        for name, value in self._training_metrics().items():
+        for name, value in episode_rates(self.actor.recent).items():
             w.add_scalar(f"train/{name}", value, step)
-
-    def _training_metrics(self) -> dict[str, float]:
-        """Rates, time and mean return of the last 100 training episodes (empty before any)."""
-        if not self.recent:
-            return {}
-        outcome = np.array([r[0] for r in self.recent])
-        length = np.array([r[1] for r in self.recent])
-        return {
-            **episode_metrics(outcome, length),
-            "return": float(np.mean([r[3] for r in self.recent])),
-        }
 
     def _print_progress(self, elapsed: float, done: int) -> None:
         cfg = self.config
         steps = self.counters["env_steps"]
         rate = done / elapsed if elapsed > 0 else 0.0
         eta = (cfg.total_steps - steps) / rate if rate > 0 else math.inf
-        collisions = (
-            100.0 * np.mean([r[0] == K.COLLISION for r in self.recent]) if self.recent else math.nan
-        )
+        collisions = episode_rates(self.actor.recent).get("collision", math.nan)
         print(
             f"\r{cfg.model} seed {cfg.seed}: {steps}/{cfg.total_steps} steps "
             f"({100 * steps / cfg.total_steps:4.1f}%), {self.counters['updates']} updates, "

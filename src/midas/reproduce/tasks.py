@@ -421,6 +421,7 @@ def train_task(config: dict[str, Any]) -> dict[str, Any]:
     import hashlib
     from pathlib import Path
 
+    from midas.learn.acting import TrainingSets
     from midas.learn.config import preset
     from midas.learn.trainer import Trainer
 
@@ -434,7 +435,7 @@ def train_task(config: dict[str, Any]) -> dict[str, Any]:
         trainer = Trainer(
             train_config,
             run_dir,
-            datasets_dir=config.get("datasets_dir", DEFAULT_DATASETS_DIR),
+            TrainingSets.load(config.get("datasets_dir", DEFAULT_DATASETS_DIR)),
             progress=False,
             tensorboard=False,
             resume=resume,
