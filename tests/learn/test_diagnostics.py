@@ -57,9 +57,13 @@ def test_unseen_noise_trial_0_is_the_trainers_noisy_validation(
     args = [checkpoint, "--noise", "0.5", "--datasets-dir", str(suite), "--json", str(out)]
     assert script.main([*args, "--trials", "0"]) == 0
     (row,) = json.loads(out.read_text())
-    noisy = trainer.validate(0.5)
+    noisy = trainer.validation.metrics(trainer.learner, trainer.device, 0.5)
     assert row["episodes"] == 16
-    assert {k: row[k] for k in noisy} == noisy != trainer.validate()
+    assert (
+        {k: row[k] for k in noisy}
+        == noisy
+        != trainer.validation.metrics(trainer.learner, trainer.device)
+    )
     assert script.main([*args, "--trials", "1", "2"]) == 0
     assert json.loads(out.read_text())[0]["episodes"] == 32
     assert "| " + checkpoint in capsys.readouterr().out

@@ -21,6 +21,7 @@ from midas.learn.acting import TrainingSets
 from midas.learn.checkpoint import load_checkpoint, save_checkpoint
 from midas.learn.replay import PrioritizedReplayBuffer
 from midas.learn.trainer import spread_indices
+from midas.learn.validation import better
 from midas.sim import SimConfig
 from midas.sim import kernels as K
 from midas.sim.world import World
@@ -280,7 +281,6 @@ def test_the_best_checkpoint_is_success_minus_collision_then_time() -> None:
     def m(success: float, collision: float, ttf: float) -> dict[str, float]:
         return {"success": success, "collision": collision, "timeout": 0.0, "time_to_finish": ttf}
 
-    better = Trainer._better
     assert better(m(80, 0, 90), None)
     assert better(m(80, 0, 90), m(85, 10, 60))  # 80 beats 75, though it times out more
     assert not better(m(85, 10, 60), m(80, 0, 90))
@@ -363,8 +363,8 @@ def _killed_at(step: int, run_dir: Path, suite: Path, **overrides: object) -> No
     )
     after_updates = trainer.after_updates
 
-    def then_die(loop: object) -> None:
-        after_updates(loop)  # type: ignore[arg-type]
+    def then_die(loop: object, updates_s: float) -> None:
+        after_updates(loop, updates_s)  # type: ignore[arg-type]
         if trainer.counters["env_steps"] >= step:
             raise _KilledError
 
@@ -459,8 +459,8 @@ def test_prioritized_replay_learns_from_its_td_errors(tmp_path: Path, suite: Pat
     assert buffer.max_priority >= priority.max()
     batch = trainer.sample()
     assert batch.weight is not None and float(batch.weight.max()) == 1.0
-    _, _, td_error = trainer.learner.update(batch)
-    trainer.learned_from(batch, td_error)
+    loss, q_mean, td_error = trainer.learner.update(batch)
+    trainer.learned(batch, loss, q_mean, td_error)
     assert batch.index is not None
     last = {int(i): float(e) for i, e in zip(batch.index, td_error, strict=True)}
     np.testing.assert_allclose(
@@ -627,17 +627,22 @@ def test_a_noisy_validation_is_the_evaluation_at_that_noise_and_counts_in_the_ch
 
     trainer = _train(tmp_path / "run", suite, validation_noise=0.3, validate_every=200)
     assert trainer.sim.action_noise == 0.0
-    assert [h["env_steps"] for h in trainer.history] == [200, 400]
-    assert all({"validation", "validation_noise"} <= set(h) for h in trainer.history)
+    assert [h["env_steps"] for h in trainer.validation.history] == [200, 400]
+    assert all({"validation", "validation_noise"} <= set(h) for h in trainer.validation.history)
     planner = QNetworkPlanner(trainer.learner.policy, name="final")
-    noisy = evaluate(NET, SimConfig(), planner, trainer.validation, EvalOptions(action_noise=0.3))
+    noisy = evaluate(
+        NET, SimConfig(), planner, trainer.validation.episodes, EvalOptions(action_noise=0.3)
+    )
     noisy_metrics = noisy.result()
-    last = trainer.history[-1]["validation_noise"]
+    last = trainer.validation.history[-1]["validation_noise"]
     for key in ("success", "collision", "timeout"):
         assert last[key] == pytest.approx(noisy_metrics[key]["mean"])
-    assert trainer.validate(0.3) == last
-    assert trainer.validate() == trainer.history[-1]["validation"]
-    assert trainer.best is not None and "noise_success" in trainer.best
+    assert trainer.validation.metrics(trainer.learner, trainer.device, 0.3) == last
+    assert (
+        trainer.validation.metrics(trainer.learner, trainer.device)
+        == trainer.validation.history[-1]["validation"]
+    )
+    assert trainer.validation.best is not None and "noise_success" in trainer.validation.best
     with pytest.raises(ConfigError, match="validation_noise"):
         _config(validation_noise=-0.1)
 

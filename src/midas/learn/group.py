@@ -4,9 +4,10 @@ Training is update-bound, and at the cpu recipe's batch sizes an update's cost i
 fixed cost of each of its many small operations, not their arithmetic. A :class:`TrainerGroup`
 holds its members' networks stacked (one tensor per parameter, with a leading member dimension)
 and evaluates every member's update at once through ``torch.func.vmap``: as many operations as
-one member's update, each on G times the data, one Adam step for all. Everything else (the
-worlds, the replay buffer and its sampling, exploration, validation, checkpoints, logs) stays
-each member's own :class:`~midas.learn.trainer.Trainer`: a member's run directory, files and
+one member's update, each on G times the data, one Adam step for all. Everything else (acting
+in the worlds, :class:`~midas.learn.acting.Actor`; the replay buffer and its sampling; the soft
+updates, on each member's slice of the stacks; validation, checkpoints, logs) stays each
+member's own :class:`~midas.learn.trainer.Trainer`: a member's run directory, files and
 resume are those of a run trained alone, and either can continue the other.
 
 What a member computes depends on its own seed only: it acts, stores and samples with its own
@@ -28,7 +29,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -42,6 +42,7 @@ from midas.errors import ConfigError
 from midas.learn.config import TrainConfig
 from midas.learn.networks import QNetwork
 from midas.learn.replay import stack_batches
+from midas.learn.rundir import print_progress
 from midas.learn.targets import TDRule
 from midas.learn.trainer import Trainer
 from midas.learn.update import make_optimizer, td_loss
@@ -120,9 +121,6 @@ class TrainerGroup:
         self._forward = _vectorized_forward(first.learner.net)
         self.online = _stacked([t.learner.net for t in self.trainers], requires_grad=True)
         self.lagged = _stacked([t.learner.lagged for t in self.trainers], requires_grad=False)
-        self.policy: Parameters | None = None
-        if cfg.policy_ema > 0:
-            self.policy = _stacked([t.learner.policy for t in self.trainers], requires_grad=False)
         self.optimizer = make_optimizer(list(self.online.values()), cfg.lr)
         self._load_optimizer_states()
         for k, t in enumerate(self.trainers):
@@ -192,20 +190,13 @@ class TrainerGroup:
             self._clip_gradients(cfg.grad_clip)
         self.optimizer.step()
         q_means = q_taken.detach().mean(dim=(1, 2)).tolist()
-        lagged_due = False
-        for k, (t, loss, q) in enumerate(
-            zip(self.trainers, losses.detach().tolist(), q_means, strict=True)
-        ):
-            t.last_loss, t.last_q = loss, q
-            t.learned_from(batches[k], td_error[k])
-            lagged_due = t.count_update()  # the same for every member
-        with torch.no_grad():
-            if lagged_due:
-                for name, p in self.lagged.items():
-                    p.lerp_(frozen[name], cfg.tau)
-            if self.policy is not None:
-                for name, p in self.policy.items():
-                    p.lerp_(frozen[name], 1.0 - cfg.policy_ema)
+        losses_each = losses.detach().tolist()
+        for k, (t, loss, q) in enumerate(zip(self.trainers, losses_each, q_means, strict=True)):
+            # A member's networks are views of its slice of the stacks: its own soft updates
+            # move the group's.
+            if t.learned(batches[k], loss, q, td_error[k]):
+                t.learner.follow()
+            t.learner.average()
 
     def _clip_gradients(self, max_norm: float) -> None:
         """Each member's gradient scaled to norm ≤ ``max_norm``, as ``clip_grad_norm_`` does
@@ -235,10 +226,9 @@ class TrainerGroup:
                 raise RuntimeError(f"the members of a group owe different updates: {due}")
             for _ in range(due.pop()):
                 self.update()
-            elapsed = time.perf_counter() - begin
+            elapsed = time.perf_counter() - begin  # the group's wall time, shared
             for t, loop in zip(members, loops, strict=True):
-                t.timing["updates_s"] += elapsed  # the group's wall time, shared
-                t.after_updates(loop)
+                t.after_updates(loop, elapsed)
             now = time.perf_counter()
             if self.progress and now - last_print > 2.0:
                 last_print = now
@@ -249,19 +239,15 @@ class TrainerGroup:
         return records
 
     def _print_progress(self, elapsed: float, done: int) -> None:
-        cfg = self.config
-        steps = self.trainers[0].counters["env_steps"]
-        rate = done / elapsed if elapsed > 0 else 0.0
-        eta = (cfg.total_steps - steps) / rate if rate > 0 else math.inf
+        first = self.trainers[0]
         losses = " ".join(f"{t.last_loss:.3f}" for t in self.trainers)
-        print(
-            f"\r{cfg.model} seeds {','.join(map(str, self.seeds))}: {steps}/{cfg.total_steps} "
-            f"steps ({100 * steps / cfg.total_steps:4.1f}%), "
-            f"{self.trainers[0].counters['updates']} updates each, loss {losses}, "
-            f"ETA {eta / 60:5.1f} min   ",
-            end="",
-            file=sys.stderr,
-            flush=True,
+        print_progress(
+            f"{self.config.model} seeds {','.join(map(str, self.seeds))}",
+            first.counters["env_steps"],
+            self.config,
+            elapsed,
+            done,
+            f"{first.counters['updates']} updates each, loss {losses}",
         )
 
 
