@@ -496,3 +496,31 @@ def test_mutated_results_files_draw_the_docs_or_are_refused(
         except MidasError as exc:
             message = str(exc)
             assert message.startswith(str(path)) and "\n" not in message, message
+
+
+@settings(FUZZ, max_examples=60)
+@given(
+    st.one_of(
+        st.text(max_size=70),
+        st.sampled_from(["a" * 300, "..", ".", "[::1]", " ", "x\x00y", "héllo", "-", "a..b"]),
+    ),
+    st.one_of(st.integers(min_value=-5, max_value=70_000).map(str), st.text(max_size=6)),
+    st.sampled_from(["", "ray://"]),
+)
+def test_any_ray_address_is_refused_in_one_line_or_answers(
+    host: str, port: str, scheme: str
+) -> None:
+    """Issue 33, class 6: a ``--ray-address`` is checked at once, malformed or where nothing
+    answers (refused with one line naming it), never a traceback; the connection is given 5 s
+    at most (the check's timeout), not Ray's minutes of retries."""
+    from midas.errors import ConfigError
+    from midas.reproduce.jobs import RAY_CONNECT_TIMEOUT_S, check_ray_address
+
+    assert RAY_CONNECT_TIMEOUT_S <= 5
+    if any(c.isdigit() for c in host.replace("::1", "")) or host.strip("[]") in ("", "localhost"):
+        return  # a numeric or local host may have something listening: not this test's subject
+    address = f"{scheme}{host}:{port}"
+    try:
+        check_ray_address(address)
+    except ConfigError as exc:
+        assert "\n" not in str(exc).replace(repr(address), "") and "--ray-address" in str(exc)
