@@ -26,6 +26,7 @@ SCHEDULES: tuple[str, ...] = ("episodes", "steps")
 #: DQN go to a few dozen; a million per step hung a smoke run).
 MAX_UPDATES_PER_STEP = 128
 
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Settings of one training run (defaults: the paper's appendix C.2).
