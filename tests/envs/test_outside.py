@@ -133,7 +133,8 @@ def test_an_sb3_model_scores_as_it_drives_the_gym_env(
     assert _eval_rows(tmp_path, f"sb3:{zip_path}", data) == expected
 
 
-def test_a_python_policy_over_the_observation(tmp_path: Path) -> None:
+def _cautious_module(tmp_path: Path) -> Path:
+    """A policy module of ``python:PATH:make``: go while at most one other vehicle is in sight."""
     module = tmp_path / "cautious.py"
     module.write_text(
         "import numpy as np\n\n"
@@ -141,6 +142,11 @@ def test_a_python_policy_over_the_observation(tmp_path: Path) -> None:
         "    # go while at most one other vehicle is in sight, else stop\n"
         "    return lambda obs: (obs['mask'].sum(axis=1) <= 2).astype(np.int64)\n"
     )
+    return module
+
+
+def test_a_python_policy_over_the_observation(tmp_path: Path) -> None:
+    module = _cautious_module(tmp_path)
     data = tmp_path / "mine.json.gz"
     dataset = _dataset(data)
     expected, taken = _driven(dataset, lambda obs: int(obs["mask"].sum() <= 2))
@@ -151,12 +157,7 @@ def test_a_python_policy_over_the_observation(tmp_path: Path) -> None:
 def test_an_outside_policy_gets_replay_pages(tmp_path: Path) -> None:
     from tests.test_cli_replay import _data, _records
 
-    module = tmp_path / "cautious.py"
-    module.write_text(
-        "import numpy as np\n\n"
-        "def make(sim_config):\n"
-        "    return lambda obs: (obs['mask'].sum(axis=1) <= 2).astype(np.int64)\n"
-    )
+    module = _cautious_module(tmp_path)
     data, replays, records = tmp_path / "mine.json.gz", tmp_path / "pages", tmp_path / "r.csv"
     dataset = _dataset(data, n=3)
     planner = f"python:{module}:make"
