@@ -39,6 +39,29 @@ FIGURES = (
     "b1-interaction-settings",
     "training-curves",
 )
+#: The page's tables and figures, in order.
+PAGE = (
+    "claims",
+    "fig1-map",
+    "table1-noise-0",
+    "table1-noise-0.1",
+    "fig3-boxplots",
+    "fig4-boxplots-noise",
+    "tie-break",
+    "noise-sweep",
+    "noise-sweep",
+    "driver-type",
+    "fig8-driver-type",
+    "per-intersection",
+    "influence",
+    "fig5-6-influence",
+    "a1-reward-by-agents",
+    "agreement",
+    "fig7-interactive",
+    "fig7-episodes",
+    "b1-interaction-settings",
+    "training-curves",
+)
 SHIFTS = (-20, -10, 0, 10, 20)  # one per region of the influence figure, and later arrivals
 
 
@@ -144,6 +167,8 @@ def test_smoke_budget_end_to_end(tmp_path: Path, tiny_suite: Path) -> None:
     assert not [link for link in links if "://" in link]
     assert page.count("src='data:image/svg+xml;base64,") == len(FIGURES)
     assert page.index("id='claims'") < page.index("<figure")
+    # The claims and the map first, then each section's tables and figures (SECTIONS' order).
+    assert re.findall(r"<(?:h2|figure) id='([^']+)'", page) == list(PAGE)
     # A rerun: every job from the cache, the same numbers.
     _, again = reproduce(
         out,

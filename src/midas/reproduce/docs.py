@@ -33,7 +33,8 @@ from midas.errors import ConfigError
 from midas.io import read_input, write_atomic
 from midas.names import CLAIM_VERDICTS, MODELS, RULE_PLANNERS, display_name
 from midas.reproduce import paper
-from midas.reproduce.report import Table, tables
+from midas.reproduce.report import tables
+from midas.reproduce.table import Table
 
 #: The repository's root (the package lies in ``src/midas``).
 ROOT = Path(__file__).resolve().parents[3]

@@ -2,8 +2,8 @@
 
 :func:`plan` lists the jobs for a set of policies; :func:`assemble` turns their results into the
 tables and series of every experiment (plain data, JSON-ready); :mod:`midas.reproduce.report`
-draws and writes them. Each experiment is a module of :mod:`midas.reproduce.sections` (its
-blocks of the run jobs, its own jobs, its assembly), listed in :data:`SECTIONS`.
+writes them. Each experiment is a module of :mod:`midas.reproduce.sections` (its blocks of the
+run jobs, its own jobs, its assembly, its tables and figures), listed in :data:`SECTIONS`.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from midas.reproduce.sections import (
 )
 from midas.sim.config import SimConfig
 
-#: The experiments, in the order of the report's data.
+#: The experiments, in the order of the report's data and of its page.
 SECTIONS: tuple[ModuleType, ...] = (
     table1,
     tie_break,

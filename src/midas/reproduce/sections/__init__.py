@@ -3,9 +3,13 @@
 Each module gives what it adds to the run: ``run_blocks(policy, planning)``, the blocks it
 needs of a planner's run jobs (:data:`midas.reproduce.protocol.RunBlocks`; the experiments that
 read one run job share it), ``jobs(policies, planning)``, jobs of its own, and
-``assemble(context)``, its sections of the report's data, read through typed keys. Any of them
-may be missing. :data:`midas.reproduce.pipeline.SECTIONS` lists the modules: adding an
-experiment is one new module and one entry there.
+``assemble(context)``, its sections of the report's data, read through typed keys; and what it
+adds to the report, from that data: ``tables(data)``, its tables
+(:class:`midas.reproduce.table.Table`), and ``figures(data)``, its figures drawn
+(:data:`midas.reproduce.figures.Figures`). Any of them may be missing.
+:data:`midas.reproduce.pipeline.SECTIONS` lists the modules, in the order of ``results.json``
+and of the report's page (each section's tables, then its figures): adding an experiment is one
+new module and one entry there.
 """
 
 from __future__ import annotations

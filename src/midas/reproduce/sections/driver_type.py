@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
+from midas.reproduce.figures import Figures, sweep_figures
 from midas.reproduce.policies import Policy
 from midas.reproduce.protocol import BETA_SWEEP, Planning, RunBlocks, RunJob
 from midas.reproduce.rows import planner_row
 from midas.reproduce.sections import Context
+from midas.reproduce.table import Table, sweep_table
 
 
 def beta_block(beta: float) -> str:
@@ -31,3 +34,17 @@ def assemble(context: Context) -> dict[str, Any]:
             if row is not None:
                 betas.setdefault(name, {})[f"{beta:g}"] = row
     return {"driver_type": betas}
+
+
+#: The title of its table and the caption, x label and title of its figure.
+TITLE = "Experiment 5: test set with the ego's driver type β fixed"
+CAPTION = "Fig. 8 / appendix D.3: test set against the ego's driver type β"
+LABELS = ("ego driver type β", "Driver-type sweep (test)")
+
+
+def tables(data: Mapping[str, Any]) -> list[Table]:
+    return [sweep_table("driver-type", TITLE, "β", data["driver_type"])]
+
+
+def figures(data: Mapping[str, Any]) -> Figures:
+    return sweep_figures("fig8-driver-type", CAPTION, data["driver_type"], BETA_SWEEP, LABELS)
