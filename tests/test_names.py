@@ -42,7 +42,7 @@ def test_display_names_cover_their_lists() -> None:
 
 
 def test_typing_literals_spell_the_registry() -> None:
-    from midas.roads.network import IntersectionKind
+    from midas.roads.intersections import IntersectionKind
     from midas.scenarios.interaction import Variant
 
     assert get_args(IntersectionKind) == names.INTERSECTION_KINDS

@@ -1,6 +1,8 @@
 """Road geometry, the lane graph, routing, map files and the built-in maps."""
 
+from midas.roads.conflicts import ConflictPoint
 from midas.roads.geometry import Lane
+from midas.roads.intersections import Intersection
 from midas.roads.mapfile import (
     MapCheck,
     check_map_dict,
@@ -11,7 +13,7 @@ from midas.roads.mapfile import (
     save_map,
 )
 from midas.roads.neighborhood import build_neighborhood
-from midas.roads.network import ConflictPoint, Intersection, RoadNetwork
+from midas.roads.network import RoadNetwork
 from midas.roads.resolve import builtin_map, check_map, resolve_map
 from midas.roads.twin_roundabouts import build_twin_roundabouts
 

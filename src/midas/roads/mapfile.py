@@ -45,14 +45,10 @@ from typing import Any
 from midas.errors import MapError, MidasError
 from midas.io import read_input, write_atomic
 from midas.names import INTERSECTION_KINDS
+from midas.roads.checks import describe_problems, id_problem, network_problems
 from midas.roads.geometry import Lane
-from midas.roads.network import (
-    Intersection,
-    RoadNetwork,
-    describe_problems,
-    id_problem,
-    network_problems,
-)
+from midas.roads.intersections import Intersection
+from midas.roads.network import RoadNetwork
 from midas.validate import is_finite_number, short_repr
 
 MAP_FORMAT = "midas-map"

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 
 from midas.roads.geometry import Lane, Turn
-from midas.roads.network import Intersection, IntersectionKind
+from midas.roads.intersections import Intersection, IntersectionKind
 
 #: Half the distance between the centrelines of a road's two opposing lanes, metres.
 HALF_ROAD = 2.0

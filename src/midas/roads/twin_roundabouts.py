@@ -28,8 +28,9 @@ turn4 south-east, ``C*`` turn2 north-east) and renames the rest: roundabout ``R*
 from __future__ import annotations
 
 from midas.roads.geometry import Lane
+from midas.roads.intersections import Intersection
 from midas.roads.mapfile import settled
-from midas.roads.network import Intersection, RoadNetwork
+from midas.roads.network import RoadNetwork
 from midas.roads.quarters import CENTER, STEM, STRAIGHT, T_DEPTH, Piece, quarter_pieces
 
 #: Offset of the eastern square from the western one, metres (x): the outer ends of the two facing

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from midas.errors import ConfigError, SpecError
-from midas.roads.network import IntersectionKind
+from midas.roads.intersections import IntersectionKind
 from midas.scenarios.interaction import (
     ARRIVAL_SLACK_M,
     START_MARGIN_M,

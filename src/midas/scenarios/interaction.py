@@ -54,7 +54,8 @@ from numpy.typing import NDArray
 
 from midas.errors import ConfigError, MapError, SpecError
 from midas.names import INTERACTION_VARIANTS
-from midas.roads.network import IntersectionKind, RoadNetwork
+from midas.roads.intersections import IntersectionKind
+from midas.roads.network import RoadNetwork
 from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.sites import ConflictSite, conflict_sites, site_arc_length, solo_arrivals
 from midas.sim.config import SimConfig

@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from midas.errors import SpecError
-from midas.roads.network import IntersectionKind, RoadNetwork
+from midas.roads.intersections import IntersectionKind
+from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
 from midas.sim.spec import AgentSpec, EpisodeSpec
 from midas.sim.world import World
