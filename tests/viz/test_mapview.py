@@ -15,7 +15,7 @@ from midas.roads.neighborhood import CENTER as C
 from midas.roads.resolve import example_map_path
 from midas.roads.twin_roundabouts import EAST_OFFSET as D
 from midas.viz.mapview import CROSS_RGB, KIND_RGB, MARGIN_M, MERGE_RGB, draw_map, save_map_png
-from midas.viz.render import lane_polyline
+from midas.viz.shapes import lane_polyline
 
 EXAMPLE = example_map_path("loop")
 WIDTH = 600

@@ -16,7 +16,8 @@ from midas.roads import RoadNetwork, builtin_map
 from midas.scenarios import GenericEpisodes
 from midas.sim import World
 from midas.viz import Renderer, save_gif
-from midas.viz.render import EGO_RGB, GO_RGB, NO_ACTION_RGB, STOP_RGB, View
+from midas.viz.render import View
+from midas.viz.style import EGO_RGB, GO_RGB, NO_ACTION_RGB, STOP_RGB
 
 SIZE_PX = 400
 

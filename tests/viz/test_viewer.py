@@ -12,7 +12,7 @@ import pytest
 from numpy.typing import NDArray
 
 from midas.viz.html import Replay, save_replay
-from midas.viz.render import BACKGROUND_RGB, EGO_RGB, LANE_RGB, ROAD_RGB
+from midas.viz.style import BACKGROUND_RGB, EGO_RGB, LANE_RGB, ROAD_RGB
 from tests.viz.browser import Chromium, find_chromium
 from tests.viz.replays import SIM, network, oracle_replay, q_network_replay
 

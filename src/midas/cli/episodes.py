@@ -241,7 +241,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from midas.scenarios.generic import GenericEpisodes
     from midas.sim.config import SimConfig
     from midas.sim.world import OUTCOMES, World
-    from midas.viz.render import MAX_FPS, MIN_FPS, Renderer, save_gif
+    from midas.viz.gif import MAX_FPS, MIN_FPS, save_gif
+    from midas.viz.render import Renderer
 
     out = args.out if args.out is not None else f"episode.{args.format}"
     suffix = f".{args.format}"

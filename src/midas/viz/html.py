@@ -33,7 +33,9 @@ from midas.errors import ConfigError
 from midas.io import write_atomic
 from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
-from midas.viz import render as R
+from midas.viz import style
+from midas.viz.render import EGO_VIEW_M
+from midas.viz.shapes import convex_hull, lane_polyline, map_limits
 
 REPLAY_FORMAT = "midas-replay"
 REPLAY_VERSION = 1
@@ -171,17 +173,17 @@ def map_data(network: RoadNetwork) -> dict[str, Any]:
     """The map as the viewer draws it: lane centrelines (flat [x, y, …] lists, metres), whether
     each lies in an intersection, the intersections' outlines, the map view's bounds and the
     road width."""
-    lines = [R.lane_polyline(lane) for lane in network.lanes]
-    (x0, x1), (y0, y1) = R.map_limits(lines)
+    lines = [lane_polyline(lane) for lane in network.lanes]
+    (x0, x1), (y0, y1) = map_limits(lines)
     intersections = []
     for inter in network.intersections:
-        hull = R.convex_hull(np.concatenate([lines[network.index[lid]] for lid in inter.lanes]))
+        hull = convex_hull(np.concatenate([lines[network.index[lid]] for lid in inter.lanes]))
         if len(hull) >= 3:
             intersections.append({"id": inter.id, "kind": inter.kind, "hull": _flat_points(hull)})
     return {
         "name": network.name,
         "bounds": [round(x0, 2), round(x1, 2), round(y0, 2), round(y1, 2)],
-        "road_width": R.ROAD_WIDTH_M,
+        "road_width": style.ROAD_WIDTH_M,
         "lanes": [
             {
                 "id": lane.id,
@@ -196,8 +198,8 @@ def map_data(network: RoadNetwork) -> dict[str, Any]:
 
 def _ego_route_points(network: RoadNetwork, replay: Replay) -> NDArray[np.float64]:
     first = network.lane(replay.ego_route[0])
-    parts = [R.lane_polyline(first, replay.ego_start_s)]
-    parts += [R.lane_polyline(network.lane(lid)) for lid in replay.ego_route[1:]]
+    parts = [lane_polyline(first, replay.ego_start_s)]
+    parts += [lane_polyline(network.lane(lid)) for lid in replay.ego_route[1:]]
     return np.concatenate(parts)
 
 
@@ -270,21 +272,21 @@ def replay_data(
         # Centre distance within which an agent can be in range (the footprint gap is what
         # counts): the circle drawn around the ego.
         "observation_reach": config.observation_range + 2.0 * config.footprint_radius,
-        "ego_view_m": R.EGO_VIEW_M,
+        "ego_view_m": EGO_VIEW_M,
         "ttc_hypotheses": list(TTC_HYPOTHESES),
         "colours": {
-            "background": _colour(R.BACKGROUND_RGB),
-            "road": _colour(R.ROAD_RGB),
-            "intersection": _colour(R.INTERSECTION_RGB),
-            "lane": _colour(R.LANE_RGB),
-            "intersection_lane": _colour(R.INTERSECTION_LANE_RGB),
-            "ego": _colour(R.EGO_RGB),
-            "agent": _colour(R.AGENT_RGB),
-            "go": _colour(R.GO_RGB),
-            "stop": _colour(R.STOP_RGB),
-            "no_action": _colour(R.NO_ACTION_RGB),
-            "text": _colour(R.TEXT_RGB),
-            "outcome": {k: _colour(v) for k, v in R.OUTCOME_RGB.items()},
+            "background": _colour(style.BACKGROUND_RGB),
+            "road": _colour(style.ROAD_RGB),
+            "intersection": _colour(style.INTERSECTION_RGB),
+            "lane": _colour(style.LANE_RGB),
+            "intersection_lane": _colour(style.INTERSECTION_LANE_RGB),
+            "ego": _colour(style.EGO_RGB),
+            "agent": _colour(style.AGENT_RGB),
+            "go": _colour(style.GO_RGB),
+            "stop": _colour(style.STOP_RGB),
+            "no_action": _colour(style.NO_ACTION_RGB),
+            "text": _colour(style.TEXT_RGB),
+            "outcome": {k: _colour(v) for k, v in style.OUTCOME_RGB.items()},
         },
         "map": map_data(network),
         "ego_route": _flat_points(_ego_route_points(network, replay)),
@@ -377,7 +379,7 @@ def save_replay_index(
         for name, replay in pages
     )
     outcome_css = "".join(
-        f".{name}{{color:rgb{rgb}}}" for name, rgb in R.OUTCOME_RGB.items() if name != "running"
+        f".{name}{{color:rgb{rgb}}}" for name, rgb in style.OUTCOME_RGB.items() if name != "running"
     )
     page = (
         '<!doctype html>\n<html lang="en"><head><meta charset="utf-8">'

@@ -26,7 +26,7 @@ from midas.errors import ConfigError
 from midas.io import atomic_writer
 from midas.names import INTERSECTION_KINDS
 from midas.roads.network import RoadNetwork
-from midas.viz.render import lane_polyline
+from midas.viz.shapes import lane_polyline
 
 #: Smallest and largest accepted image width, pixels.
 MIN_WIDTH_PX, MAX_WIDTH_PX = 400, 8000

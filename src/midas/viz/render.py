@@ -1,4 +1,5 @@
-"""Top-down rendering of a world to RGB frames, and GIF export.
+"""Top-down rendering of a world to RGB frames (:func:`midas.viz.gif.save_gif` writes them as a
+GIF).
 
 The :class:`Renderer` draws the road network once (lanes as thin grey centrelines over a light road
 surface, intersections shaded, their lanes darker) and on each :meth:`Renderer.frame` only updates
@@ -16,9 +17,6 @@ never imported, so no global matplotlib state changes.
 from __future__ import annotations
 
 import math
-import os
-from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -31,14 +29,34 @@ from matplotlib.patches import Polygon
 from matplotlib.textpath import TextPath
 from matplotlib.transforms import IdentityTransform
 from numpy.typing import ArrayLike, NDArray
-from PIL import Image
 
 from midas.errors import ConfigError
-from midas.io import atomic_writer
-from midas.roads.geometry import Lane
 from midas.roads.network import RoadNetwork
 from midas.sim.config import SimConfig
 from midas.sim.world import OUTCOMES, World
+from midas.viz.shapes import (
+    convex_hull,
+    front_wedges,
+    lane_polyline,
+    map_limits,
+    vehicle_corners,
+)
+from midas.viz.style import (
+    AGENT_RGB,
+    BACKGROUND_RGB,
+    EGO_RGB,
+    GO_RGB,
+    INTERSECTION_LANE_RGB,
+    INTERSECTION_RGB,
+    LANE_RGB,
+    NO_ACTION_RGB,
+    OUTCOME_RGB,
+    ROAD_RGB,
+    ROAD_WIDTH_M,
+    ROUTE_RGB,
+    STOP_RGB,
+    TEXT_RGB,
+)
 
 View = Literal["map", "ego"]
 VIEWS: tuple[str, ...] = ("map", "ego")
@@ -47,26 +65,6 @@ VIEWS: tuple[str, ...] = ("map", "ego")
 EGO_VIEW_M = 60.0
 #: Smallest accepted ``size_px``.
 MIN_SIZE_PX = 64
-
-#: Colours, 8-bit RGB.
-BACKGROUND_RGB = (247, 247, 244)
-ROAD_RGB = (226, 226, 224)
-INTERSECTION_RGB = (212, 212, 218)
-LANE_RGB = (150, 150, 150)
-INTERSECTION_LANE_RGB = (100, 100, 106)
-EGO_RGB = (0, 210, 235)
-AGENT_RGB = (52, 101, 214)
-GO_RGB = (24, 170, 60)
-STOP_RGB = (224, 40, 40)
-NO_ACTION_RGB = (60, 60, 60)
-ROUTE_RGB = EGO_RGB
-TEXT_RGB = (30, 30, 30)
-OUTCOME_RGB: dict[str, tuple[int, int, int]] = {
-    "running": TEXT_RGB,
-    "success": GO_RGB,
-    "collision": STOP_RGB,
-    "timeout": (220, 130, 0),
-}
 
 #: Dots per inch of the figure: a power of two, so size_px / DPI · DPI is exactly size_px.
 _DPI = 64.0
@@ -78,98 +76,10 @@ _EDGE_PX = 2.2
 _ROUTE_PX = 3.5
 _LABEL_PX = 11.0
 _TITLE_FONT_PX = 14.0
-#: Road surface width drawn under each centreline, metres.
-ROAD_WIDTH_M = 4.4
-#: Margin around the map's lanes in the ``"map"`` view, metres.
-MAP_MARGIN_M = 4.0
-#: Arc-length spacing of the samples of curved lanes, metres.
-_ARC_STEP_M = 0.25
 
 
 def _rgb(colour: tuple[int, int, int]) -> tuple[float, float, float]:
     return (colour[0] / 255.0, colour[1] / 255.0, colour[2] / 255.0)
-
-
-def lane_polyline(lane: Lane, s_from: float = 0.0) -> NDArray[np.float64]:
-    """Points of ``lane``'s centreline from arc length ``s_from`` to its end, (P, 2) metres.
-
-    Straights are sampled at their two ends; arcs every ``_ARC_STEP_M`` metres (at least 8 points).
-    """
-    s0 = min(max(s_from, 0.0), lane.length)
-    span = lane.length - s0
-    n = 2 if lane.is_straight else max(8, math.ceil(span / _ARC_STEP_M) + 1)
-    x, y, _ = lane.pose_at(np.linspace(s0, lane.length, n))
-    return np.stack([x, y], axis=-1)
-
-
-def map_limits(
-    lane_lines: Sequence[NDArray[np.float64]],
-) -> tuple[tuple[float, float], tuple[float, float]]:
-    """The square ((x0, x1), (y0, y1)) of the ``"map"`` view, metres: the lanes' bounding box
-    (of their (P, 2) centreline points) squared about its centre, with a margin."""
-    pts = np.concatenate(lane_lines)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    centre = (lo + hi) / 2.0
-    half = float((hi - lo).max()) / 2.0 + MAP_MARGIN_M
-    return (
-        (float(centre[0]) - half, float(centre[0]) + half),
-        (float(centre[1]) - half, float(centre[1]) + half),
-    )
-
-
-def convex_hull(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Convex hull of (P, 2) points, counter-clockwise, (Q, 2) (Andrew's monotone chain)."""
-    pts = np.unique(points, axis=0)
-    if len(pts) < 3:
-        return pts
-
-    def cross(o: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
-
-    lower: list[NDArray[np.float64]] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[NDArray[np.float64]] = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def vehicle_corners(poses: NDArray[np.float64], length: float, width: float) -> NDArray[np.float64]:
-    """Corners of oriented vehicle rectangles, counter-clockwise from the rear right.
-
-    Args:
-        poses: (M, 3) x, y (metres) and heading (radians) of the vehicle centres.
-        length: Footprint length, metres.
-        width: Footprint width, metres.
-
-    Returns:
-        (M, 4, 2) corner coordinates, metres.
-    """
-    return _oriented(
-        poses, np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]), length, width
-    )
-
-
-def _oriented(
-    poses: NDArray[np.float64], local: NDArray[np.float64], length: float, width: float
-) -> NDArray[np.float64]:
-    """Body-frame points ``local`` (K, 2), in units of (length, width), placed at ``poses`` (M, 3)."""
-    c = np.cos(poses[:, 2])[:, None]
-    s = np.sin(poses[:, 2])[:, None]
-    lx = local[None, :, 0] * length
-    ly = local[None, :, 1] * width
-    x = poses[:, 0:1] + c * lx - s * ly
-    y = poses[:, 1:2] + s * lx + c * ly
-    return np.stack([x, y], axis=-1)
-
-
-#: Front wedge of a vehicle, in units of (length, width) of the body frame.
-_FRONT_WEDGE = np.array([[0.44, 0.0], [0.12, 0.28], [0.12, -0.28]])
 
 
 class Renderer:
@@ -472,7 +382,7 @@ class Renderer:
         self._bodies.set_verts(list(vehicle_corners(p, length, width)))
         self._bodies.set_facecolor(fill.tolist())
         self._bodies.set_edgecolor(edge.tolist())
-        self._fronts.set_verts(list(_oriented(p, _FRONT_WEDGE, length, width)))
+        self._fronts.set_verts(list(front_wedges(p, length, width)))
 
         if ego_active:
             route = self._ego_route(world, b)
@@ -538,63 +448,3 @@ class Renderer:
         disp = np.asarray(self._ax.transData.transform(pts.reshape(-1, 2)), dtype=np.float64)
         out = np.stack([disp[:, 0], self.height_px - disp[:, 1]], axis=-1)
         return out.reshape(pts.shape)
-
-
-#: The frame rates a GIF can hold: its frame durations are 1–65535 hundredths of a second.
-MIN_FPS, MAX_FPS = 0.01, 100.0
-
-
-def save_gif(
-    frames: Sequence[NDArray[np.uint8]], path: str | os.PathLike[str], fps: float = 10.0
-) -> None:
-    """Write frames as a looping GIF, atomically (a temporary file beside ``path``, then a rename).
-
-    Args:
-        frames: (H, W, 3) uint8 RGB images, all of one shape.
-        path: Output file; its directory must exist.
-        fps: Frames per second (> 0). GIF stores frame durations in hundredths of a second, so the
-            played rate is rounded to that; consecutive identical frames are merged into one longer
-            frame by Pillow.
-
-    Raises:
-        ConfigError: if ``frames`` is empty, a frame is not (H, W, 3) uint8 or differs in shape
-            from the first, ``fps`` is not a positive finite number, or the directory is missing.
-    """
-    if (
-        isinstance(fps, bool)
-        or not isinstance(fps, int | float)
-        or not (math.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS)
-    ):
-        raise ConfigError(
-            f"fps must be a number in [{MIN_FPS}, {MAX_FPS}] (a GIF frame lasts 0.01–655 s), "
-            f"got {fps!r}"
-        )
-    if len(frames) == 0:
-        raise ConfigError("save_gif needs at least one frame, got none")
-    first = np.asarray(frames[0])
-    for k, f in enumerate(frames):
-        arr = np.asarray(f)
-        if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
-            raise ConfigError(
-                f"frame {k} must be an (H, W, 3) uint8 RGB image, got {arr.dtype} {arr.shape}"
-            )
-        if arr.shape != first.shape:
-            raise ConfigError(f"frame {k} has shape {arr.shape}, the first frame {first.shape}")
-    target = Path(path)
-    if not target.parent.is_dir():
-        raise ConfigError(
-            f"cannot write {str(target)!r}: directory {str(target.parent)!r} does not exist"
-        )
-    # Fast octree quantisation: ~10x faster than Pillow's default median cut, and indistinguishable
-    # on frames made of a few flat colours.
-    images = [
-        Image.fromarray(np.ascontiguousarray(f)).quantize(
-            256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE
-        )
-        for f in frames
-    ]
-    duration_ms = max(10, round(1000.0 / fps))
-    with atomic_writer(target) as fh:
-        images[0].save(
-            fh, format="GIF", save_all=True, append_images=images[1:], duration=duration_ms, loop=0
-        )
