@@ -13,8 +13,8 @@ from midas import io as midas_io
 from midas.cli import main
 from midas.errors import CheckpointError, DatasetError, MidasError
 from midas.io import MAX_INPUT_BYTES, check_input_file, read_input
+from midas.learn.cards import read_card
 from midas.learn.checkpoint import load_checkpoint
-from midas.learn.pretrained import read_card
 from midas.roads import builtin_map
 from midas.roads.mapfile import check_map_file
 from midas.scenarios import datasets

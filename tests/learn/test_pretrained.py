@@ -13,9 +13,8 @@ from midas.cli import main
 from midas.errors import CheckpointError
 from midas.learn import Trainer, preset
 from midas.learn.acting import TrainingSets
+from midas.learn.cards import CARD_ROWS, card_episode_values, read_card, results_table
 from midas.learn.pretrained import (
-    CARD_ROWS,
-    card_episode_values,
     check_policy,
     export_policy,
     list_policies,
@@ -23,7 +22,6 @@ from midas.learn.pretrained import (
     parse_policy_name,
     pretrained_planner,
     rescore_policies,
-    results_table,
 )
 from midas.roads import builtin_map
 from midas.scenarios.datasets import Dataset
@@ -220,7 +218,7 @@ def test_a_malformed_card_is_refused_naming_its_field(
     command that tabulates cards (before: KeyError / TypeError tracebacks)."""
     import shutil
 
-    from midas.learn.pretrained import POLICY_DIR, read_card
+    from midas.learn.pretrained import POLICY_DIR
 
     shipped = tmp_path / "policies"
     shipped.mkdir()

@@ -246,7 +246,8 @@ def _cmd_policies_rescore(args: argparse.Namespace) -> int:
 
 
 def _cmd_policies_table(args: argparse.Namespace) -> int:
-    from midas.learn.pretrained import POLICY_DIR, list_policies, results_table
+    from midas.learn.cards import results_table
+    from midas.learn.pretrained import POLICY_DIR, list_policies
 
     directory = Path(args.dir or POLICY_DIR)
     if not directory.is_dir():

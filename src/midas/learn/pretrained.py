@@ -1,5 +1,9 @@
 """Pretrained policies shipped with the package: ``midas eval --planner pretrained:midas/2``.
 
+This module finds, loads, exports, rescores and checks them, and names every planner
+(:func:`planner_by_name`); their model cards are read, validated and scored by
+:mod:`midas.learn.cards`.
+
 Each policy is three files in ``midas/learn/pretrained/``, named ``<model>-seed<S>``:
 
 - ``.pt``: the evaluated policy's weights only (a state dict of tensors, loaded with
@@ -28,17 +32,24 @@ import torch
 
 from midas.errors import CheckpointError
 from midas.io import read_input, write_atomic
+from midas.learn.cards import (
+    CARD_FORMAT,
+    CARD_METRICS,
+    CARD_ROWS,
+    CARD_VERSION,
+    card_action_heads,
+    card_scores,
+    read_card,
+)
 from midas.learn.checkpoint import load_checkpoint, load_tensors
 from midas.learn.networks import QNetwork
 from midas.learn.planner import QNetworkPlanner, policy_network, require_device
-from midas.names import DEFAULT_DATASETS_DIR, HEAD_RULES, MODEL_DISPLAY_NAMES, MODELS
+from midas.names import DEFAULT_DATASETS_DIR, MODELS
 from midas.planners.base import Planner, make_planner
 from midas.sim.config import SimConfig
-from midas.validate import is_finite_number, is_version, short_repr
+from midas.validate import is_finite_number
 
 POLICY_DIR = Path(__file__).resolve().parent / "pretrained"
-CARD_FORMAT = "midas-policy-card"
-CARD_VERSION = 1
 _NAME = re.compile(r"^(?P<model>[a-z-]+)(?:/(?P<seed>\d+))?$")
 
 
@@ -60,94 +71,6 @@ def policy_stem(model: str, seed: int) -> str:
 
 def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
-
-
-def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """A model card, checked for its format and version."""
-    p = Path(path)
-    text = read_input(p, "policy card", CheckpointError)
-    try:
-        card = json.loads(text)
-    except (ValueError, RecursionError) as exc:
-        raise CheckpointError(f"{p}: not a readable model card ({exc})") from None
-    if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
-        raise CheckpointError(f"{p}: not a MIDAS model card (field 'format')")
-    if not is_version(card.get("version"), (CARD_VERSION,)):
-        raise CheckpointError(
-            f"{p}: model card version {card.get('version')!r}; this release reads {CARD_VERSION}"
-        )
-    problem = card_problem(card)
-    if problem is not None:
-        raise CheckpointError(f"{p}: not a valid model card: {problem}")
-    return card
-
-
-#: The largest observation a card may describe: a world holds at most 64 vehicles
-#: (``SimConfig.max_agents``), and no feature layout comes near the bound on features.
-_MAX_ROWS, _MAX_FEATURES = 64, 4096
-
-
-def card_problem(card: dict[str, Any]) -> str | None:
-    """The first field of a model card (format and version already checked) that is missing or
-    not what the readers of cards take (``policies list``/``table``, the loaders, the docs):
-    None when every one is."""
-
-    def integer(value: Any, low: int, high: int) -> bool:
-        return type(value) is int and low <= value <= high
-
-    def rate(value: Any) -> bool:
-        return is_finite_number(value) and 0.0 <= value <= 100.0
-
-    checks: list[tuple[str, bool]] = [
-        ("model", card.get("model") in MODELS),
-        ("seed", integer(card.get("seed"), 0, 2**32 - 1)),
-        ("num_rows", integer(card.get("num_rows"), 2, _MAX_ROWS)),
-        ("num_features", integer(card.get("num_features"), 1, _MAX_FEATURES)),
-        (
-            "weights_sha256",
-            isinstance(card.get("weights_sha256"), str)
-            and re.fullmatch(r"[0-9a-f]{64}", card["weights_sha256"]) is not None,
-        ),
-        ("train_config", isinstance(card.get("train_config"), dict)),
-        ("sim_config", isinstance(card.get("sim_config"), dict)),
-        ("scores", isinstance(card.get("scores"), dict) and bool(card["scores"])),
-        (
-            "check",
-            "check" not in card
-            or (
-                isinstance(card["check"], dict)
-                and all(
-                    isinstance(card["check"].get(k), list)
-                    and all(type(v) is int for v in card["check"][k])
-                    for k in ("outcome", "steps")
-                )
-            ),
-        ),
-        (
-            "history",
-            isinstance(card.get("history", []), list)
-            and all(
-                isinstance(h, dict) and type(h.get("env_steps")) is int
-                for h in card.get("history", [])
-            ),
-        ),
-    ]
-    for name, ok in checks:
-        if not ok:
-            return f"field {name!r} is missing or malformed ({short_repr(card.get(name))})"
-    for key, row in card["scores"].items():
-        if not isinstance(row, dict):
-            return f"field 'scores.{key}' is not an object"
-        for metric in ("success", "collision", "timeout"):
-            if not rate(row.get(metric)):
-                return (
-                    f"field 'scores.{key}.{metric}' must be a rate in [0, 100], got "
-                    f"{short_repr(row.get(metric))}"
-                )
-        ttf = row.get("time_to_finish")
-        if ttf is not None and not (is_finite_number(ttf) and ttf >= 0):
-            return f"field 'scores.{key}.time_to_finish' must be a number ≥ 0 or null"
-    return None
 
 
 def list_policies(directory: str | os.PathLike[str] = POLICY_DIR) -> list[dict[str, Any]]:
@@ -184,15 +107,6 @@ def load_policy(
 
 #: Check episodes per shipped policy: validation episodes spread over the set.
 CHECK_EPISODES = 24
-#: The rows on a model card: (data set, action noise).
-CARD_ROWS: tuple[tuple[str, float], ...] = (
-    ("validation", 0.0),
-    ("validation", 0.1),
-    ("test", 0.0),
-    ("test", 0.1),
-    ("test-interaction", 0.0),
-    ("test-interaction", 0.1),
-)
 
 
 def pretrained_planner(name: str, sim: SimConfig, device: str = "cpu") -> QNetworkPlanner:
@@ -217,22 +131,6 @@ def pretrained_planner(name: str, sim: SimConfig, device: str = "cpu") -> QNetwo
         device=device,
         action_heads=card_action_heads(card),
     )
-
-
-def card_action_heads(card: dict[str, Any]) -> str:
-    """How a shipped policy chooses between its heads (its run's ``action_heads``; cards of
-    runs from before the field: the paper's mean).
-
-    Raises:
-        CheckpointError: for a rule that is not one of :data:`midas.names.HEAD_RULES`.
-    """
-    heads = card.get("train_config", {}).get("action_heads", "mean")
-    if heads not in HEAD_RULES:
-        raise CheckpointError(
-            f"card of {card.get('model')}/{card.get('seed')}: action_heads {heads!r} is not one "
-            f"of {', '.join(HEAD_RULES)}"
-        )
-    return str(heads)
 
 
 def planner_by_name(name: str, sim: SimConfig, device: str = "cpu") -> Planner:
@@ -261,65 +159,6 @@ def planner_by_name(name: str, sim: SimConfig, device: str = "cpu") -> Planner:
         made: Planner = python_planner(rest, sim)
         return made
     return make_planner(name)
-
-
-#: How a card row writes each episode's outcome (one letter per episode, in the data set's order).
-OUTCOME_LETTERS: dict[str, str] = {"success": "s", "collision": "c", "timeout": "t"}
-_SCORED = ("success", "collision", "timeout", "time_to_finish")
-
-
-def card_scores(planner: Planner, sim: SimConfig, datasets: dict[str, Any]) -> dict[str, Any]:
-    """A card's ``scores``: for each row of :data:`CARD_ROWS` (1 trial) its data set's hash, the
-    four metrics, and each episode's outcome (``outcomes``, :data:`OUTCOME_LETTERS`) and length
-    in steps (``lengths``, space-separated), from which :func:`results_table` draws intervals."""
-    from midas.evaluate.evaluation import EvalOptions, evaluate
-    from midas.roads.resolve import builtin_map
-
-    road = builtin_map()
-    scores: dict[str, Any] = {}
-    for name, noise in CARD_ROWS:
-        evaluation = evaluate(
-            road, sim, planner, datasets[name], EvalOptions(trials=1, action_noise=noise)
-        )
-        row = evaluation.result()
-        scores[f"{name}@{noise}"] = {
-            "dataset_hash": row["dataset_hash"],
-            **{k: row[k]["mean"] for k in _SCORED},
-            "outcomes": "".join(OUTCOME_LETTERS[r["outcome"]] for r in evaluation.records),
-            "lengths": " ".join(str(r["length"]) for r in evaluation.records),
-        }
-    return scores
-
-
-def card_episode_values(row: dict[str, Any], where: str) -> dict[str, Any] | None:
-    """The per-episode metrics of a card row ((E,) arrays, :func:`per_episode_metrics`), or
-    None for a row without them (a card written before they were recorded).
-
-    Raises:
-        CheckpointError: if the outcomes or lengths are malformed or disagree with each other.
-    """
-    import numpy as np
-
-    from midas.evaluate.metrics import per_episode_metrics
-    from midas.sim import kernels as K
-
-    if "outcomes" not in row:
-        return None
-    outcomes, lengths = row.get("outcomes"), row.get("lengths")
-    codes = {"s": K.SUCCESS, "c": K.COLLISION, "t": K.TIMEOUT}
-    if not isinstance(outcomes, str) or not isinstance(lengths, str) or set(outcomes) - set(codes):
-        raise CheckpointError(f"{where}: 'outcomes' must be letters s, c, t and 'lengths' a string")
-    try:
-        steps = [int(x) for x in lengths.split()]
-    except ValueError:
-        raise CheckpointError(f"{where}: 'lengths' must be integers") from None
-    if len(steps) != len(outcomes) or not outcomes:
-        raise CheckpointError(
-            f"{where}: {len(outcomes)} outcomes and {len(steps)} lengths; expected one of each "
-            "per episode"
-        )
-    outcome = np.array([[codes[c] for c in outcomes]])
-    return per_episode_metrics(outcome, np.array([steps]))
 
 
 def rescore_policies(
@@ -354,10 +193,10 @@ def rescore_policies(
         stem = Path(directory) / policy_stem(card["model"], card["seed"])
         for key, row in scores.items():
             old = card["scores"].get(key, {})
-            if any(old.get(k) != row[k] for k in ("dataset_hash", *_SCORED)):
+            if any(old.get(k) != row[k] for k in ("dataset_hash", *CARD_METRICS)):
                 raise CheckpointError(
-                    f"{stem}.json: {key} scores {[row[k] for k in _SCORED]} now, the card says "
-                    f"{[old.get(k) for k in _SCORED]}: the policy, the data sets or the "
+                    f"{stem}.json: {key} scores {[row[k] for k in CARD_METRICS]} now, the card says "
+                    f"{[old.get(k) for k in CARD_METRICS]}: the policy, the data sets or the "
                     "simulator changed"
                 )
         card["scores"] = scores
@@ -467,60 +306,6 @@ def export_policy(
     write_atomic(stem.with_suffix(".json"), text.encode())
     written: dict[str, Any] = json.loads(text)  # as it reads back (tuples become lists)
     return written
-
-
-def results_table(cards: list[dict[str, Any]], datasets: tuple[str, ...] | None = None) -> str:
-    """Table-1 rows of the given cards: mean ± sample std over each model's seeds, per data set
-    (``datasets``; None: every one of :data:`CARD_ROWS`) and action noise, and the 95 % interval
-    that resamples the seeds and, within each, the episodes
-    (:func:`midas.evaluate.metrics.metric_intervals`; where every card of the row holds its
-    per-episode outcomes). The validation rows of docs/results.md are this table of the shipped
-    policies."""
-    import statistics
-
-    import numpy as np
-
-    from midas.evaluate.metrics import metric_intervals
-
-    lines = [
-        "| Model | Data set | Action noise | Seeds | Time-to-finish (steps) | Collision % "
-        "| Timeout % | Success % |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    metrics = ("time_to_finish", "collision", "timeout", "success")
-
-    def cell(values: list[float], interval: Any = None) -> str:
-        std = statistics.stdev(values) if len(values) > 1 else 0.0
-        text = f"{statistics.fmean(values):.2f} ± {std:.2f}"
-        return text + (f" [{interval.low:.2f}, {interval.high:.2f}]" if interval else "")
-
-    for model in MODELS:
-        group = [c for c in cards if c["model"] == model]
-        if not group:
-            continue
-        for name, noise in CARD_ROWS:
-            if datasets is not None and name not in datasets:
-                continue
-            key = f"{name}@{noise}"
-            found = [c for c in group if key in c["scores"]]
-            if not found:
-                continue
-            rows = [c["scores"][key] for c in found]
-            per_seed = [
-                card_episode_values(c["scores"][key], f"{model}/{c['seed']} {key}") for c in found
-            ]
-            intervals: dict[str, Any] = {}
-            if (
-                all(v is not None for v in per_seed)
-                and len({len(v["success"]) for v in per_seed if v}) == 1
-            ):
-                stacked = {m: np.stack([v[m] for v in per_seed if v is not None]) for m in metrics}
-                intervals = metric_intervals(stacked)
-            cells = " | ".join(cell([r[m] for r in rows], intervals.get(m)) for m in metrics)
-            lines.append(
-                f"| {MODEL_DISPLAY_NAMES[model]} | {name} | {noise:g} | {len(rows)} | {cells} |"
-            )
-    return "\n".join(lines)
 
 
 def check_policy(

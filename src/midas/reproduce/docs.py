@@ -158,7 +158,7 @@ def learned_aims(results: Mapping[str, Any]) -> str:
 def validation_table(cards: Sequence[Mapping[str, Any]]) -> str:
     """The shipped policies on the validation set (their cards' rows; what the recipe was
     chosen on)."""
-    from midas.learn.pretrained import results_table
+    from midas.learn.cards import results_table
 
     return results_table([dict(c) for c in cards], datasets=("validation",)) + "\n"
 
