@@ -21,9 +21,7 @@ with its own outcome and reward; :meth:`World.observe_vehicles` observes from an
 
 from __future__ import annotations
 
-from bisect import bisect_right
 from collections.abc import Sequence
-from itertools import accumulate
 from typing import Any
 
 import numba
@@ -34,7 +32,9 @@ from midas.errors import ConfigError
 from midas.roads.network import RoadNetwork
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
-from midas.sim.spec import AGENT_DRIVERS, MAX_REACTION_STEPS, EpisodeSpec
+from midas.sim.loading import RouteTable, write_vehicles
+from midas.sim.snapshot import restore_snapshot, take_snapshot
+from midas.sim.spec import EpisodeSpec
 from midas.sim.state import Buffers, Constants, EpisodePack, WorldState, feature_slices
 from midas.validate import require_memory
 
@@ -120,7 +120,7 @@ class World:
         #: arrays below are fields of ``_buffers``, never replaced.
         self._buffers = Buffers.empty(num_worlds, cfg)
         self._constants = Constants.build(network, cfg)
-        self._routes = _RouteTable(network, cfg.max_route_lanes)
+        self._routes = RouteTable(network, cfg.max_route_lanes)
         self._kernel_args = (self.state, self._buffers, self._constants)
         self.feature_slices: dict[str, slice] = feature_slices(cfg)
         buf = self._buffers
@@ -166,10 +166,10 @@ class World:
         self._predict(*self._kernel_args, self._all, True)
 
     def _write_spec(self, b: int, spec: EpisodeSpec) -> None:
-        """Start ``spec`` in world b: its vehicles (:meth:`_write_vehicles`), the world's counters
-        and read-outs; the caller then predicts."""
+        """Start ``spec`` in world b: its vehicles (:func:`~midas.sim.loading.write_vehicles`),
+        the world's counters and read-outs; the caller then predicts."""
         st = self.state
-        self._write_vehicles(st, b, spec)
+        write_vehicles(st, b, spec, self.config, self._routes)
         st.moving[b] = st.active[b]
         st.t[b] = 0
         st.outcome[b] = K.RUNNING
@@ -182,55 +182,13 @@ class World:
         self.vehicle_reward_terms[b] = 0.0
         self._vehicle_stalemate[b] = 0
 
-    def _write_vehicles(self, rec: WorldState | EpisodePack, b: int, spec: EpisodeSpec) -> None:
-        """Write the vehicles of ``spec`` into row b of ``rec`` (the world's state, or a pack of
-        episodes: the fields of :class:`~midas.sim.state.EpisodePack`)."""
-        cfg = self.config
-        rec.active[b] = False
-        rec.agent_id[b] = -1
-        rec.route_n[b] = 1
-        rec.route_start[b] = 0.0
-        rec.route_lane[b] = 0
-        rec.s[b] = 0.0
-        rec.lane_slot[b] = 0
-        rec.speed[b] = 1.0
-        rec.beta[b] = 0.0
-        # Plain Python per vehicle and one array write per field: a reload is on the timed path of
-        # every batch of episodes.
-        vehicles = spec.vehicles
-        m = len(vehicles)
-        routes = self._routes
-        rows = np.array([routes.row(vehicle.route) for vehicle in vehicles], np.intp)
-        rec.route_lane[b, :m] = routes.lanes[rows]
-        rec.route_start[b, :m] = routes.starts[rows]
-        rec.route_n[b, :m] = routes.n_lanes[rows]
-        rec.lane_slot[b, :m] = [
-            max(0, bisect_right(routes.start_lists[r], vehicle.start_s, 0, routes.n_list[r]) - 1)
-            for r, vehicle in zip(rows.tolist(), vehicles, strict=True)
-        ]
-        speed = [cfg.speed(vehicle.beta) for vehicle in vehicles]
-        rec.s[b, :m] = [vehicle.start_s for vehicle in vehicles]
-        rec.speed[b, :m] = speed
-        rec.beta[b, :m] = [vehicle.beta for vehicle in vehicles]
-        rec.priority[b, :m] = [spec.ego_priority, *(float(agent.agent_id) for agent in spec.agents)]
-        rec.agent_id[b, :m] = [vehicle.agent_id for vehicle in vehicles]
-        rec.active[b, :m] = True
-        rec.ttc_threshold[b, :m] = [
-            -1.0 if vehicle.driver == "car-follower" else vehicle.ttc_scale * cfg.ttc_travel / v
-            for vehicle, v in zip(vehicles, speed, strict=True)
-        ]
-        rec.driver[b, :m] = [AGENT_DRIVERS.index(vehicle.driver) for vehicle in vehicles]
-        rec.reaction[b, :m] = [vehicle.reaction_steps for vehicle in vehicles]
-        rec.seed[b] = np.uint64(spec.seed)
-        rec.num_agents[b] = len(spec.agents)
-
     def pack(self, specs: Sequence[EpisodeSpec], *, validate: bool = True) -> EpisodePack:
         """The episodes ``specs`` written once as state arrays, for :meth:`load_packed`."""
         pack = EpisodePack.empty(len(specs), self.config)
         for e, spec in enumerate(specs):
             if validate:
                 spec.validate(self.network, self.config)
-            self._write_vehicles(pack, e, spec)
+            write_vehicles(pack, e, spec, self.config, self._routes)
         return pack
 
     def start_contacts(self, pack: EpisodePack) -> NDArray[np.int64]:
@@ -378,76 +336,22 @@ class World:
 
     # ------------------------------------------------------------------ snapshots
     def snapshot(self) -> dict[str, NDArray[Any]]:
-        """Copies of every array that determines the future of the worlds (for checkpoints)."""
-        arrays = {name: getattr(self.state, name).copy() for name in WorldState._fields}
-        arrays.update(
-            obs=self.obs.copy(),
-            mask=self.mask.copy(),
-            reward_terms=self.reward_terms.copy(),
-            action_taken=self.action_taken.copy(),
-        )
-        return arrays
+        """Copies of every array that determines the future of the worlds (for checkpoints):
+        :func:`midas.sim.snapshot.take_snapshot`."""
+        return take_snapshot(self.state, self._buffers)
 
     def restore(self, snapshot: dict[str, NDArray[Any]]) -> None:
         """Put the worlds back in the state of :meth:`snapshot` (same B and config).
 
         Every array is checked before any is copied, so that a snapshot from a damaged or
         hand-made file never reaches the compiled kernels: shapes and dtypes, the route indices
-        within the map and the routes, outcomes among the known ones, finite positions.
+        within the map and the routes, outcomes among the known ones, finite positions
+        (:func:`midas.sim.snapshot.restore_snapshot`).
 
         Raises:
             ConfigError: naming the first field that does not fit; the worlds are unchanged.
         """
-        names = [*WorldState._fields, "obs", "mask", "reward_terms", "action_taken"]
-        arrays: dict[str, NDArray[Any]] = {}
-        for name in ("driver", "reaction", "decisions"):
-            if name not in snapshot:
-                # A snapshot from before agents had drivers: every agent an Oracle without delay.
-                snapshot = {**snapshot, name: np.zeros_like(getattr(self.state, name))}
-        for name in names:
-            target = getattr(self.state if name in WorldState._fields else self, name)
-            if name not in snapshot:
-                raise ConfigError(f"snapshot lacks field {name!r}")
-            source = np.asarray(snapshot[name])
-            if source.shape != target.shape or source.dtype != target.dtype:
-                raise ConfigError(
-                    f"snapshot field {name!r} is {source.dtype} {source.shape}, the world's "
-                    f"{target.dtype} {target.shape}"
-                )
-            arrays[name] = source
-        self._check_snapshot(arrays)
-        for name, source in arrays.items():
-            target = getattr(self.state if name in WorldState._fields else self, name)
-            target[...] = source
-
-    def _check_snapshot(self, a: dict[str, NDArray[Any]]) -> None:
-        """The value checks of :meth:`restore` (shapes and dtypes already fit)."""
-        R = self.config.max_route_lanes
-        lanes = len(self.network.lanes)
-        route_n, lane_slot, route_lane = a["route_n"], a["lane_slot"], a["route_lane"]
-        if route_n.min(initial=1) < 1 or route_n.max(initial=1) > R:
-            raise ConfigError(f"snapshot field 'route_n' outside 1…{R}")
-        if lane_slot.min(initial=0) < 0 or (lane_slot >= route_n).any():
-            raise ConfigError("snapshot field 'lane_slot' outside its route")
-        used = np.arange(R)[None, None, :] < route_n[..., None]
-        if (route_lane[used] < 0).any() or (route_lane[used] >= lanes).any():
-            raise ConfigError(f"snapshot field 'route_lane' outside the map's {lanes} lanes")
-        if not np.isin(a["outcome"], (K.RUNNING, K.SUCCESS, K.COLLISION, K.TIMEOUT, K.EMPTY)).all():
-            raise ConfigError("snapshot field 'outcome' holds an unknown outcome")
-        if (a["agent_id"] < -1).any() or (a["t"] < 0).any():
-            raise ConfigError("snapshot fields 'agent_id' or 't' out of range")
-        agents = self.config.max_agents - 1
-        if (a["num_agents"] < 0).any() or (a["num_agents"] > agents).any():
-            raise ConfigError(f"snapshot field 'num_agents' outside 0…{agents}")
-        if not np.isin(a["driver"], np.arange(len(AGENT_DRIVERS))).all():
-            raise ConfigError("snapshot field 'driver' holds an unknown driver")
-        if a["reaction"].min(initial=0) < 0 or a["reaction"].max(initial=0) > MAX_REACTION_STEPS:
-            raise ConfigError(f"snapshot field 'reaction' outside 0…{MAX_REACTION_STEPS}")
-        if (np.abs(a["beta"]) > 1.0).any():
-            raise ConfigError("snapshot field 'beta' outside [−1, 1]")
-        for name in ("route_start", "s", "speed", "beta", "priority", "horizon", "obs"):
-            if not np.isfinite(a[name]).all():
-                raise ConfigError(f"snapshot field {name!r} holds NaN or inf")
+        restore_snapshot(self.state, self._buffers, snapshot, self.config, len(self.network.lanes))
 
     # ------------------------------------------------------------------ read-outs
     @property
@@ -480,47 +384,3 @@ class World:
         """(B, N, 3) copy of the current x, y (metres) and heading (radians, unwrapped) of every
         slot; only slots with ``state.active`` hold a vehicle."""
         return self.state.horizon[:, :, 0, :].copy()
-
-
-class _RouteTable:
-    """The distinct routes loaded so far, each a row of ``lanes`` ((K, R) int32: lane indices,
-    then 0), ``starts`` ((K, R + 1) float64, metres: the arc lengths at which its lanes start,
-    then its length, repeated) and ``n_lanes`` ((K,) int32).
-
-    A memo for :meth:`World.load`: a map has few distinct routes, and a reload is on the timed path
-    of every batch of episodes, where one indexed copy per field beats one write per vehicle.
-    """
-
-    def __init__(self, network: RoadNetwork, max_route_lanes: int) -> None:
-        self._index: dict[tuple[str, ...], int] = {}
-        self._network = network
-        self._lane_length = [lane.length for lane in network.lanes]
-        self.lanes = np.zeros((16, max_route_lanes), np.int32)
-        self.starts = np.zeros((16, max_route_lanes + 1), np.float64)
-        self.n_lanes = np.zeros(16, np.int32)
-        #: Each route's ``starts`` row up to its length and its lane count, as Python values.
-        self.start_lists: list[list[float]] = []
-        self.n_list: list[int] = []
-
-    def row(self, route: tuple[str, ...]) -> int:
-        """The row of ``route``, added on first sight."""
-        r = self._index.get(route)
-        if r is not None:
-            return r
-        r = len(self.n_list)
-        if r == self.n_lanes.shape[0]:
-            self.lanes = np.concatenate([self.lanes, np.zeros_like(self.lanes)])
-            self.starts = np.concatenate([self.starts, np.zeros_like(self.starts)])
-            self.n_lanes = np.concatenate([self.n_lanes, np.zeros_like(self.n_lanes)])
-        lanes = [self._network.index[lane_id] for lane_id in route]
-        n = len(lanes)
-        # ``accumulate`` adds in route order as ``np.cumsum`` would.
-        starts = [0.0, *accumulate(self._lane_length[i] for i in lanes)]
-        self.lanes[r, :n] = lanes
-        self.starts[r, : n + 1] = starts
-        self.starts[r, n + 1 :] = starts[n]
-        self.n_lanes[r] = n
-        self.start_lists.append(starts)
-        self.n_list.append(n)
-        self._index[route] = r
-        return r
