@@ -165,9 +165,10 @@ def rescore_policies(
     directory: str | os.PathLike[str] = POLICY_DIR,
     datasets_dir: str | os.PathLike[str] = DEFAULT_DATASETS_DIR,
 ) -> list[str]:
-    """Evaluate every policy in ``directory`` again on :data:`CARD_ROWS` and write the
-    per-episode outcomes and lengths into the cards that lack them (a card of an older export);
-    returns the cards changed. Nothing is written unless each row's metrics are the card's.
+    """Evaluate every policy in ``directory`` again on :data:`~midas.learn.cards.CARD_ROWS` and
+    write the per-episode outcomes and lengths into the cards that lack them (a card of an older
+    export); returns the cards changed. Nothing is written unless each row's metrics are the
+    card's.
 
     Raises:
         CheckpointError: if a policy scores otherwise than its card says (the policy, the data
@@ -232,8 +233,8 @@ def export_policy(
     """Evaluate the best policy of a training run and write it as a shipped policy.
 
     Reads ``run_dir/best.pt`` and ``run_dir/run.json``; evaluates the policy (1 trial) on every
-    row of :data:`CARD_ROWS` and on its check episodes; writes the weights, the card and the check
-    episodes into ``directory``; returns the card.
+    row of :data:`~midas.learn.cards.CARD_ROWS` and on its check episodes; writes the weights, the
+    card and the check episodes into ``directory``; returns the card.
     """
     from midas.evaluate.runner import rollout
     from midas.learn.trainer import spread_indices

@@ -35,11 +35,11 @@ class RoadNetwork:
         intersections: Named intersections.
 
     Raises:
-        MapError: listing every problem that :func:`network_problems` finds: repeated ids, an
-            unknown successor or intersection lane, a broken join (end of a lane and start of its
-            successor farther apart than ``JOIN_TOLERANCE_M`` or headings differing by more than
-            ``JOIN_TOLERANCE_RAD``), or a lane that cannot be reached from every other lane
-            (agents route between any two lanes).
+        MapError: listing every problem that :func:`~midas.roads.checks.network_problems`
+            finds: repeated ids, an unknown successor or intersection lane, a broken join (end of
+            a lane and start of its successor farther apart than ``JOIN_TOLERANCE_M`` or headings
+            differing by more than ``JOIN_TOLERANCE_RAD``), or a lane that cannot be reached from
+            every other lane (agents route between any two lanes).
     """
 
     def __init__(
