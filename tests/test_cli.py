@@ -397,7 +397,13 @@ def test_an_output_never_replaces_an_input(
             "--planner",
         ),
     ]
-    before = {p: p.read_bytes() for p in (data, mapfile, weights)}
+    suite = tmp_path / "suite"  # a suite's manifest is read too, beside its data set
+    suite.mkdir()
+    manifest = suite / "manifest.json"
+    manifest.write_text("{}")
+    suite_eval = ["eval", "--planner", "oracle", "--dataset", "test", "--datasets-dir", str(suite)]
+    cases.append(([*suite_eval, "--json", str(manifest)], "--json", "--datasets-dir"))
+    before = {p: p.read_bytes() for p in (data, mapfile, weights, manifest)}
     for argv, output, source in cases:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
@@ -430,6 +436,8 @@ def test_lax_training_settings_and_empty_card_directories_are_refused(
         ("seed=3", "--set seed: set by a flag of its own"),
         ("buffer_size=1", "batch_size (16) must be at most buffer_size (1)"),
         ("learning_starts=1000000000", "the run would end before its first update"),
+        ("tau=0", "tau must lie in (0, 1]: at 0 the lagged network never moves"),
+        ("n_step=100000", "n_step must be at most 200"),  # it hung
     ):
         assert main([*train, "--set", setting]) == 2, setting
         err = capsys.readouterr().err
@@ -444,6 +452,21 @@ def test_lax_training_settings_and_empty_card_directories_are_refused(
     ):
         assert main(["policies", "table", "--dir", str(directory)]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_two_runs_of_one_policy_are_not_exported_over_each_other(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 33, class 0: two runs of one model and seed would be written to the same policy
+    files, the second replacing the first; refused before any work."""
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "run.json").write_text('{"config": {"model": "mlp", "seed": 0}}')
+    runs = [str(tmp_path / "a"), str(tmp_path / "b")]
+    assert main(["policies", "export", *runs, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "are both runs of mlp seed 0" in err and "the second replacing the first" in err, err
+    assert not (tmp_path / "out").exists()
 
 
 def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(

@@ -85,7 +85,8 @@ def _named_paths(value: object) -> list[Path]:
 
 def refuse_outputs_over_inputs(args: Any) -> None:
     """Fail before any work when an output argument names a file that another argument reads
-    (``eval --dataset X.json --json X.json`` would replace the data set with its own result)."""
+    (``eval --dataset X.json --json X.json`` would replace the data set with its own result),
+    a file of a suite directory an argument names (its manifest, its data sets) included."""
     inputs: dict[Path, str] = {}
     for name, value in vars(args).items():
         if name in OUTPUT_ARGUMENTS or name == "argv":
@@ -93,6 +94,10 @@ def refuse_outputs_over_inputs(args: Any) -> None:
         for path in _named_paths(value):
             if path.is_file():
                 inputs.setdefault(path.resolve(), name)
+            elif (path / "manifest.json").is_file():  # a suite: its manifest and data sets
+                for member in path.iterdir():
+                    if member.is_file():
+                        inputs.setdefault(member.resolve(), name)
     for name in OUTPUT_ARGUMENTS:
         value = getattr(args, name, None)
         if not isinstance(value, str) or value == STDOUT:

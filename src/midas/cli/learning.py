@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 from pathlib import Path
 
 from midas.cli import common
@@ -222,6 +223,7 @@ def _cmd_policies_export(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else POLICY_DIR
     common.check_output_dir(str(out))
+    _refuse_runs_of_one_policy(args.runs)
     common.apply_threads(args.threads)  # torch is loaded (midas.learn.pretrained imports it)
     for run in args.runs:
         card = export_policy(run, datasets_dir=args.datasets_dir, directory=out)
@@ -231,6 +233,27 @@ def _cmd_policies_export(args: argparse.Namespace) -> int:
             f"collision {test['collision']:.1f}%, timeout {test['timeout']:.1f}%"
         )
     return 0
+
+
+def _refuse_runs_of_one_policy(runs: list[str]) -> None:
+    """Two runs of one model and seed would write the same policy files, the second replacing
+    the first: refused before any work (a run whose record does not read is left to the
+    export, which names its problem)."""
+    from midas.io import read_input
+
+    seen: dict[tuple[str, object], str] = {}
+    for run in runs:
+        try:
+            config = json.loads(read_input(Path(run) / "run.json", "run record"))["config"]
+            key = (str(config["model"]), config["seed"])
+        except (MidasError, ValueError, KeyError, TypeError, RecursionError):
+            continue
+        if key in seen:
+            raise MidasError(
+                f"{seen[key]} and {run} are both runs of {key[0]} seed {key[1]}: each would be "
+                f"exported as {key[0]}-seed{key[1]}, the second replacing the first"
+            )
+        seen[key] = run
 
 
 def _cmd_policies_rescore(args: argparse.Namespace) -> int:

@@ -25,6 +25,8 @@ SCHEDULES: tuple[str, ...] = ("episodes", "steps")
 #: The most gradient updates per environment step a run may owe (high-replay-ratio studies of
 #: DQN go to a few dozen; a million per step hung a smoke run).
 MAX_UPDATES_PER_STEP = 128
+#: The longest n-step return: the default episode limit (``SimConfig.max_steps``).
+MAX_N_STEP = 200
 
 
 @dataclass(frozen=True)
@@ -52,7 +54,7 @@ class TrainConfig:
             (:mod:`midas.learn.group`) needs.
         learning_starts: Updates begin once the buffer holds more than this many transitions.
         target_every: Soft-update the lagged copies every this many updates.
-        tau: Soft-update rate: lagged ← τ·current + (1 − τ)·lagged.
+        tau: Soft-update rate: lagged ← τ·current + (1 − τ)·lagged, in (0, 1].
         eps_start: ε at step 0.
         eps_end: ε in the limit.
         eps_decay_steps: ε = end + (start − end)·exp(−t / decay_steps), t in environment steps.
@@ -71,7 +73,8 @@ class TrainConfig:
         grad_clip: Clip the gradient norm to this (0: no clipping; the paper does not clip).
         loss: Regression loss of Q(s, a) on its target: mse (the paper) or huber (quadratic
             within 1 of the target, linear beyond).
-        n_step: Rewards per transition: n-step returns bootstrapped with γⁿ (the paper: 1).
+        n_step: Rewards per transition: n-step returns bootstrapped with γⁿ (the paper: 1); at
+            most :data:`MAX_N_STEP`.
             Episodes that end inside the window give shorter returns; a termination never
             bootstraps, a time limit does.
         consistent_bellman: Bootstrap a transition whose next observation equals its
@@ -228,6 +231,13 @@ class TrainConfig:
         )
         for name, lo, hi in bounds:
             require_number(name, getattr(self, name), lo, hi)
+        if self.tau == 0.0:
+            raise ConfigError("tau must lie in (0, 1]: at 0 the lagged network never moves")
+        if self.n_step > MAX_N_STEP:
+            raise ConfigError(
+                f"n_step must be at most {MAX_N_STEP} (the episode limit, SimConfig.max_steps: a "
+                f"longer return never bootstraps), got {self.n_step}"
+            )
         for name in ("policy_ema", "advantage_learning"):
             if require_number(name, getattr(self, name), 0.0) >= 1.0:
                 raise ConfigError(f"{name} must lie in [0, 1), got {getattr(self, name)!r}")

@@ -173,7 +173,9 @@ class Learner:
             raise CheckpointError(
                 f"{source}: its networks do not fit a {self.config.model} network ({reason})"
             ) from None
-        problem = _optimizer_state_problem(self.optimizer, state["optimizer"])
+        counters = state.get("counters")
+        updates = counters.get("updates") if isinstance(counters, dict) else None
+        problem = _optimizer_state_problem(self.optimizer, state["optimizer"], updates)
         if problem is not None:
             raise CheckpointError(f"{source}: field 'optimizer': {problem}")
         try:
@@ -189,13 +191,19 @@ class Learner:
             ) from error
 
 
-def _optimizer_state_problem(optimizer: torch.optim.Optimizer, saved: Any) -> str | None:
-    """What in a saved Adam state would crash the resumed run, which ``load_state_dict`` lets
-    through (it checks the parameter groups' sizes, not the moments'): a moment whose shape is
-    not its parameter's (the next step writes out of bounds), or that is not finite; a step
-    count that is not a finite number ≥ 0. None when there is none."""
+def _optimizer_state_problem(
+    optimizer: torch.optim.Optimizer, saved: Any, updates: int | None = None
+) -> str | None:
+    """What in a saved Adam state would crash the resumed run, or change it silently, which
+    ``load_state_dict`` lets through (it checks the parameter groups' sizes, not the moments'):
+    a moment whose shape is not its parameter's (the next step writes out of bounds), or that is
+    not finite; a step count that is not a finite number ≥ 0; no moments at all after
+    ``updates`` > 0 updates (Adam would start again from zero moments without a word). None
+    when there is none."""
     if not isinstance(saved, dict) or not isinstance(saved.get("state"), dict):
         return "not an optimizer state"
+    if isinstance(updates, int) and updates > 0 and not saved["state"]:
+        return f"no moments, after {updates} updates (the state was emptied)"
     params = [p for group in optimizer.param_groups for p in group["params"]]
     for index, moments in saved["state"].items():
         if not isinstance(index, int) or not 0 <= index < len(params):

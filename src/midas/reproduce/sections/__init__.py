@@ -14,11 +14,13 @@ new module and one entry there.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from midas.reproduce.policies import Policy
-from midas.reproduce.protocol import Results
+from midas.reproduce.protocol import Results, RunJob
+from midas.reproduce.rows import planner_row
 from midas.sim.config import SimConfig
 
 
@@ -37,3 +39,20 @@ class Context:
     groups: dict[str, list[Policy]]
     results: Results
     sim: SimConfig
+
+
+def sweep_rows(
+    context: Context,
+    values: Sequence[float],
+    job: Callable[[float], RunJob],
+    block: Callable[[float], str],
+) -> dict[str, dict[str, Any]]:
+    """Each planner's rows over a sweep (``planner → f"{value:g}" → row``): the row of the run
+    job ``job(value)``'s block ``block(value)``, where the planner has one."""
+    sweep: dict[str, dict[str, Any]] = {}
+    for name, members in context.groups.items():
+        for value in values:
+            row = planner_row(members, context.results, job(value), block(value))
+            if row is not None:
+                sweep.setdefault(name, {})[f"{value:g}"] = row
+    return sweep

@@ -8,8 +8,7 @@ from typing import Any
 from midas.reproduce.figures import Figures, sweep_figures
 from midas.reproduce.policies import Policy
 from midas.reproduce.protocol import BETA_SWEEP, Planning, RunBlocks, RunJob
-from midas.reproduce.rows import planner_row
-from midas.reproduce.sections import Context
+from midas.reproduce.sections import Context, sweep_rows
 from midas.reproduce.table import Table, sweep_table
 
 
@@ -27,13 +26,7 @@ def run_blocks(policy: Policy, planning: Planning) -> list[RunBlocks]:
 
 
 def assemble(context: Context) -> dict[str, Any]:
-    betas: dict[str, Any] = {}
-    for name, members in context.groups.items():
-        for beta in BETA_SWEEP:
-            row = planner_row(members, context.results, RunJob(0.0), beta_block(beta))
-            if row is not None:
-                betas.setdefault(name, {})[f"{beta:g}"] = row
-    return {"driver_type": betas}
+    return {"driver_type": sweep_rows(context, BETA_SWEEP, lambda _: RunJob(0.0), beta_block)}
 
 
 #: The title of its table and the caption, x label and title of its figure.

@@ -8,8 +8,7 @@ from typing import Any
 from midas.reproduce.figures import Figures, sweep_figures
 from midas.reproduce.policies import Policy
 from midas.reproduce.protocol import NOISE_SWEEP, Planning, RunBlocks, RunJob
-from midas.reproduce.rows import planner_row
-from midas.reproduce.sections import Context
+from midas.reproduce.sections import Context, sweep_rows
 from midas.reproduce.table import Table, sweep_table
 
 
@@ -19,13 +18,7 @@ def run_blocks(policy: Policy, planning: Planning) -> list[RunBlocks]:
 
 
 def assemble(context: Context) -> dict[str, Any]:
-    sweep: dict[str, Any] = {}
-    for name, members in context.groups.items():
-        for noise in NOISE_SWEEP:
-            row = planner_row(members, context.results, RunJob(noise), "test")
-            if row is not None:
-                sweep.setdefault(name, {})[f"{noise:g}"] = row
-    return {"noise_sweep": sweep}
+    return {"noise_sweep": sweep_rows(context, NOISE_SWEEP, RunJob, lambda _: "test")}
 
 
 #: The title of its table and the caption, x label and title of its figure.
