@@ -417,12 +417,16 @@ SIZE_INPUTS: list[tuple[str, int, str]] = [
     ("train num_worlds", 10**6, "more than this machine's"),
     ("train buffer_size", 10**7, "more than this machine's"),
     ("train updates_per_episode_step", 129, "updates_per_episode_step must be at most 128"),
+    ("train n_step", 201, "n_step must be at most 200"),
+    ("bench train --batch", 10**7, "batches of .* transitions needs"),
+    ("bench train --repeats", 10_001, "expected at most 10,000 timed repeats"),
+    ("bench sim --seconds", 3601, "expected at most 3600 seconds per measurement"),
     ("eval --threads", 3, "--threads: must be at most 2"),
     ("train --threads", 3, "--threads: must be at most 2"),
 ]
 
 
-@settings(FUZZ, max_examples=40)
+@settings(FUZZ, max_examples=60)
 @given(st.sampled_from(SIZE_INPUTS), st.integers(min_value=0, max_value=10**12))
 def test_sizes_beyond_the_machine_are_refused_before_any_work(
     alone_suite: Path,
@@ -454,6 +458,10 @@ def test_sizes_beyond_the_machine_are_refused_before_any_work(
         "eval --threads": ["eval", "--planner", "oracle", "--dataset", "validation", *suite,
                            "--threads", value],
         "train --threads": [*train, "--threads", value],
+        "train n_step": [*train, "--set", f"n_step={value}"],
+        "bench train --batch": ["bench", "train", "--models", "mlp", "--batch", value],
+        "bench train --repeats": ["bench", "train", "--models", "mlp", "--repeats", value],
+        "bench sim --seconds": ["bench", "sim", "--seconds", value],
     }[what]  # fmt: skip
     with contextlib.redirect_stderr(io.StringIO()) as err:
         try:

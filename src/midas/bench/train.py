@@ -62,6 +62,7 @@ from midas.roads.resolve import builtin_map
 from midas.scenarios.generic import GenericEpisodes
 from midas.sim.config import SimConfig
 from midas.sim.world import World
+from midas.validate import require_memory
 
 #: The ways each network's update is run (the module's docstring), the plain one first.
 UPDATE_VARIANTS: tuple[str, ...] = ("eager", "optimized", "compiled")
@@ -296,6 +297,13 @@ def run_train_benchmark(
         raise ConfigError(f"unknown models {unknown}; choose from: {', '.join(MODELS)}")
     if batch < 1 or repeats < 1:
         raise ConfigError(f"batch and repeats must be positive, got {batch} and {repeats}")
+    sim = SimConfig()
+    # The timed batches are drawn before timing (each two observations of N rows of F features,
+    # float32, with their masks): refused where the machine could not hold them.
+    per_transition = 2 * sim.max_agents * (4 * sim.num_features + 1)
+    require_memory(
+        f"{repeats + 3:,} batches of {batch:,} transitions", (repeats + 3) * batch * per_transition
+    )
     previous_threads = torch.get_num_threads()
     try:
         buffer = collect_transitions(seed=seed)
@@ -303,7 +311,7 @@ def run_train_benchmark(
         # OpenMP thread count that torch shares, so the count is set after collecting.
         torch.set_num_threads(threads if threads is not None else previous_threads)
         rng = np.random.default_rng(seed)
-        num_rows = SimConfig().max_agents
+        num_rows = sim.max_agents
         variants = UPDATE_VARIANTS if compile_ else UPDATE_VARIANTS[:2]
         samples = {}
         for model in models:

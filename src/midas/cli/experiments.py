@@ -11,12 +11,13 @@ from pathlib import Path
 from midas.cli import common
 from midas.cli.options import (
     STDOUT,
+    bench_repeats,
+    bench_seconds,
     datasets_dir_option,
     json_option,
     map_option,
     model_names,
     non_negative_int,
-    positive_float,
     positive_int,
     quiet_option,
     seed_option,
@@ -94,13 +95,13 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     )
     b.add_argument(
         "--seconds",
-        type=positive_float,
+        type=bench_seconds,
         default=3.0,
         help="seconds measured per configuration (default: 3)",
     )
     b.add_argument(
         "--peer-seconds",
-        type=positive_float,
+        type=bench_seconds,
         default=10.0,
         help="seconds of highway-env measurement (default: 10)",
     )
@@ -123,7 +124,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         "--batch", type=positive_int, default=128, help="batch size (default: %(default)s)"
     )
     b.add_argument(
-        "--repeats", type=positive_int, default=10, help="timed updates (default: %(default)s)"
+        "--repeats", type=bench_repeats, default=10, help="timed updates (default: %(default)s)"
     )
     threads_option(b, "torch threads")
     b.add_argument("--no-compile", action="store_true", help="skip the torch.compile variant")

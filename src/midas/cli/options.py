@@ -67,6 +67,32 @@ def positive_float(text: str) -> float:
     return value
 
 
+#: The longest a benchmark measures one configuration, seconds, and the most timed updates.
+MAX_BENCH_SECONDS = 3600.0
+MAX_BENCH_REPEATS = 10_000
+
+
+def bench_seconds(text: str) -> float:
+    """A benchmark's measuring time: positive, at most :data:`MAX_BENCH_SECONDS` (a measurement
+    of a day is a hang to whoever typed it)."""
+    value = positive_float(text)
+    if value > MAX_BENCH_SECONDS:
+        raise argparse.ArgumentTypeError(
+            f"expected at most {MAX_BENCH_SECONDS:g} seconds per measurement, got {value:g}"
+        )
+    return value
+
+
+def bench_repeats(text: str) -> int:
+    """A benchmark's timed repeats: positive, at most :data:`MAX_BENCH_REPEATS`."""
+    value = positive_int(text)
+    if value > MAX_BENCH_REPEATS:
+        raise argparse.ArgumentTypeError(
+            f"expected at most {MAX_BENCH_REPEATS:,} timed repeats, got {value:,}"
+        )
+    return value
+
+
 def driver_type(text: str) -> float:
     try:
         value = float(text)
