@@ -420,7 +420,7 @@ SIZE_INPUTS: list[tuple[str, int, str]] = [
     ("train n_step", 201, "n_step must be at most 200"),
     ("bench train --batch", 10**7, "batches of .* transitions needs"),
     ("bench train --repeats", 10_001, "expected at most 10,000 timed repeats"),
-    ("bench sim --seconds", 3601, "expected at most 3600 seconds per measurement"),
+    ("bench sim --seconds", 3601, "expected at most 3,600 seconds per measurement"),
     ("eval --threads", 3, "--threads: must be at most 2"),
     ("train --threads", 3, "--threads: must be at most 2"),
 ]

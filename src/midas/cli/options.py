@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from typing import Any
 
 from midas.errors import ConfigError
@@ -67,30 +68,24 @@ def positive_float(text: str) -> float:
     return value
 
 
-#: The longest a benchmark measures one configuration, seconds, and the most timed updates.
-MAX_BENCH_SECONDS = 3600.0
-MAX_BENCH_REPEATS = 10_000
+def _at_most(parse: Callable[[str], Any], maximum: float, what: str) -> Callable[[str], Any]:
+    """``parse``, then refused above ``maximum`` (``what`` names the unit in the message)."""
+
+    def check(text: str) -> Any:
+        value = parse(text)
+        if value > maximum:
+            raise argparse.ArgumentTypeError(
+                f"expected at most {maximum:,g} {what}, got {value:,g}"
+            )
+        return value
+
+    return check
 
 
-def bench_seconds(text: str) -> float:
-    """A benchmark's measuring time: positive, at most :data:`MAX_BENCH_SECONDS` (a measurement
-    of a day is a hang to whoever typed it)."""
-    value = positive_float(text)
-    if value > MAX_BENCH_SECONDS:
-        raise argparse.ArgumentTypeError(
-            f"expected at most {MAX_BENCH_SECONDS:g} seconds per measurement, got {value:g}"
-        )
-    return value
-
-
-def bench_repeats(text: str) -> int:
-    """A benchmark's timed repeats: positive, at most :data:`MAX_BENCH_REPEATS`."""
-    value = positive_int(text)
-    if value > MAX_BENCH_REPEATS:
-        raise argparse.ArgumentTypeError(
-            f"expected at most {MAX_BENCH_REPEATS:,} timed repeats, got {value:,}"
-        )
-    return value
+#: A benchmark's measuring time per configuration (a measurement of a day is a hang to whoever
+#: typed it) and its timed repeats.
+bench_seconds = _at_most(positive_float, 3600.0, "seconds per measurement")
+bench_repeats = _at_most(positive_int, 10_000, "timed repeats")
 
 
 def driver_type(text: str) -> float:
