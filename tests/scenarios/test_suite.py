@@ -178,7 +178,13 @@ def test_a_manifest_of_another_format_or_version_is_refused(
     escape = json.loads(json.dumps(manifest))
     escape["datasets"]["test"]["file"] = "../test.json.gz"
     (copy / "manifest.json").write_text(json.dumps(escape))
-    with pytest.raises(DatasetError, match="not a file name"):
+    with pytest.raises(DatasetError, match="not a file name") as refused:
+        load_suite_dataset("test", NET, copy)
+    # One message naming the manifest once (it was wrapped in "malformed manifest (…)" again).
+    assert str(refused.value).count("manifest.json") == 1, str(refused.value)
+    del escape["datasets"]["test"]["file"]
+    (copy / "manifest.json").write_text(json.dumps(escape))
+    with pytest.raises(DatasetError, match=r"malformed manifest \(no field 'file'\)"):
         load_suite_dataset("test", NET, copy)
     with pytest.raises(DatasetError, match="neither a suite data set"):
         load_suite_dataset("tset", NET, copy)

@@ -321,9 +321,12 @@ def load_suite_dataset(
             raise DatasetError(
                 f"{manifest_path}: field 'datasets.{name_or_path}.file' is not a file name"
             )
+    except DatasetError:
+        raise  # already names the manifest and the field
+    except KeyError as exc:
+        raise DatasetError(f"{manifest_path}: malformed manifest (no field {exc})") from None
     except (
         ValueError,  # bad JSON or UTF-8, an integer of too many digits
-        KeyError,
         TypeError,
         AttributeError,
         RecursionError,
