@@ -51,6 +51,7 @@ test-setup:
 
 # The main job: the data-set suite, Table-1 rows of the rule-based planners (4 trials, action
 # noise 0 and 0.1) on test and test-interaction, 1000 generic episodes, and a GIF of one episode.
+# out/ is this Makefile's own directory: its files are replaced (--force) whoever wrote them.
 run: $(STAMP)
 	mkdir -p out
 	$(VENV)/bin/midas datasets build --seed 0 --out datasets
@@ -58,13 +59,14 @@ run: $(STAMP)
 	  for dataset in test test-interaction; do \
 	    for noise in 0 0.1; do \
 	      $(VENV)/bin/midas eval --planner $$planner --dataset $$dataset --trials 4 \
-	        --action-noise $$noise --json out/eval-$$planner-$$dataset-$$noise.json || exit 1; \
+	        --action-noise $$noise --force --json out/eval-$$planner-$$dataset-$$noise.json || exit 1; \
 	    done; \
 	  done; \
 	done
-	$(VENV)/bin/midas simulate --episodes 1000 --ego oracle --seed 0 --json out/simulate-oracle.json
-	$(VENV)/bin/midas simulate --episodes 1000 --ego car-follower --seed 0 --json out/simulate-car-follower.json
-	$(VENV)/bin/midas render --seed 3 --agents 12 --out out/episode.gif
+	$(VENV)/bin/midas simulate --episodes 1000 --ego oracle --seed 0 --force --json out/simulate-oracle.json
+	$(VENV)/bin/midas simulate --episodes 1000 --ego car-follower --seed 0 --force \
+	  --json out/simulate-car-follower.json
+	$(VENV)/bin/midas render --seed 3 --agents 12 --force --out out/episode.gif
 
 # The learned rows of Table 1 on CPU and the shipped policies: each model × 4 seeds with the cpu
 # preset, two runs at a time on one thread each (torch's and the simulator's; MIDAS first: it
@@ -90,7 +92,7 @@ learned: $(STAMP)
 	    fi; \
 	    $(VENV)/bin/midas policies export --threads 1 --out $(POLICIES) $(RUNS)/$$run || exit 255' _ {}
 	$(VENV)/bin/midas policies table --dir $(POLICIES) > out/learned.md
-	$(VENV)/bin/midas plot curves --out out/curves \
+	$(VENV)/bin/midas plot curves --force --out out/curves \
 	  $(foreach m,$(MODELS),$(foreach s,$(SEEDS),$(RUNS)/$(m)-cpu-seed$(s)))
 	cat out/learned.md
 

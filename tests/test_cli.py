@@ -540,7 +540,7 @@ def test_ctrl_c_ends_a_command_without_touching_its_outputs(
         raise KeyboardInterrupt
 
     monkeypatch.setattr(runner, "rollout", interrupted)
-    assert main(["simulate", "--episodes", "3", "--json", str(out)]) == 130
+    assert main(["simulate", "--episodes", "3", "--json", str(out), "--force"]) == 130
     assert "midas simulate: interrupted" in capsys.readouterr().err
     assert out.read_text() == '{"earlier": true}\n'
 

@@ -32,6 +32,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from midas.cli import common, episodes, experiments, learning, maps
+from midas.cli.outputs import CommandOutputs
 from midas.errors import MidasError
 from midas.provenance import versions
 
@@ -71,6 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # recorded by reports
+    args.outputs = CommandOutputs(command_name(args), force=bool(getattr(args, "force", False)))
     try:
         common.refuse_outputs_over_inputs(args)
         code: int = args.func(args)
@@ -81,4 +83,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Outputs are written atomically at the end: nothing half-written is left behind.
         print(f"midas {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        args.outputs.record()  # what it wrote, even before a failure, it may replace again
     return code
+
+
+def command_name(args: argparse.Namespace) -> str:
+    """The command of parsed arguments as a user types it (``eval``, ``map show``): the name
+    of its function (``_cmd_map_show``)."""
+    return str(args.func.__name__).removeprefix("_cmd_").replace("_", " ")

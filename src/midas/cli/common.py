@@ -11,14 +11,19 @@ from pathlib import Path
 from typing import Any
 
 from midas.cli.options import STDOUT
+from midas.cli.outputs import CommandOutputs
 from midas.errors import MidasError
 from midas.io import check_writable_directory, write_atomic
 
 
-def check_output(path: str | None, suffix: str | None = None) -> None:
+def check_output(
+    path: str | None, suffix: str | None = None, outputs: CommandOutputs | None = None
+) -> None:
     """Fail before any work when an output file cannot be written: its directory is missing or
     read-only, the path is a directory or an existing file that cannot be replaced, or (with
-    ``suffix``) its extension names another format than the one written."""
+    ``suffix``) its extension names another format than the one written; with ``outputs`` (the
+    command's, ``args.outputs``), also when it is an existing file the command did not write
+    (:meth:`CommandOutputs.claim`)."""
     if path is None or path == STDOUT:
         return
     target = Path(path)
@@ -34,6 +39,8 @@ def check_output(path: str | None, suffix: str | None = None) -> None:
         raise MidasError(f"{path}: {exc}") from None
     if suffix is not None and target.suffix.lower() != suffix:
         raise MidasError(f"{path}: this command writes {suffix} files; name the output *{suffix}")
+    if outputs is not None:
+        outputs.claim(path)
 
 
 def emit_json(target: str | None, value: object) -> None:

@@ -16,6 +16,7 @@ from midas.cli.options import (
     device_option,
     driver_type,
     episode_names,
+    force_option,
     generic_episode_options,
     json_option,
     map_option,
@@ -58,6 +59,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     )
     json_option(p, "the summary")
     quiet_option(p, "no progress bar")
+    force_option(p, "an existing --json file")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
@@ -88,6 +90,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         help="whole map or a window around the ego; in a page, the view it opens in "
         "(default: %(default)s)",
     )
+    force_option(p, "an existing --out file")
     p.set_defaults(func=_cmd_render)
 
     p = sub.add_parser("datasets", help="the standard suite of episode data sets")
@@ -191,6 +194,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         metavar="T",
         help="the trial replayed (default: 0), as the evaluation ran it",
     )
+    force_option(p, "existing --json, --records files and --replay pages")
     p.set_defaults(func=_cmd_eval)
 
 
@@ -203,7 +207,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from midas.scenarios.generic import GenericConfig, GenericEpisodes
     from midas.sim.config import SimConfig
 
-    common.check_output(args.json, ".json")
+    common.check_output(args.json, ".json", args.outputs)
     network = common.network(args.map)
     sim = SimConfig(action_noise=args.action_noise)
     generic = GenericConfig(intersection_kind=args.intersection_kind)
@@ -253,7 +257,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
             f"{out}: --format {args.format} writes {suffix} files; name the output *{suffix}, "
             f"or pass --format {other}"
         )
-    common.check_output(out, suffix)
+    common.check_output(out, suffix, args.outputs)
     if not MIN_FPS <= args.fps <= MAX_FPS:
         raise MidasError(f"--fps must lie in [{MIN_FPS}, {MAX_FPS}], got {args.fps}")
     network = common.network(args.map)
@@ -345,8 +349,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from midas.scenarios.suite import load_suite_dataset
     from midas.sim.config import SimConfig
 
-    common.check_output(args.json, ".json")
-    common.check_output(args.records, ".csv")
+    common.check_output(args.json, ".json", args.outputs)
+    common.check_output(args.records, ".csv", args.outputs)
     if args.trials is None:
         args.trials = 4 if args.action_noise > 0 or args.epsilon > 0 else 1
     replay_flags = [
@@ -376,6 +380,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         from midas.evaluate.replay import select_episodes
 
         replayed = select_episodes(dataset, args.replay_episodes, args.replay_count)
+        for name in replay_file_names(dataset, replayed, args.replay_trial or 0):
+            args.outputs.claim(Path(args.replay) / name)  # the directory is checked above
     options = EvalOptions(
         trials=args.trials,
         action_noise=args.action_noise,
@@ -421,6 +427,14 @@ def _print_evaluation(result: dict[str, Any]) -> None:
         print(row(kind, m))
 
 
+def replay_file_names(dataset: Any, indices: list[int], trial: int) -> list[str]:
+    """The files ``eval --replay`` writes: one page per chosen episode, then the index."""
+    from midas.viz.html import page_name
+
+    suffix = f"-trial{trial}" if trial else ""
+    return [page_name(dataset.episodes[k].id, suffix) for k in indices] + ["index.html"]
+
+
 def _write_replays(
     directory: str,
     network: Any,
@@ -434,17 +448,16 @@ def _write_replays(
     """``eval --replay``: one HTML replay page per chosen episode, and an index page."""
     from midas.evaluate.evaluation import eval_config
     from midas.evaluate.replay import dataset_replays
-    from midas.viz.html import page_name, save_replay, save_replay_index
+    from midas.viz.html import save_replay, save_replay_index
 
     trial = args.replay_trial or 0
     replays = dataset_replays(network, sim, planner, dataset, indices, options, trial)
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     config = eval_config(sim, options)
-    suffix = f"-trial{trial}" if trial else ""
+    names = replay_file_names(dataset, indices, trial)[:-1]
     pages = []
-    for k, replay in zip(indices, replays, strict=True):
-        name = page_name(dataset.episodes[k].id, suffix)
+    for name, replay in zip(names, replays, strict=True):
         save_replay(out / name, network, config, replay)
         pages.append((name, replay))
     index = save_replay_index(out, f"{planner.name} on {dataset.name}: replays", pages)

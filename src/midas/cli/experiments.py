@@ -14,6 +14,7 @@ from midas.cli.options import (
     bench_repeats,
     bench_seconds,
     datasets_dir_option,
+    force_option,
     json_option,
     map_option,
     model_names,
@@ -24,6 +25,7 @@ from midas.cli.options import (
     threads_option,
     world_counts,
 )
+from midas.errors import MidasError
 from midas.names import CLAIM_VERDICTS, JOB_BACKENDS, MODELS, PRESETS, REPRODUCE_SPLITS
 
 
@@ -74,6 +76,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         "--ray-address", default=None, metavar="ADDR", help="run the jobs on this Ray cluster"
     )
     quiet_option(p, "no progress display")
+    force_option(p, "the files of an --out directory that holds no report")
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser(
@@ -111,6 +114,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         action="store_true",
         help="also measure the PettingZoo env, every vehicle an agent (needs the multi extra)",
     )
+    force_option(b, "an existing --json file")
     b.set_defaults(func=_cmd_bench_sim)
     b = bench.add_parser("train", help="ms per DQN update: plain eager vs ours, against GEMM peak")
     json_option(b, "the measurements")
@@ -128,6 +132,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     )
     threads_option(b, "torch threads")
     b.add_argument("--no-compile", action="store_true", help="skip the torch.compile variant")
+    force_option(b, "an existing --json file")
     b.set_defaults(func=_cmd_bench_train)
 
 
@@ -143,11 +148,35 @@ def _claims_count(results: Path) -> str:
     return ", ".join(f"{n} {v}" for v, n in counts.items())
 
 
+def _refuse_foreign_directory(out: Path) -> None:
+    """A report replaces the files of its directory (index.html, results.json, the tables and
+    figures): an existing directory that holds files but neither a report's ``results.json``
+    nor its job cache (``cache/``, a run cut off before its report) is not one this command
+    wrote, and is refused before any work."""
+    from midas.io import read_input
+    from midas.reproduce.docs import results_problem
+
+    if not out.is_dir() or not any(out.iterdir()) or (out / "cache").is_dir():
+        return
+    try:
+        record = json.loads(read_input(out / "results.json", "results file"))
+        if results_problem(record) is None:
+            return
+    except (MidasError, ValueError, RecursionError):
+        pass
+    raise MidasError(
+        f"--out {out}: holds files but no report of `midas reproduce` (no results.json of one, "
+        "no cache/); the report would replace its files: pass --force to, or choose another --out"
+    )
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from midas.reproduce.command import reproduce
     from midas.reproduce.jobs import check_ray_address
 
     common.check_output_dir(args.out)
+    if not args.force:
+        _refuse_foreign_directory(Path(args.out))
     check_ray_address(args.ray_address)  # before any work (Ray's own retries take minutes)
     out, report = reproduce(
         args.out,
@@ -191,6 +220,7 @@ def _cmd_compile(args: argparse.Namespace) -> int:
 def _cmd_bench_sim(args: argparse.Namespace) -> int:
     from midas.bench.sim import run_sim_benchmark
 
+    common.check_output(args.json, ".json", args.outputs)
     result = run_sim_benchmark(
         worlds=args.worlds,
         seconds=args.seconds,
@@ -241,6 +271,7 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
 def _cmd_bench_train(args: argparse.Namespace) -> int:
     from midas.bench.train import run_train_benchmark
 
+    common.check_output(args.json, ".json", args.outputs)
     result = run_train_benchmark(
         models=args.models,
         batch=args.batch,

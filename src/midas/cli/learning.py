@@ -12,6 +12,7 @@ from midas.cli import common
 from midas.cli.options import (
     datasets_dir_option,
     device_option,
+    force_option,
     map_option,
     non_negative_int,
     positive_int,
@@ -115,6 +116,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     q.add_argument(
         "--out", default="curves", help="output path without suffix: writes .png and .svg"
     )
+    force_option(q, "existing --out .png and .svg files")
     q.set_defaults(func=_cmd_plot_curves)
 
 
@@ -159,6 +161,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
         if not args.resume and (run_dir / "last.pt").exists():
             raise MidasError(
                 f"{run_dir} already holds a run; pass --resume to continue it or --name"
+            )
+        if not args.resume and run_dir.is_dir() and any(run_dir.iterdir()):
+            raise MidasError(
+                f"{run_dir} holds files but no run (no last.pt); a run is written into a new "
+                "or empty directory: choose another --name or --out"
             )
         configs.append(config)
         run_dirs.append(run_dir)
@@ -286,7 +293,7 @@ def _cmd_plot_curves(args: argparse.Namespace) -> int:
     from midas.viz.curves import plot_curves
 
     for suffix in (".png", ".svg"):
-        common.check_output(args.out + suffix, suffix)
+        common.check_output(args.out + suffix, suffix, args.outputs)
     for path in plot_curves(args.runs, args.out):
         print(f"wrote {path}")
     return 0

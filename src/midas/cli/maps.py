@@ -6,7 +6,7 @@ import argparse
 import re
 
 from midas.cli import common
-from midas.cli.options import map_argument, positive_int
+from midas.cli.options import force_option, map_argument, positive_int
 from midas.names import INTERSECTION_KINDS
 
 
@@ -29,6 +29,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         default=2400,
         help="image width, pixels (default: %(default)s)",
     )
+    force_option(q, "an existing --out file")
     q.set_defaults(func=_cmd_map_show)
     q = maps.add_parser(
         "check", help="validate a map, listing every problem (exit status 1 if there is any)"
@@ -40,12 +41,12 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
 def _cmd_map_show(args: argparse.Namespace) -> int:
     from midas.viz.mapview import save_map_png
 
-    common.check_output(args.out, ".png")  # before any work, when given
+    common.check_output(args.out, ".png", args.outputs)  # before any work, when given
     network = common.network(args.map)
     out = args.out
     if out is None:
         out = f"{file_name(network.name)}.png"
-        common.check_output(out, ".png")
+        common.check_output(out, ".png", args.outputs)
     width, height = save_map_png(network, out, args.width)
     print(f"wrote {out}: {network.name}, {width} × {height} px")
     return 0

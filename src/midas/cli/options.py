@@ -245,6 +245,17 @@ def json_option(p: argparse.ArgumentParser, what: str) -> None:
     )
 
 
+def force_option(p: argparse.ArgumentParser, what: str = "an existing output file") -> None:
+    """``--force``: replace ``what`` even where this command did not write it
+    (:mod:`midas.cli.outputs`)."""
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help=f"replace {what} even if this command did not write it (without it, an output "
+        "replaces only what the same command wrote there, unchanged since)",
+    )
+
+
 def quiet_option(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument("--quiet", action="store_true", help=help)
 
