@@ -469,6 +469,31 @@ def test_two_runs_of_one_policy_are_not_exported_over_each_other(
     assert not (tmp_path / "out").exists()
 
 
+def test_an_export_keeps_files_of_a_policy_name_that_are_not_that_policy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 33, class 0: ``policies export`` replaces a policy's files only where they are
+    that policy (its model card); a user's file of the name is refused before any work."""
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "run.json").write_text('{"config": {"model": "mlp", "seed": 0}}')
+    out = tmp_path / "out"
+    out.mkdir()
+    argv = ["policies", "export", str(tmp_path / "run"), "--out", str(out)]
+    for name, message in (
+        ("mlp-seed0.json", "mlp-seed0.json: exists and is not the model card of mlp seed 0"),
+        ("mlp-seed0.pt", "mlp-seed0.pt: exists without its model card mlp-seed0.json"),
+    ):
+        (out / name).write_text("the user's own")
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert message in err and "--force" in err and len(err.strip().splitlines()) == 1, err
+        assert (out / name).read_text() == "the user's own"
+        (out / name).unlink()
+    (out / "mlp-seed0.json").write_text("the user's own")
+    assert main([*argv, "--force"]) == 2  # past the check: the stub run does not export
+    assert "not the model card" not in capsys.readouterr().err
+
+
 def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

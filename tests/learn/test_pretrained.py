@@ -149,6 +149,7 @@ def test_export_load_and_check_round_trip(
         torch.set_num_threads(before[0])
         numba.set_num_threads(before[1])
     assert (again / "mlp-seed5.json").read_bytes() == (shipped / "mlp-seed5.json").read_bytes()
+    assert main(argv) == 0  # its own policy: replaced by the same export
     with pytest.raises(SystemExit):
         main([*argv, "--threads", "0"])
 

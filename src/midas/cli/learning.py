@@ -93,6 +93,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     )
     datasets_dir_option(q)
     threads_option(q, "threads of the simulator and torch (default: one per core)")
+    force_option(q, "files of a policy's name in --out that are not a policy")
     q.set_defaults(func=_cmd_policies_export)
     q = pol.add_parser(
         "rescore",
@@ -230,7 +231,7 @@ def _cmd_policies_export(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else POLICY_DIR
     common.check_output_dir(str(out))
-    _refuse_runs_of_one_policy(args.runs)
+    _check_export_targets(args.runs, out, args.force)
     common.apply_threads(args.threads)  # torch is loaded (midas.learn.pretrained imports it)
     for run in args.runs:
         card = export_policy(run, datasets_dir=args.datasets_dir, directory=out)
@@ -242,11 +243,15 @@ def _cmd_policies_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def _refuse_runs_of_one_policy(runs: list[str]) -> None:
-    """Two runs of one model and seed would write the same policy files, the second replacing
-    the first: refused before any work (a run whose record does not read is left to the
-    export, which names its problem)."""
+def _check_export_targets(runs: list[str], out: Path, force: bool) -> None:
+    """Before any work: two runs of one model and seed would write the same policy files, the
+    second replacing the first; and the files of a policy's name in ``out`` are replaced only
+    where they are that policy (its model card reads, of that model and seed), unless
+    ``force``. A run whose record does not read is left to the export, which names its
+    problem."""
     from midas.io import read_input
+    from midas.learn.cards import read_card
+    from midas.learn.pretrained import policy_stem
 
     seen: dict[tuple[str, object], str] = {}
     for run in runs:
@@ -261,6 +266,30 @@ def _refuse_runs_of_one_policy(runs: list[str]) -> None:
                 f"exported as {key[0]}-seed{key[1]}, the second replacing the first"
             )
         seen[key] = run
+        if force or not isinstance(key[1], int):
+            continue
+        stem = out / policy_stem(key[0], key[1])
+        present = [
+            p for p in (stem.with_suffix(".pt"), Path(f"{stem}.check.json.gz")) if p.exists()
+        ]
+        card = stem.with_suffix(".json")
+        if not card.exists() and not present:
+            continue
+        try:
+            theirs = read_card(card)
+            if (theirs["model"], theirs["seed"]) == key:
+                continue
+        except MidasError:
+            pass
+        what = (
+            f"{card}: exists and is not the model card of {key[0]} seed {key[1]}"
+            if card.exists()
+            else f"{present[0]}: exists without its model card {card.name}"
+        )
+        raise MidasError(
+            f"{what}; the export would replace files it did not write: pass --force to, or "
+            "choose another --out"
+        )
 
 
 def _cmd_policies_rescore(args: argparse.Namespace) -> int:
