@@ -204,3 +204,21 @@ def test_datasets_build_refuses_a_siteless_map_before_any_work(
     err = capsys.readouterr().err
     assert "warning: intersection 'k0'" in err  # the map's checks come first
     assert "has no conflict site" in err and not (tmp_path / "d").exists()
+
+
+def test_points_beyond_the_bound_are_one_short_problem(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 33: a lane end at 1e308 m is named in one short line (not a 300-digit distance to
+    its successor), and a map of millimetres (a continent wide) is refused the same way."""
+    data = json.loads(EXAMPLE.read_text())
+    data["lanes"][0]["end"] = [1e308, data["lanes"][0]["end"][1]]
+    path = tmp_path / "far.json"
+    path.write_text(json.dumps(data))
+    assert main(["map", "check", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "lane 'S0': end (1e+308, " in out and "beyond ±1,000,000 m of the map's origin" in out
+    assert max(len(line) for line in out.splitlines()) < 200, out
+    huge = _scaled_loop(tmp_path, 1e6)
+    assert main(["map", "check", str(huge)]) == 1
+    assert "beyond ±1,000,000 m" in capsys.readouterr().out

@@ -61,8 +61,10 @@ class TrainConfig:
         mix: Fractions of generic, collision and interaction training episodes.
         validate_every: Evaluate on the validation set every this many environment steps (0: only
             at the end); the best checkpoint (success % − collision %, then time) is kept.
-        validation_episodes: Episodes of the validation set used, spread evenly over it so that
-            generic and interaction episodes both count (0: all).
+        validation_episodes: At most this many episodes of the validation set are used, spread
+            evenly over it so that generic and interaction episodes both count (0, or a count
+            at least the set's size: all of them; so a preset's count also runs on a smaller
+            suite).
         validation_noise: Each validation also runs the validation episodes with the other
             agents' actions flipped with this probability (as ``midas eval --action-noise``),
             and the best checkpoint is chosen on the mean of the two validations' success %

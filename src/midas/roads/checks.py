@@ -37,6 +37,9 @@ def _lane_list(ids: Sequence[str]) -> str:
 #: The shortest lane a map may hold, metres: a car (2 m long by default) must fit on a lane; a
 #: map drawn at the wrong scale (in kilometres, or 1000× too small) is refused by it.
 MIN_LANE_LENGTH_M = 1.0
+#: The farthest a map's points may lie from its origin, metres (1,000 km: any neighbourhood fits;
+#: a coordinate of 1e308 m, or one in millimetres of a continent, is refused).
+MAX_COORDINATE_M = 1e6
 #: The longest id or name of a map's lanes, intersections and the map itself.
 MAX_ID_LENGTH = 64
 
@@ -63,8 +66,8 @@ def network_problems(
 ) -> list[str]:
     """Every problem of a road network, each a message naming the lane or intersection.
 
-    Checked: lane ids are unique and printable (:func:`id_problem`), lengths at least
-    :data:`MIN_LANE_LENGTH_M`, no lane a duplicate of another's geometry; successors name known lanes, once each;
+    Checked: lane ids are unique and printable (:func:`id_problem`), points within
+    :data:`MAX_COORDINATE_M` of the origin, lengths at least :data:`MIN_LANE_LENGTH_M`, no lane a duplicate of another's geometry; successors name known lanes, once each;
     every join is continuous (the end of a lane and the start of its successor at most
     ``JOIN_TOLERANCE_M`` apart, headings within ``JOIN_TOLERANCE_RAD``); every lane has a successor
     and a predecessor, and every lane can be reached from every other (agents route between any
@@ -107,15 +110,27 @@ def network_problems(
     good_length: set[str] = set()
     same_geometry: dict[tuple[float, ...], str] = {}
     for lane in built:
-        if lane.length >= MIN_LANE_LENGTH_M and math.isfinite(lane.length):
+        if not (lane.length > 0 and math.isfinite(lane.length)):
+            problems.append(f"lane {lane.id!r}: length must be positive, got {lane.length}")
+            continue
+        far = [
+            f"{name} ({x:.6g}, {y:.6g})"
+            for name, (x, y) in (("start", lane.start), ("end", lane.end))
+            if not (abs(x) <= MAX_COORDINATE_M and abs(y) <= MAX_COORDINATE_M)
+        ]
+        if far:
+            problems.append(
+                f"lane {lane.id!r}: {' and '.join(far)} beyond ±{MAX_COORDINATE_M:,.0f} m "
+                "of the map's origin"
+            )
+            continue
+        if lane.length >= MIN_LANE_LENGTH_M:
             good_length.add(lane.id)
-        elif lane.length > 0 and math.isfinite(lane.length):
+        else:
             problems.append(
                 f"lane {lane.id!r}: {lane.length:.3g} m long; a lane is at least "
                 f"{MIN_LANE_LENGTH_M:g} m (is the map drawn in metres?)"
             )
-        else:
-            problems.append(f"lane {lane.id!r}: length must be positive, got {lane.length}")
         # A lane drawn twice (another id, the same start, heading, curvature and length): two
         # vehicles could drive through each other on it.
         key = (
