@@ -10,6 +10,7 @@ from pathlib import Path
 
 from midas.cli import common
 from midas.cli.options import (
+    controlled_vehicles,
     datasets_dir_option,
     device_option,
     force_option,
@@ -59,6 +60,15 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     )
     p.add_argument("--name", default=None, help="run name (default: MODEL-PRESET-seedS)")
     p.add_argument("--resume", action="store_true", help="continue the run from its last.pt")
+    p.add_argument(
+        "--controlled",
+        type=controlled_vehicles,
+        default=1,
+        metavar="K|all",
+        help="vehicles of each world the network drives, one policy shared: 1 (the ego, the "
+        "paper; default), K (the ego and K − 1 agents) or all; a fleet run is named "
+        "MODEL-PRESET-fleetK-seedS",
+    )
     device_option(p, "torch device")
     datasets_dir_option(p)
     map_option(p)
@@ -140,18 +150,22 @@ def _cmd_train(args: argparse.Namespace) -> int:
             config = dataclasses.replace(config, threads=args.threads)
         if args.compile:
             config = dataclasses.replace(config, compile=True)
+        if args.controlled != 1:
+            config = config.with_settings({"controlled": args.controlled})
         if args.set:
             flagged = sorted(
-                {"model", "seed", "variant", "total_steps", "threads", "compile"}
+                {"model", "seed", "variant", "total_steps", "threads", "compile", "controlled"}
                 & set(dict(args.set))
             )
             if flagged:
                 raise MidasError(
                     f"--set {', '.join(flagged)}: set by a flag of its own (--model, --seed, "
-                    "--variant, --steps, --threads, --compile), which also names the run"
+                    "--variant, --steps, --threads, --compile, --controlled), which also names "
+                    "the run"
                 )
             config = config.with_settings(dict(args.set))
-        name = args.name or f"{args.model}-{args.preset}{variant}-seed{seed}"
+        fleet = "" if args.controlled == 1 else f"-fleet{args.controlled}"
+        name = args.name or f"{args.model}-{args.preset}{variant}{fleet}-seed{seed}"
         if Path(name).name != name or name in ("", ".", "..") or name.startswith("."):
             raise MidasError(
                 f"--name {name!r}: a run name is one directory name inside --out (no '/', "

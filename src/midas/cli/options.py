@@ -224,6 +224,23 @@ def thread_count(text: str) -> int:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("--threads ")) from None
 
 
+def controlled_vehicles(text: str) -> int | str:
+    """``--controlled K|all``: a count ≥ 1 of vehicles per world, or ``all``."""
+    from midas.learn.config import CONTROLLED_ALL
+
+    if text == CONTROLLED_ALL:
+        return CONTROLLED_ALL
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(
+            f"expected a count ≥ 1 of vehicles or {CONTROLLED_ALL!r}, got {text!r}"
+        )
+    return value
+
+
 def threads_option(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument("--threads", type=thread_count, default=None, help=help)
 

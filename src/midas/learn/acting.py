@@ -177,6 +177,9 @@ class Actor:
         self.explore_action = np.zeros(B, np.int64)
         #: The last RECENT_EPISODES finished training episodes.
         self.recent: deque[Episode] = deque(maxlen=RECENT_EPISODES)
+        #: The steps of each world episode the last :meth:`step` ended, in world order (what
+        #: the ``episodes`` update schedule owes updates for).
+        self.ended_lengths: list[int] = []
 
     def start_episodes(self) -> None:
         """A fresh episode from the training mix in every world (a new run's start)."""
@@ -256,6 +259,7 @@ class Actor:
             self.recent.append(episode)
             finished.append(episode)
             self._start_episode(int(b))
+        self.ended_lengths = [e.length for e in finished]
         return finished
 
     def state_dict(self) -> dict[str, Any]:

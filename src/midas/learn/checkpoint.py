@@ -135,12 +135,17 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     return data
 
 
-def _check_counters(counters: Mapping[str, int], config: Any) -> None:
+def _check_counters(counters: Mapping[str, int], config: Any, sim_config: Any) -> None:
     """The counters a run can have reached: every step advances each of its ``num_worlds``
     worlds, the loop stops at the first step at or past ``total_steps``, and an episode lasts a
-    step at least (a doctored ``env_steps`` of 10¹² would resume as a finished run)."""
+    step at least, of each of its controlled vehicles (a doctored ``env_steps`` of 10¹² would
+    resume as a finished run)."""
     worlds = config.get("num_worlds") if isinstance(config, Mapping) else None
     total = config.get("total_steps") if isinstance(config, Mapping) else None
+    controlled = config.get("controlled", 1) if isinstance(config, Mapping) else 1
+    if type(controlled) is not int:  # "all": every slot of a world
+        slots = sim_config.get("max_agents") if isinstance(sim_config, Mapping) else None
+        controlled = slots if type(slots) is int and slots > 0 else 1
     steps = counters["env_steps"]
     if type(worlds) is int and worlds > 0:
         if steps % worlds:
@@ -153,10 +158,10 @@ def _check_counters(counters: Mapping[str, int], config: Any) -> None:
                 f"field 'counters.env_steps' ({steps}) lies beyond the run's total_steps "
                 f"({total}): its loop stops at the first step at or past them"
             )
-    if counters["episodes"] > steps:
+    if counters["episodes"] > steps * controlled:
         raise ValueError(
             f"field 'counters.episodes' ({counters['episodes']}) exceeds the {steps} environment "
-            "steps: an episode lasts a step at least"
+            f"steps of {controlled} controlled vehicle(s): an episode lasts a step at least"
         )
 
 
@@ -191,7 +196,7 @@ def check_training_state(data: Mapping[str, Any]) -> None:
         or not all(type(v) is int and v >= 0 for v in counters.values())
     ):
         raise ValueError(f"field 'counters' must map {', '.join(COUNTERS)} to integers ≥ 0")
-    _check_counters(counters, data["train_config"])
+    _check_counters(counters, data["train_config"], data["sim_config"])
     if "pending_updates" in data and not (
         is_finite_number(data["pending_updates"]) and data["pending_updates"] >= 0
     ):

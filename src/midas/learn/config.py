@@ -27,6 +27,8 @@ SCHEDULES: tuple[str, ...] = ("episodes", "steps")
 MAX_UPDATES_PER_STEP = 128
 #: The longest n-step return: the default episode limit (``SimConfig.max_steps``).
 MAX_N_STEP = 200
+#: ``controlled``: every vehicle of a training episode is driven by the network.
+CONTROLLED_ALL = "all"
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,13 @@ class TrainConfig:
             training episode acts on its decision of a number of steps before, drawn uniformly
             among the integers low … high (at most ``MAX_REACTION_STEPS``, 1 s). (0, 0): the
             paper's traffic.
+        controlled: The vehicles of each training world that the network drives, one policy
+            shared (:mod:`midas.learn.fleet`): 1 (the ego alone, the paper), a count k (the
+            first k vehicles of each episode: the ego and k − 1 agents, fewer where the episode
+            holds fewer) or ``"all"``; each acts from its own observation with its own β and
+            reward, its transitions into the one replay buffer; the others keep their drivers.
+            ``total_steps`` and the update schedule count world steps, as with one ego.
+            Validation keeps the single ego.
         action_noise: Probability that each other agent's action is flipped at each step of a
             training episode (the simulator's ``action_noise``), so that the ego learns beside
             drivers that do not always follow the Oracle; every training episode then draws
@@ -186,6 +195,7 @@ class TrainConfig:
     car_follower_agents: float = 0.0
     agent_ttc_scale: tuple[float, float] = (1.0, 1.0)
     agent_reaction_steps: tuple[int, int] = (0, 0)
+    controlled: int | str = 1
     action_noise: float = 0.0
     priority_alpha: float = 0.0
     priority_beta: float = 0.4
@@ -292,6 +302,13 @@ class TrainConfig:
             or abs(sum(mix) - 1) > 1e-9
         ):
             raise ConfigError(f"mix must be three fractions ≥ 0 that sum to 1, got {mix!r}")
+        if self.controlled != CONTROLLED_ALL and (
+            type(self.controlled) is not int or self.controlled < 1
+        ):
+            raise ConfigError(
+                f"controlled must be a count ≥ 1 of vehicles or {CONTROLLED_ALL!r}, "
+                f"got {self.controlled!r}"
+            )
         require_scale_range("agent_ttc_scale", self.agent_ttc_scale)
         require_step_range("agent_reaction_steps", self.agent_reaction_steps)
 

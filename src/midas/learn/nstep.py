@@ -77,27 +77,32 @@ class NStepWindows:
         next_mask: NDArray[np.bool_],
         terminated: NDArray[np.bool_],
         done: NDArray[np.bool_],
+        streams: NDArray[np.intp] | None = None,
     ) -> dict[str, NDArray[Any]]:
-        """Add one step of every world; returns the transitions it completes.
+        """Add one step of every world (or of the windows ``streams`` only); returns the
+        transitions it completes.
 
-        Arguments have leading dimension B; ``done`` marks the worlds whose episode ended with this
-        step (terminated or truncated). Returns the fields of :meth:`ReplayBuffer.add
-        <midas.learn.replay.ReplayBuffer.add>` (obs, mask, beta, action, reward, next_obs,
-        next_mask, terminated, discount, repeat), world by world and oldest step first.
+        Arguments have leading dimension B (or ``len(streams)``); ``done`` marks the worlds whose
+        episode ended with this step (terminated or truncated). Returns the fields of
+        :meth:`ReplayBuffer.add <midas.learn.replay.ReplayBuffer.add>` (obs, mask, beta, action,
+        reward, next_obs, next_mask, terminated, discount, repeat), window by window (in the
+        order given) and oldest step first.
         """
         n = self.n
-        worlds = np.arange(len(action))
-        slot = (self.start + self.length) % n
+        worlds = np.arange(len(action)) if streams is None else np.asarray(streams, np.intp)
+        slot = (self.start[worlds] + self.length[worlds]) % n
         self.obs[worlds, slot] = obs
         self.mask[worlds, slot] = mask
         self.beta[worlds, slot] = beta
         self.action[worlds, slot] = action
         self.reward[worlds, slot] = reward
         self.repeat[worlds, slot] = is_repeat(obs, mask, next_obs, next_mask)
-        self.length += 1
+        self.length[worlds] += 1
+        now = self.length[worlds]
         # A finished episode gives every step of its window; a full window its oldest.
-        count = np.where(done, self.length, (self.length == n).astype(np.int64))
-        world = np.repeat(worlds, count)
+        count = np.where(done, now, (now == n).astype(np.int64))
+        given = np.repeat(np.arange(len(worlds)), count)  # the argument row of each transition
+        world = worlds[given]
         first = np.concatenate([np.arange(c) for c in count]) if len(world) else world
         length = self.length[world]
         start = self.start[world]
@@ -118,17 +123,18 @@ class NStepWindows:
             "beta": self.beta[world, old],
             "action": taken,
             "reward": ret.astype(np.float32),
-            "next_obs": next_obs[world],
-            "next_mask": next_mask[world],
-            "terminated": np.where(done, terminated, False)[world].astype(np.float32),
+            "next_obs": next_obs[given],
+            "next_mask": next_mask[given],
+            "terminated": np.where(done, terminated, False)[given].astype(np.float32),
             "discount": (self.gamma ** (length - first).astype(np.float64)).astype(np.float32),
             "repeat": repeat,
         }
-        full = ~done & (self.length == n)
+        full = worlds[~done & (now == n)]
         self.start[full] = (self.start[full] + 1) % n
         self.length[full] -= 1
-        self.start[done] = 0
-        self.length[done] = 0
+        ended = worlds[np.asarray(done, np.bool_)]
+        self.start[ended] = 0
+        self.length[ended] = 0
         return out
 
     def state_dict(self) -> dict[str, Any]:

@@ -28,6 +28,18 @@ def q_values(
     obs, mask, beta = world.obs, world.mask, world.ego_beta
     if worlds is not None:
         obs, mask, beta = obs[worlds], mask[worlds], beta[worlds]
+    return observation_q_values(network, obs, mask, beta, device)
+
+
+def observation_q_values(
+    network: QNetwork,
+    obs: NDArray[np.float32],
+    mask: NDArray[np.bool_],
+    beta: NDArray[np.floating],
+    device: torch.device,
+) -> torch.Tensor:
+    """(W, 2, 2) Q-values of W observations (obs (W, N, F), mask (W, N), β (W,)), padded to
+    their largest row count."""
     n = max(1, int(mask.sum(axis=1).max(initial=0)))
     obs_t = torch.from_numpy(np.ascontiguousarray(obs[:, :n])).to(device)
     mask_t = torch.from_numpy(np.ascontiguousarray(mask[:, :n])).to(device)

@@ -25,9 +25,10 @@ import numpy as np
 import torch
 
 from midas.errors import ConfigError
-from midas.learn.acting import Actor, TrainingSets, episode_rates
+from midas.learn.acting import TrainingSets, episode_rates
 from midas.learn.checkpoint import COUNTERS, save_checkpoint
 from midas.learn.config import TrainConfig
+from midas.learn.fleet import make_actor
 from midas.learn.learner import Learner
 from midas.learn.memory import keep_freed_memory
 from midas.learn.planner import require_device
@@ -109,7 +110,7 @@ class Trainer:
             if config.priority_alpha > 0
             else ReplayBuffer(config.buffer_size, N, Fdim)
         )
-        self.actor = Actor(config, sets, self.rngs, self.buffer)
+        self.actor = make_actor(config, sets, self.rngs, self.buffer)
         self.counters = dict.fromkeys(COUNTERS, 0)
         self.pending_updates = 0.0
         # sampling_s (replay sampling and the batch's move to the device) is part of updates_s.
@@ -160,9 +161,11 @@ class Trainer:
         self.counters["env_steps"] += cfg.num_worlds
         for episode in finished:
             self.counters["episodes"] += 1
-            if cfg.update_schedule == "episodes":
-                self.pending_updates += float(episode.length) * cfg.updates_per_episode_step
             self.log.episode(episode, self.counters["env_steps"])
+        if cfg.update_schedule == "episodes":
+            # The world episodes' steps, not the vehicles': a fleet costs the updates of one ego.
+            for length in self.actor.ended_lengths:
+                self.pending_updates += float(length) * cfg.updates_per_episode_step
         if cfg.update_schedule == "steps":
             self.pending_updates += cfg.num_worlds * cfg.updates_per_episode_step
         self.timing["acting_s"] += time.perf_counter() - start

@@ -14,8 +14,16 @@ from midas.sim.config import SimConfig
 from midas.sim.spec import AGENT_DRIVERS, MAX_REACTION_STEPS
 from midas.sim.state import Buffers, WorldState
 
-#: The read-outs a snapshot holds beside every field of :class:`~midas.sim.state.WorldState`.
-SNAPSHOT_READOUTS: tuple[str, ...] = ("obs", "mask", "reward_terms", "action_taken")
+#: The read-outs a snapshot holds beside every field of :class:`~midas.sim.state.WorldState`:
+#: the ego's, and each vehicle's own outcome and standstill count under the multi-agent step.
+SNAPSHOT_READOUTS: tuple[str, ...] = (
+    "obs",
+    "mask",
+    "reward_terms",
+    "action_taken",
+    "vehicle_outcome",
+    "vehicle_stalemate",
+)
 
 
 def take_snapshot(state: WorldState, buffers: Buffers) -> dict[str, NDArray[Any]]:
@@ -49,6 +57,14 @@ def restore_snapshot(
         if name not in snapshot:
             # A snapshot from before agents had drivers: every agent an Oracle without delay.
             snapshot = {**snapshot, name: np.zeros_like(getattr(state, name))}
+    if "vehicle_outcome" not in snapshot:
+        # A snapshot from before it held the multi-agent step's outcomes (of single-ego runs,
+        # which never read them): every slot empty.
+        snapshot = {
+            **snapshot,
+            "vehicle_outcome": np.full_like(buffers.vehicle_outcome, K.EMPTY),
+            "vehicle_stalemate": np.zeros_like(buffers.vehicle_stalemate),
+        }
     for name in names:
         target = getattr(state if name in WorldState._fields else buffers, name)
         if name not in snapshot:
@@ -77,8 +93,11 @@ def _check_values(a: dict[str, NDArray[Any]], config: SimConfig, lanes: int) -> 
     used = np.arange(R)[None, None, :] < route_n[..., None]
     if (route_lane[used] < 0).any() or (route_lane[used] >= lanes).any():
         raise ConfigError(f"snapshot field 'route_lane' outside the map's {lanes} lanes")
-    if not np.isin(a["outcome"], (K.RUNNING, K.SUCCESS, K.COLLISION, K.TIMEOUT, K.EMPTY)).all():
-        raise ConfigError("snapshot field 'outcome' holds an unknown outcome")
+    for name in ("outcome", "vehicle_outcome"):
+        if not np.isin(a[name], (K.RUNNING, K.SUCCESS, K.COLLISION, K.TIMEOUT, K.EMPTY)).all():
+            raise ConfigError(f"snapshot field {name!r} holds an unknown outcome")
+    if (a["vehicle_stalemate"] < 0).any():
+        raise ConfigError("snapshot field 'vehicle_stalemate' below 0")
     if (a["agent_id"] < -1).any() or (a["t"] < 0).any():
         raise ConfigError("snapshot fields 'agent_id' or 't' out of range")
     agents = config.max_agents - 1

@@ -268,7 +268,8 @@ class World:
         ahead on its own route; at the time limit the running ones time out. A world's episode is
         over when none of its controlled vehicles is running; ``state.outcome`` then reads
         timeout if one timed out, else collision if one collided, else success. Nothing is
-        observed: call :meth:`observe_vehicles`. (:meth:`snapshot` covers :meth:`step` only.)
+        observed: call :meth:`observe_vehicles`. (:meth:`snapshot` holds each vehicle's outcome and
+        standstill count too, not the reward terms: they are the step's output.)
 
         Args:
             actions: (B, N) integers, 0 = stop, 1 = go, for every slot (read where controlled).
