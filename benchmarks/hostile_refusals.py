@@ -84,7 +84,7 @@ def _midas(*argv: str) -> list[str]:
 def _build_fixtures(work: Path, datasets_dir: str | None, run_dir: str | None) -> Fixtures:
     """The suite, an 8-episode data-set file, the built-in map as a file, a smoke run and the
     shipped card of mlp seed 0."""
-    from midas.learn.pretrained import POLICY_DIR
+    from midas.learn.cards import POLICY_DIR
     from midas.roads import builtin_map
     from midas.roads.mapfile import map_to_dict
     from midas.scenarios.datasets import load_dataset, save_dataset

@@ -506,6 +506,10 @@ def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(
         assert main([*train, "--set", setting]) == 2, setting
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "GiB, more than this machine's" in err[0], err
+    # Before the data sets are read: a missing suite is not what is reported.
+    missing = ["--datasets-dir", str(tmp_path / "no-suite")]
+    assert main([*train, *missing, "--set", "buffer_size=1000000000000"]) == 2
+    assert "needs 6," in capsys.readouterr().err  # 6,076,879.8 GiB
     # Episode runs, before any is drawn: no hang, no traceback (on a machine of 16 GiB, 8 free).
     monkeypatch.setattr("midas.validate.memory_bytes", lambda: (16 << 30, 8 << 30))
     for argv, what in (
@@ -519,6 +523,27 @@ def test_training_sizes_the_machine_cannot_hold_are_refused_in_one_line(
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and what in err[0] and "more than this machine's" in err[0], err
+
+
+def test_python_dash_m_midas_and_card_reading_without_torch(tmp_path: Path) -> None:
+    """``python -m midas`` is the console script; listing and tabling the cards loads no torch
+    (their refusals come at once, issue 33)."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "midas", "--version"], capture_output=True, text=True, check=False
+    )
+    assert done.returncode == 0 and done.stdout.startswith("midas "), done
+    probe = (
+        "import sys; from midas.cli import main; "
+        f"codes = [main(['policies', 'list']), main(['policies', 'table', '--dir', {str(tmp_path)!r}])]; "
+        "print(codes, 'torch' in sys.modules)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=False
+    )
+    assert done.stdout.strip().splitlines()[-1] == "[0, 2] False", (done.stdout, done.stderr)
 
 
 def test_version_is_the_package_metadata(capsys: pytest.CaptureFixture[str]) -> None:

@@ -282,8 +282,7 @@ def test_mutated_policy_cards_are_read_or_refused(
     """Issue 33, class 2: a card with a field dropped, retyped or mutated is refused by the
     readers (`policies table`, `policies list`, the loader) naming the file, or read; never a
     traceback."""
-    from midas.learn.cards import results_table
-    from midas.learn.pretrained import list_policies
+    from midas.learn.cards import list_policies, results_table
 
     doc = _mutated(CARD_DOC, data, CARD_PATHS)
     try:

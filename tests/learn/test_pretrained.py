@@ -13,11 +13,16 @@ from midas.cli import main
 from midas.errors import CheckpointError
 from midas.learn import Trainer, preset
 from midas.learn.acting import TrainingSets
-from midas.learn.cards import CARD_ROWS, card_episode_values, read_card, results_table
+from midas.learn.cards import (
+    CARD_ROWS,
+    card_episode_values,
+    list_policies,
+    read_card,
+    results_table,
+)
 from midas.learn.pretrained import (
     check_policy,
     export_policy,
-    list_policies,
     load_policy,
     parse_policy_name,
     pretrained_planner,
@@ -42,7 +47,7 @@ def test_every_shipped_policy_scores_what_its_card_says(model: str, seed: int) -
 def test_the_shipped_set_is_consistent_and_small() -> None:
     """Every shipped model has seeds 0, 1, … without gaps (seed 0 is ``pretrained:MODEL``), every
     policy has its three files, and all of them weigh at most 25 MB."""
-    from midas.learn.pretrained import POLICY_DIR
+    from midas.learn.cards import POLICY_DIR
     from midas.names import MODELS
 
     if not SHIPPED:
@@ -219,7 +224,7 @@ def test_a_malformed_card_is_refused_naming_its_field(
     command that tabulates cards (before: KeyError / TypeError tracebacks)."""
     import shutil
 
-    from midas.learn.pretrained import POLICY_DIR
+    from midas.learn.cards import POLICY_DIR
 
     shipped = tmp_path / "policies"
     shipped.mkdir()
@@ -249,7 +254,7 @@ def test_tampered_weights_get_no_advice_to_run_their_code(tmp_path: Path) -> Non
     import io
     import shutil
 
-    from midas.learn.pretrained import POLICY_DIR
+    from midas.learn.cards import POLICY_DIR
 
     shipped = tmp_path / "policies"
     shipped.mkdir()

@@ -109,6 +109,25 @@ def test_resume_refuses_more_updates_than_its_steps_earn(tmp_path: Path, suite: 
             _resumed(tmp_path / "run", suite)
 
 
+def test_a_damaged_last_pt_is_refused_before_the_run_is_built(
+    tmp_path: Path, suite: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 33: the checkpoint of ``--resume`` is read and checked before the networks, the
+    replay buffer and the worlds are made (a refusal then comes at once)."""
+    _train(tmp_path / "run", suite, total_steps=200)
+    state = load_checkpoint(tmp_path / "run" / "last.pt")
+    hostile = {k: v for k, v in state.items() if k not in ("format", "version")}
+    hostile["counters"] = {**state["counters"], "env_steps": state["counters"]["env_steps"] + 1}
+    save_checkpoint(hostile, tmp_path / "run" / "last.pt")
+
+    def not_yet(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the learner was built before the checkpoint was checked")
+
+    monkeypatch.setattr("midas.learn.trainer.Learner", not_yet)
+    with pytest.raises(CheckpointError, match="must be a multiple of"):
+        _resumed(tmp_path / "run", suite)
+
+
 def test_a_run_keeps_the_simulator_to_its_threads(tmp_path: Path, suite: Path) -> None:
     """``threads``: torch's and the simulator's parallel kernels' (validation runs them: beside
     another run on a small machine, more threads than the run's share slow it by a third or

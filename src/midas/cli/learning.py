@@ -135,7 +135,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from midas.learn.acting import TrainingSets
     from midas.learn.config import preset
     from midas.learn.group import TrainerGroup, check_group
-    from midas.learn.trainer import Trainer
+    from midas.learn.trainer import Trainer, check_training_memory
+    from midas.sim.config import SimConfig
 
     seeds = [args.seed] if args.seeds is None else args.seeds
     if args.seeds is not None and args.name is not None:
@@ -186,6 +187,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         run_dirs.append(run_dir)
     if args.seeds is not None:
         check_group(configs)  # before any run directory is made
+    check_training_memory(configs, SimConfig())  # before the data sets are read
     sets = TrainingSets.load(args.datasets_dir, common.network(args.map))
     trainers = [
         Trainer(
@@ -217,7 +219,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_policies_list(args: argparse.Namespace) -> int:
-    from midas.learn.pretrained import list_policies
+    from midas.learn.cards import list_policies
 
     cards = list_policies()
     if not cards:
@@ -241,11 +243,13 @@ def _cmd_policies_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_policies_export(args: argparse.Namespace) -> int:
-    from midas.learn.pretrained import POLICY_DIR, export_policy
+    from midas.learn.cards import POLICY_DIR
 
     out = Path(args.out) if args.out else POLICY_DIR
     common.check_output_dir(str(out))
-    _check_export_targets(args.runs, out, args.force)
+    _check_export_targets(args.runs, out, args.force)  # before torch is loaded: at once
+    from midas.learn.pretrained import export_policy
+
     common.apply_threads(args.threads)  # torch is loaded (midas.learn.pretrained imports it)
     for run in args.runs:
         card = export_policy(run, datasets_dir=args.datasets_dir, directory=out)
@@ -264,8 +268,7 @@ def _check_export_targets(runs: list[str], out: Path, force: bool) -> None:
     ``force``. A run whose record does not read is left to the export, which names its
     problem."""
     from midas.io import read_input
-    from midas.learn.cards import read_card
-    from midas.learn.pretrained import policy_stem
+    from midas.learn.cards import policy_stem, read_card
 
     seen: dict[tuple[str, object], str] = {}
     for run in runs:
@@ -307,7 +310,8 @@ def _check_export_targets(runs: list[str], out: Path, force: bool) -> None:
 
 
 def _cmd_policies_rescore(args: argparse.Namespace) -> int:
-    from midas.learn.pretrained import POLICY_DIR, rescore_policies
+    from midas.learn.cards import POLICY_DIR
+    from midas.learn.pretrained import rescore_policies
 
     common.apply_threads(args.threads)
     changed = rescore_policies(args.dir or POLICY_DIR, args.datasets_dir)
@@ -319,8 +323,7 @@ def _cmd_policies_rescore(args: argparse.Namespace) -> int:
 
 
 def _cmd_policies_table(args: argparse.Namespace) -> int:
-    from midas.learn.cards import results_table
-    from midas.learn.pretrained import POLICY_DIR, list_policies
+    from midas.learn.cards import POLICY_DIR, list_policies, results_table
 
     directory = Path(args.dir or POLICY_DIR)
     if not directory.is_dir():

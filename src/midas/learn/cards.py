@@ -18,8 +18,23 @@ from midas.planners.base import Planner
 from midas.sim.config import SimConfig
 from midas.validate import is_finite_number, is_version, short_repr
 
+#: Where the package's shipped policies are (weights, model card and check episodes each).
+POLICY_DIR = Path(__file__).resolve().parent / "pretrained"
+
 CARD_FORMAT = "midas-policy-card"
 CARD_VERSION = 1
+
+
+def policy_stem(model: str, seed: int) -> str:
+    """File name stem of a shipped policy."""
+    return f"{model}-seed{seed}"
+
+
+def list_policies(directory: str | os.PathLike[str] = POLICY_DIR) -> list[dict[str, Any]]:
+    """The model cards of the shipped policies, by model (the paper's order) and seed."""
+    cards = [read_card(p) for p in sorted(Path(directory).glob("*-seed*.json"))]
+    order = {m: k for k, m in enumerate(MODELS)}
+    return sorted(cards, key=lambda c: (order.get(c["model"], len(order)), c["seed"]))
 
 
 def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -217,9 +232,12 @@ def results_table(cards: list[dict[str, Any]], datasets: tuple[str, ...] | None 
     ]
     metrics = ("time_to_finish", "collision", "timeout", "success")
 
-    def cell(values: list[float], interval: Any = None) -> str:
-        std = statistics.stdev(values) if len(values) > 1 else 0.0
-        text = f"{statistics.fmean(values):.2f} ± {std:.2f}"
+    def cell(values: list[float | None], interval: Any = None) -> str:
+        known = [v for v in values if v is not None]
+        if len(known) < len(values):  # a card without it (its schema allows null)
+            return "n/a"
+        std = statistics.stdev(known) if len(known) > 1 else 0.0
+        text = f"{statistics.fmean(known):.2f} ± {std:.2f}"
         return text + (f" [{interval.low:.2f}, {interval.high:.2f}]" if interval else "")
 
     for model in MODELS:
@@ -244,7 +262,7 @@ def results_table(cards: list[dict[str, Any]], datasets: tuple[str, ...] | None 
             ):
                 stacked = {m: np.stack([v[m] for v in per_seed if v is not None]) for m in metrics}
                 intervals = metric_intervals(stacked)
-            cells = " | ".join(cell([r[m] for r in rows], intervals.get(m)) for m in metrics)
+            cells = " | ".join(cell([r.get(m) for r in rows], intervals.get(m)) for m in metrics)
             lines.append(
                 f"| {MODEL_DISPLAY_NAMES[model]} | {name} | {noise:g} | {len(rows)} | {cells} |"
             )

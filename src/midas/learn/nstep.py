@@ -36,6 +36,12 @@ def is_repeat(
     return np.asarray(same_rows & (mask == next_mask).all(axis=1))
 
 
+def window_bytes(n: int, num_windows: int, num_rows: int, num_features: int) -> int:
+    """The bytes ``num_windows`` windows of ``n`` steps of N × F observations take."""
+    per_step = num_rows * (4 * num_features + 1) + 4 + 8 + 4 + 1
+    return num_windows * (n * per_step + 16)
+
+
 class NStepWindows:
     """Windows of the last ``n`` one-step transitions of ``num_worlds`` worlds.
 
@@ -55,8 +61,11 @@ class NStepWindows:
         self.n = n
         self.gamma = gamma
         B = num_worlds
-        per_step = num_rows * (4 * num_features + 1) + 4 + 8 + 4 + 1
-        require_memory(f"n-step windows of {B:,} worlds", B * (n * per_step + 16), touched=False)
+        require_memory(
+            f"n-step windows of {B:,} worlds",
+            window_bytes(n, B, num_rows, num_features),
+            touched=False,
+        )
         self.obs = np.zeros((B, n, num_rows, num_features), np.float32)
         self.mask = np.zeros((B, n, num_rows), np.bool_)
         self.beta = np.zeros((B, n), np.float32)

@@ -37,8 +37,11 @@ from midas.learn.cards import (
     CARD_METRICS,
     CARD_ROWS,
     CARD_VERSION,
+    POLICY_DIR,
     card_action_heads,
     card_scores,
+    list_policies,
+    policy_stem,
     read_card,
 )
 from midas.learn.checkpoint import load_checkpoint, load_tensors
@@ -49,7 +52,6 @@ from midas.planners.base import Planner, make_planner
 from midas.sim.config import SimConfig
 from midas.validate import is_finite_number
 
-POLICY_DIR = Path(__file__).resolve().parent / "pretrained"
 _NAME = re.compile(r"^(?P<model>[a-z-]+)(?:/(?P<seed>\d+))?$")
 
 
@@ -64,20 +66,8 @@ def parse_policy_name(text: str) -> tuple[str, int]:
     return match["model"], int(match["seed"] or 0)
 
 
-def policy_stem(model: str, seed: int) -> str:
-    """File name stem of a shipped policy."""
-    return f"{model}-seed{seed}"
-
-
 def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
-
-
-def list_policies(directory: str | os.PathLike[str] = POLICY_DIR) -> list[dict[str, Any]]:
-    """The model cards of the shipped policies, by model (the paper's order) and seed."""
-    cards = [read_card(p) for p in sorted(Path(directory).glob("*-seed*.json"))]
-    order = {m: k for k, m in enumerate(MODELS)}
-    return sorted(cards, key=lambda c: (order.get(c["model"], len(order)), c["seed"]))
 
 
 def load_policy(

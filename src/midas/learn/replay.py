@@ -100,6 +100,12 @@ def stack_batches(batches: list[Batch]) -> Batch:
     return Batch(**stacked)
 
 
+def replay_bytes(capacity: int, num_rows: int, num_features: int) -> int:
+    """The bytes a replay buffer of ``capacity`` transitions of N × F observations takes."""
+    per_transition = 2 * num_rows * (4 * num_features + 1) + 4 + 8 + 4 + 4 + 4 + 1
+    return capacity * per_transition
+
+
 class ReplayBuffer:
     """Ring buffer of (o, mask, β, a, r, o′, mask′, terminated, γᵐ, repeat); uniform sampling.
 
@@ -112,11 +118,12 @@ class ReplayBuffer:
     def __init__(self, capacity: int, num_rows: int, num_features: int) -> None:
         if capacity < 1:
             raise ConfigError(f"replay capacity must be positive, got {capacity}")
-        per_transition = 2 * num_rows * (4 * num_features + 1) + 4 + 8 + 4 + 4 + 4 + 1
         # Filled as the run goes: the buffer must fit in the machine's memory, not in what is
         # free now.
         require_memory(
-            f"a replay buffer of {capacity:,} transitions", capacity * per_transition, touched=False
+            f"a replay buffer of {capacity:,} transitions",
+            replay_bytes(capacity, num_rows, num_features),
+            touched=False,
         )
         self.capacity = capacity
         self.obs = np.zeros((capacity, num_rows, num_features), np.float32)

@@ -28,11 +28,12 @@ from midas.errors import ConfigError
 from midas.learn.acting import TrainingSets, episode_rates
 from midas.learn.checkpoint import COUNTERS, save_checkpoint
 from midas.learn.config import TrainConfig
-from midas.learn.fleet import make_actor
+from midas.learn.fleet import controlled_count, make_actor
 from midas.learn.learner import Learner
 from midas.learn.memory import keep_freed_memory
+from midas.learn.nstep import window_bytes
 from midas.learn.planner import require_device
-from midas.learn.replay import Batch, PrioritizedReplayBuffer, ReplayBuffer
+from midas.learn.replay import Batch, PrioritizedReplayBuffer, ReplayBuffer, replay_bytes
 from midas.learn.rundir import (
     RunLog,
     checkpoint_payload,
@@ -47,6 +48,9 @@ from midas.learn.rundir import (
 from midas.learn.validation import Validation, set_run_threads
 from midas.names import DEVICES
 from midas.provenance import git_commit
+from midas.sim.config import SimConfig
+from midas.sim.world import world_bytes
+from midas.validate import require_memory
 
 _STREAMS = ("episodes", "exploration", "replay")
 
@@ -87,6 +91,13 @@ class Trainer:
         self.device = torch.device(device)
         self.progress = progress
         self.dataset_hashes = sets.hashes()
+        # A resumed run's checkpoint is read and checked first: a damaged one is refused before
+        # the networks, the buffer and the worlds are built.
+        data = (
+            read_last_checkpoint(self.run_dir, config, self.sim, self.dataset_hashes)
+            if resume
+            else None
+        )
         episodes = spread_indices(len(sets.validation), config.validation_episodes)
         self.validation = Validation(
             self.road, self.sim, sets.validation.subset("validation", episodes), config
@@ -116,8 +127,7 @@ class Trainer:
         # sampling_s (replay sampling and the batch's move to the device) is part of updates_s.
         self.timing = {"acting_s": 0.0, "updates_s": 0.0, "validation_s": 0.0, "sampling_s": 0.0}
         self.last_loss = self.last_q = math.nan
-        if resume:
-            data = read_last_checkpoint(self.run_dir, config, self.sim, self.dataset_hashes)
+        if data is not None:
             restore_checkpoint(self, data, str(self.run_dir / "last.pt"))
         else:
             self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -287,6 +297,32 @@ class _Loop:
     next_validation: int
     next_checkpoint: int
     last_print: float = 0.0
+
+
+def training_bytes(config: TrainConfig, sim: SimConfig) -> int:
+    """The bytes of what a run of ``config`` allocates by its sizes: its training worlds, its
+    replay buffer and its n-step windows (one per controlled vehicle of each world)."""
+    N, F = sim.max_agents, sim.num_features
+    streams = config.num_worlds * controlled_count(config, N)
+    return (
+        config.num_worlds * world_bytes(sim)
+        + replay_bytes(config.buffer_size, N, F)
+        + window_bytes(config.n_step, streams, N, F)
+    )
+
+
+def check_training_memory(configs: list[TrainConfig], sim: SimConfig) -> None:
+    """Refuse, before any data set is read, runs that together need more memory than this
+    machine has (:func:`training_bytes`; the runs of one process add up).
+
+    Raises:
+        ConfigError: naming the runs, the GiB they need and the machine's.
+    """
+    needed = sum(training_bytes(c, sim) for c in configs)
+    what = "the run" if len(configs) == 1 else f"the {len(configs)} runs"
+    require_memory(
+        f"{what} (worlds, replay buffer and n-step windows of its settings)", needed, touched=False
+    )
 
 
 def spread_indices(size: int, count: int) -> list[int]:

@@ -266,7 +266,7 @@ def _plot_training_curves(runs_dirs: Sequence[Path], cards: bool, out: Path) -> 
         where = ", ".join(f"{d}/*/run.json" for d in runs_dirs)
         source = f"recomputed from the runs' logs ({where})"
     elif cards:
-        from midas.learn.pretrained import list_policies
+        from midas.learn.cards import list_policies
 
         for card in list_policies():
             if card.get("history"):

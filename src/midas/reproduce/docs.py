@@ -277,7 +277,7 @@ class Sources:
     def cards(self) -> list[dict[str, Any]]:
         if self._cards is None:
             if self._cards_reader is None:
-                from midas.learn.pretrained import list_policies
+                from midas.learn.cards import list_policies
 
                 self._cards = list_policies()
             else:

@@ -88,7 +88,7 @@ def rule_policies() -> list[Policy]:
 
 def pretrained_policies() -> list[Policy]:
     """The shipped policies (``pretrained:MODEL/SEED``)."""
-    from midas.learn.pretrained import list_policies
+    from midas.learn.cards import list_policies
 
     return [
         Policy(
