@@ -95,7 +95,7 @@ LAYERS = (
 def test_each_layer_imports_only_the_layers_below_it() -> None:
     upward = []
     for module, targets in import_graph().items():
-        if module == "midas":
+        if module in ("midas", "midas.__main__"):  # the package and `python -m midas`: above all
             continue
         layer = LAYERS.index(module.split(".")[1])
         upward += [(module, t) for t in targets if LAYERS.index(t.split(".")[1]) > layer]

@@ -16,6 +16,7 @@ from midas.cli.options import (
     device_option,
     driver_type,
     episode_names,
+    fleet_vehicles,
     force_option,
     generic_episode_options,
     json_option,
@@ -194,6 +195,21 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         metavar="T",
         help="the trial replayed (default: 0), as the evaluation ran it",
     )
+    p.add_argument(
+        "--controlled",
+        type=fleet_vehicles,
+        default=None,
+        metavar="K|all|P%",
+        help="a fleet: the planner (a Q-network, or the Oracle for the all-Oracle fleet) drives "
+        "the first K vehicles of each episode, all of them, or a share P%% drawn per episode; "
+        "every vehicle's own outcome, vehicles finished per minute, collisions by driver pair",
+    )
+    p.add_argument(
+        "--controlled-seed",
+        type=non_negative_int,
+        default=0,
+        help="seed of the vehicles a share --controlled P%% draws (default: %(default)s)",
+    )
     force_option(p, "existing --json, --records files and --replay pages")
     p.set_defaults(func=_cmd_eval)
 
@@ -351,6 +367,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     common.check_output(args.json, ".json", args.outputs)
     common.check_output(args.records, ".csv", args.outputs)
+    if args.controlled is not None:
+        return _fleet_evaluation(args)
     if args.trials is None:
         args.trials = 4 if args.action_noise > 0 or args.epsilon > 0 else 1
     replay_flags = [
@@ -401,6 +419,87 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         _write_replays(args.replay, network, sim, planner, dataset, replayed, options, args)
     if args.json != STDOUT:
         _print_evaluation(result)
+    return 0
+
+
+def _fleet_evaluation(args: argparse.Namespace) -> int:
+    """``eval --controlled``: a fleet's evaluation (:mod:`midas.evaluate.fleet`)."""
+    from midas.evaluate.fleet import controlled_vehicles, fleet_metrics, fleet_rollout
+    from midas.learn.config import CONTROLLED_ALL
+    from midas.scenarios.suite import load_suite_dataset
+    from midas.sim.config import SimConfig
+
+    lone = [
+        flag
+        for flag, given in (
+            ("--trials", args.trials not in (None, 1)),
+            ("--ego-beta", args.ego_beta is not None),
+            ("--epsilon", args.epsilon > 0),
+            ("--records", args.records is not None),
+            ("--replay", args.replay is not None),
+        )
+        if given
+    ]
+    if lone:
+        raise MidasError(
+            f"{', '.join(lone)}: not with --controlled (a fleet runs each episode once, every "
+            "vehicle with its own β, greedy)"
+        )
+    network = common.network(args.map)
+    sim = SimConfig(action_noise=args.action_noise)
+    dataset = load_suite_dataset(args.dataset, network, args.datasets_dir, SimConfig())
+    dataset = dataset.with_tie_break(args.tie_break)
+    planner = named_planner(args.planner, sim, args.device)
+    policy = getattr(planner, "act_on", None)
+    if policy is None and args.planner != "oracle":
+        raise MidasError(
+            f"--planner {args.planner}: a fleet is driven by a Q-network (checkpoint:, "
+            "pretrained:) or, for the all-Oracle fleet, by the Oracle"
+        )
+    common.apply_threads(args.threads)
+    specs = dataset.specs
+    if policy is None:  # the Oracle drives every vehicle
+        learned = controlled_vehicles(specs, sim.max_agents, count=0)
+    elif isinstance(args.controlled, float):
+        learned = controlled_vehicles(
+            specs, sim.max_agents, share=args.controlled, seed=args.controlled_seed
+        )
+    else:
+        count = sim.max_agents if args.controlled == CONTROLLED_ALL else int(args.controlled)
+        learned = controlled_vehicles(specs, sim.max_agents, count=count)
+    records = fleet_rollout(network, sim, policy, specs, learned, num_worlds=args.worlds)
+    result = {
+        "planner": planner.name if policy is not None else "oracle",
+        "dataset": dataset.name,
+        "dataset_hash": dataset.content_hash(),
+        "controlled": args.controlled,
+        "controlled_seed": args.controlled_seed,
+        "action_noise": args.action_noise,
+        **fleet_metrics(records, sim.dt),
+    }
+    common.emit_json(args.json, result)
+    if args.json == STDOUT:
+        return 0
+    print(
+        f"fleet of {result['planner']} on {result['dataset']} ({result['episodes']} episodes, "
+        f"controlled {args.controlled}, action noise {args.action_noise})"
+    )
+    for name in ("all", "learned", "oracle"):
+        m = result[name]
+        rates = (
+            "n/a"
+            if not m["vehicles"]
+            else f"success {m['success']:6.2f}%  collision {m['collision']:5.2f}%  "
+            f"timeout {m['timeout']:5.2f}%"
+        )
+        print(f"  {name:8s} {m['vehicles']:6d} vehicles  {rates}")
+    c = result["collisions"]
+    print(
+        f"  vehicles finished per simulated minute: {result['finished_per_minute']:.2f}; "
+        f"collisions: learned–learned {c['learned-learned']}, learned–Oracle "
+        f"{c['learned-oracle']}, Oracle–Oracle {c['oracle-oracle']} "
+        f"({c['per_100_vehicles']:.2f} per 100 vehicles)"
+    )
     return 0
 
 

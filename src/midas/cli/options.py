@@ -241,6 +241,27 @@ def controlled_vehicles(text: str) -> int | str:
     return value
 
 
+def fleet_vehicles(text: str) -> int | str | float:
+    """``eval --controlled K|all|P%``: a count ≥ 0 of vehicles per episode, ``all``, or a share
+    in percent (``25%``) returned as a fraction."""
+    from midas.learn.config import CONTROLLED_ALL
+
+    if text == CONTROLLED_ALL:
+        return CONTROLLED_ALL
+    try:
+        if text.endswith("%"):
+            share = float(text[:-1]) / 100.0
+            if 0.0 <= share <= 1.0:
+                return share
+        elif int(text) >= 0:
+            return int(text)
+    except ValueError:
+        pass
+    raise argparse.ArgumentTypeError(
+        f"expected a count ≥ 0 of vehicles, {CONTROLLED_ALL!r} or a share such as 25%, got {text!r}"
+    )
+
+
 def threads_option(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument("--threads", type=thread_count, default=None, help=help)
 

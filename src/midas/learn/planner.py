@@ -183,6 +183,17 @@ class QNetworkPlanner:
         self.last_q_values = scores
         return actions
 
+    def act_on(
+        self, obs: NDArray[np.float32], mask: NDArray[np.bool_], beta: NDArray[np.floating]
+    ) -> NDArray[np.int64]:
+        """(M,) greedy actions of M vehicles from their own observations (obs (M, N, F), mask
+        (M, N), β (M,)): the network as a fleet's shared policy
+        (:func:`midas.evaluate.fleet.fleet_rollout`)."""
+        if not len(obs):
+            return np.zeros(0, np.int64)
+        q = observation_q_values(self.network, obs, mask, beta, self.device)
+        return np.asarray(greedy_actions(q, self.action_heads).cpu().numpy(), np.int64)
+
 
 def _plain(value: object) -> object:
     """A config value comparable across a checkpoint's round trip (a tuple may come back as a

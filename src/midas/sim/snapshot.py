@@ -23,6 +23,7 @@ SNAPSHOT_READOUTS: tuple[str, ...] = (
     "action_taken",
     "vehicle_outcome",
     "vehicle_stalemate",
+    "vehicle_partner",
 )
 
 
@@ -65,6 +66,8 @@ def restore_snapshot(
             "vehicle_outcome": np.full_like(buffers.vehicle_outcome, K.EMPTY),
             "vehicle_stalemate": np.zeros_like(buffers.vehicle_stalemate),
         }
+    if "vehicle_partner" not in snapshot:  # from before it held the collisions' partners
+        snapshot = {**snapshot, "vehicle_partner": np.full_like(buffers.vehicle_partner, -1)}
     for name in names:
         target = getattr(state if name in WorldState._fields else buffers, name)
         if name not in snapshot:
@@ -98,6 +101,9 @@ def _check_values(a: dict[str, NDArray[Any]], config: SimConfig, lanes: int) -> 
             raise ConfigError(f"snapshot field {name!r} holds an unknown outcome")
     if (a["vehicle_stalemate"] < 0).any():
         raise ConfigError("snapshot field 'vehicle_stalemate' below 0")
+    partner = a["vehicle_partner"]
+    if ((partner < -1) | (partner >= config.max_agents)).any():
+        raise ConfigError(f"snapshot field 'vehicle_partner' outside −1 … {config.max_agents - 1}")
     if (a["agent_id"] < -1).any() or (a["t"] < 0).any():
         raise ConfigError("snapshot fields 'agent_id' or 't' out of range")
     agents = config.max_agents - 1

@@ -182,6 +182,8 @@ class Buffers(NamedTuple):
         vehicle_reward_terms: (B, N, T) float64: each controlled vehicle's reward terms of the last
             multi-agent step (zero for the others).
         vehicle_stalemate: (B, N) int64: each controlled vehicle's consecutive standstill steps.
+        vehicle_partner: (B, N) int64: under the multi-agent step, the slot of the vehicle each
+            one collided with (−1: none).
         live: (B, N) bool, scratch: controlled vehicles running at the start of the step.
         forced: (B, N) bool, scratch: vehicles the stalemate breaker forced to go.
         removed: (B, N) bool, scratch: vehicles leaving the world this step.
@@ -201,6 +203,7 @@ class Buffers(NamedTuple):
     vehicle_outcome: NDArray[np.int8]
     vehicle_reward_terms: NDArray[np.float64]
     vehicle_stalemate: NDArray[np.int64]
+    vehicle_partner: NDArray[np.int64]
     live: NDArray[np.bool_]
     forced: NDArray[np.bool_]
     removed: NDArray[np.bool_]
@@ -223,6 +226,7 @@ class Buffers(NamedTuple):
             vehicle_outcome=np.full((B, N), EMPTY, np.int8),
             vehicle_reward_terms=np.zeros((B, N, T), np.float64),
             vehicle_stalemate=np.zeros((B, N), np.int64),
+            vehicle_partner=np.full((B, N), -1, np.int64),
             live=np.zeros((B, N), np.bool_),
             forced=np.zeros((B, N), np.bool_),
             removed=np.zeros((B, N), np.bool_),

@@ -140,6 +140,7 @@ class World:
         #: :meth:`step_vehicles` (zero for the others).
         self.vehicle_reward_terms = buf.vehicle_reward_terms
         self._vehicle_stalemate = buf.vehicle_stalemate
+        self.vehicle_partner = buf.vehicle_partner
         self._all = np.ones(num_worlds, np.bool_)
 
     # ------------------------------------------------------------------ set-up
@@ -181,6 +182,7 @@ class World:
         self.vehicle_outcome[b, : len(spec.vehicles)] = K.RUNNING
         self.vehicle_reward_terms[b] = 0.0
         self._vehicle_stalemate[b] = 0
+        self.vehicle_partner[b] = -1
 
     def pack(self, specs: Sequence[EpisodeSpec], *, validate: bool = True) -> EpisodePack:
         """The episodes ``specs`` written once as state arrays, for :meth:`load_packed`."""
@@ -254,7 +256,11 @@ class World:
         self._step(*self._kernel_args, np.ascontiguousarray(actions, np.int64), observe)
 
     def step_vehicles(
-        self, actions: NDArray[np.integer] | NDArray[np.bool_], controlled: NDArray[np.bool_]
+        self,
+        actions: NDArray[np.integer] | NDArray[np.bool_],
+        controlled: NDArray[np.bool_],
+        *,
+        every_vehicle: bool = False,
     ) -> None:
         """The multi-agent step: advance every running world by one step, the caller driving the
         vehicles of ``controlled``.
@@ -271,10 +277,15 @@ class World:
         observed: call :meth:`observe_vehicles`. (:meth:`snapshot` holds each vehicle's outcome and
         standstill count too, not the reward terms: they are the step's output.)
 
+        A vehicle that collides records the slot it hit in :attr:`vehicle_partner`.
+
         Args:
             actions: (B, N) integers, 0 = stop, 1 = go, for every slot (read where controlled).
             controlled: (B, N) bool: the vehicles the caller drives; every running world must
-                have one that is running.
+                have one that is running (unless ``every_vehicle``).
+            every_vehicle: A fleet's evaluation: every vehicle counts as a controlled one does
+                for the episode's end (each running vehicle times out at the limit; the episode
+                is over when no vehicle runs), so that a world may run with none controlled.
         """
         B, N = self.num_worlds, self.config.max_agents
         a = np.asarray(actions)
@@ -286,11 +297,14 @@ class World:
         st = self.state
         running = st.outcome == K.RUNNING
         driven = (c & (self.vehicle_outcome == K.RUNNING)).any(axis=1)
-        if (running & ~driven).any():
+        if not every_vehicle and (running & ~driven).any():
             b = int(np.flatnonzero(running & ~driven)[0])
             raise ConfigError(f"world {b} is running but none of its controlled vehicles is")
         self._step_vehicles(
-            *self._kernel_args, np.ascontiguousarray(a, np.int64), np.ascontiguousarray(c)
+            *self._kernel_args,
+            np.ascontiguousarray(a, np.int64),
+            np.ascontiguousarray(c),
+            bool(every_vehicle),
         )
 
     def observe(self, which: NDArray[np.bool_] | None = None) -> None:

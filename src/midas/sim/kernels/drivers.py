@@ -63,12 +63,13 @@ def _make_drivers(parallel: bool):
             if which[b]:
                 observe_world(st, buf, c, b, 0, buf.obs[b], buf.mask[b])
 
-    def step_vehicles_batch(st, buf, c, actions, controlled):
+    def step_vehicles_batch(st, buf, c, actions, controlled, every_vehicle):
         """The multi-agent step of every world (``actions`` (B, N) int64 for the vehicles of
-        ``controlled`` (B, N) bool), then the prediction of each world that was running."""
+        ``controlled`` (B, N) bool; ``every_vehicle``: a fleet's evaluation), then the
+        prediction of each world that was running."""
         for b in loop(actions.shape[0]):
             running = st.outcome[b] == RUNNING
-            step_vehicles_world(st, buf, c, b, actions[b], controlled[b])
+            step_vehicles_world(st, buf, c, b, actions[b], controlled[b], every_vehicle)
             if running:
                 predict_world(st, buf, c, b)
 

@@ -44,6 +44,7 @@ def load_world(st: WorldState, buf: Buffers, b: int, pack: EpisodePack, e: int) 
             st.driver[b, i] = pack.driver[e, i]
             st.reaction[b, i] = pack.reaction[e, i]
         buf.vehicle_outcome[b, i] = RUNNING if active else EMPTY
+        buf.vehicle_partner[b, i] = -1
     st.seed[b] = pack.seed[e]
     st.t[b] = 0
     st.outcome[b] = RUNNING

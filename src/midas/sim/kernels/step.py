@@ -23,6 +23,7 @@ from midas.sim.kernels.hashing import uniform_hash
 from midas.sim.kernels.layout import (
     COLLISION,
     DRIVER_CAR_FOLLOWER,
+    EMPTY,
     R_COLLISION,
     R_FOLLOW,
     R_SPEED,
@@ -258,6 +259,34 @@ def _remove_marked(active: np.ndarray, marked: np.ndarray, controlled: np.ndarra
 
 
 @njit(cache=True, inline="always")
+def _record_partners(
+    c: Constants, horizon: np.ndarray, marked: np.ndarray, partner: np.ndarray
+) -> None:
+    """For every vehicle marked in ``marked`` ((N,) bool: just found colliding), the slot of
+    the first other marked vehicle whose footprint it touches into ``partner`` ((N,) int)."""
+    n_slots = marked.shape[0]
+    for i in range(n_slots):
+        if not marked[i]:
+            continue
+        for j in range(n_slots):
+            if (
+                j != i
+                and marked[j]
+                and collides(
+                    c,
+                    horizon[i, 0, 0],
+                    horizon[i, 0, 1],
+                    horizon[i, 0, 2],
+                    horizon[j, 0, 0],
+                    horizon[j, 0, 1],
+                    horizon[j, 0, 2],
+                )
+            ):
+                partner[i] = j
+                break
+
+
+@njit(cache=True, inline="always")
 def _record_outcome(vehicle_outcome: np.ndarray, marked: np.ndarray, outcome: int) -> None:
     """Set ``outcome`` as the outcome of every vehicle marked in ``marked`` ((N,) bool)."""
     for i in range(marked.shape[0]):
@@ -376,6 +405,7 @@ def step_vehicles_world(
     b: int,
     actions: np.ndarray,
     controlled: np.ndarray,
+    every_vehicle: bool = False,
 ) -> None:
     """Advance world b by one multi-agent step (skipped when its episode is over).
 
@@ -384,14 +414,18 @@ def step_vehicles_world(
     drivers.
     Then motion; a vehicle reaching its goal leaves the world (outcome success); every vehicle of
     a colliding pair leaves it (outcome collision; Oracle-driven ones count as background
-    collisions); each controlled vehicle that was running gets its reward terms with its own β
-    (:func:`_reward_terms`) and its own stalemate count; at the time limit the running ones time
-    out. The world's episode is over when no controlled vehicle is running: its outcome is then
-    timeout if one timed out, else collision if one collided, else success.
+    collisions; each records the slot it hit in ``vehicle_partner``); each controlled vehicle
+    that was running gets its reward terms with its own β (:func:`_reward_terms`) and its own
+    stalemate count; at the time limit the running ones time out. The world's episode is over
+    when no controlled vehicle is running: its outcome is then timeout if one timed out, else
+    collision if one collided, else success. With ``every_vehicle`` (a fleet's evaluation) the
+    Oracle-driven vehicles count as the controlled ones do: every running vehicle times out at
+    the limit, and the episode is over when no vehicle at all is running.
     """
     active, horizon = st.active[b], st.horizon[b]
     stop_weight = st.stop_weight[b]
     vehicle_outcome, vehicle_stalemate = buf.vehicle_outcome[b], buf.vehicle_stalemate[b]
+    vehicle_partner = buf.vehicle_partner[b]
     vehicle_reward_terms, act, live = buf.vehicle_reward_terms[b], buf.action_taken[b], buf.live[b]
     forced, removed, queue, parent = buf.forced[b], buf.removed[b], buf.queue[b], buf.parent[b]
     n_slots = active.shape[0]
@@ -412,6 +446,7 @@ def step_vehicles_world(
     _record_outcome(vehicle_outcome, removed, SUCCESS)
     _remove_marked(active, removed, controlled)
     _mark_collisions(c, active, horizon, removed, -1)
+    _record_partners(c, horizon, removed, vehicle_partner)
     _record_outcome(vehicle_outcome, removed, COLLISION)
     st.bg_collisions[b] += _remove_marked(active, removed, controlled)
     st.t[b] += 1
@@ -435,10 +470,14 @@ def step_vehicles_world(
         )
         if timed_out:
             vehicle_outcome[i] = TIMEOUT
+    if every_vehicle and limit:
+        for i in range(n_slots):
+            if active[i] and vehicle_outcome[i] == RUNNING:
+                vehicle_outcome[i] = TIMEOUT
     any_timeout = False
     any_collision = False
     for i in range(n_slots):
-        if controlled[i]:
+        if controlled[i] or (every_vehicle and vehicle_outcome[i] != EMPTY):
             if vehicle_outcome[i] == RUNNING:
                 return
             any_timeout = any_timeout or vehicle_outcome[i] == TIMEOUT

@@ -1,0 +1,209 @@
+"""A fleet's evaluation (issue 35): one shared policy drives some vehicles of every episode, the
+Oracle the others, and every vehicle's own outcome is counted.
+
+:func:`fleet_rollout` runs each episode with the multi-agent step in its fleet mode
+(:meth:`World.step_vehicles <midas.sim.world.World.step_vehicles>` with ``every_vehicle``):
+the controlled vehicles act by the policy from their own observations and driver types, the
+others by their drivers, and the episode runs until no vehicle at all is running (each
+vehicle's success, collision or, at the limit, timeout). :func:`fleet_metrics` gives the
+per-vehicle rates of the learned vehicles, the Oracle ones and all, the vehicles finished per
+simulated minute, and the collisions by the pair of drivers involved. Which vehicles are
+controlled is :func:`controlled_vehicles`: the first K of an episode (as a fleet is trained), or
+a share drawn per episode from a seed (the mixed-autonomy sweep).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from midas.errors import ConfigError
+from midas.evaluate.runner import require_episode_runs
+from midas.roads.network import RoadNetwork
+from midas.sim import kernels as K
+from midas.sim.config import SimConfig
+from midas.sim.spec import EpisodeSpec
+from midas.sim.world import World
+
+#: A fleet's shared policy: (M,) actions (0 stop, 1 go) of M vehicles from their observations
+#: (obs (M, N, F) float32, mask (M, N) bool) and driver types (β (M,) float32).
+FleetPolicy = Callable[
+    [NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]], NDArray[np.int64]
+]
+
+#: The pairs of drivers a collision can involve.
+PAIR_KINDS: tuple[str, ...] = ("learned-learned", "learned-oracle", "oracle-oracle")
+
+
+@dataclasses.dataclass(frozen=True)
+class FleetRecords:
+    """Every vehicle of every episode of a fleet's evaluation.
+
+    Attributes:
+        outcome: (E, N) int8: each vehicle's outcome (``EMPTY`` where a slot holds none).
+        learned: (E, N) bool: the vehicles the policy drove.
+        partner: (E, N) int64: the slot each collided vehicle hit (−1: none).
+        finish_step: (E, N) int64: the step at which each vehicle left (success, collision) or
+            timed out; −1 where a slot holds none.
+        steps: (E,) int64: each episode's steps, until no vehicle ran.
+    """
+
+    outcome: NDArray[np.int8]
+    learned: NDArray[np.bool_]
+    partner: NDArray[np.int64]
+    finish_step: NDArray[np.int64]
+    steps: NDArray[np.int64]
+
+
+def controlled_vehicles(
+    specs: Sequence[EpisodeSpec],
+    max_agents: int,
+    count: int | None = None,
+    share: float | None = None,
+    seed: int = 0,
+) -> NDArray[np.bool_]:
+    """(E, N) which vehicles of each episode a fleet controls: the first ``count`` (the ego,
+    then the agents in their order; all where the episode holds fewer), or ``share`` of them
+    (rounded to the nearest count) drawn per episode from ``seed``; exactly one of the two.
+
+    Raises:
+        ConfigError: for a count below 0 or a share outside [0, 1], or neither or both.
+    """
+    if (count is None) == (share is None):
+        raise ConfigError("give the controlled vehicles as a count or as a share, not both")
+    if count is not None and count < 0:
+        raise ConfigError(f"a count of controlled vehicles must be ≥ 0, got {count}")
+    if share is not None and not 0.0 <= share <= 1.0:
+        raise ConfigError(f"a share of controlled vehicles must lie in [0, 1], got {share}")
+    chosen = np.zeros((len(specs), max_agents), np.bool_)
+    rng = np.random.default_rng(seed)
+    for e, spec in enumerate(specs):
+        n = len(spec.vehicles)
+        if count is not None:
+            chosen[e, : min(count, n)] = True
+        else:
+            k = int(np.floor(float(share) * n + 0.5))  # type: ignore[arg-type]
+            chosen[e, rng.choice(n, size=k, replace=False)] = True
+    return chosen
+
+
+def fleet_rollout(
+    network: RoadNetwork,
+    config: SimConfig,
+    policy: FleetPolicy | None,
+    episodes: Sequence[EpisodeSpec],
+    learned: NDArray[np.bool_],
+    num_worlds: int = 64,
+) -> FleetRecords:
+    """Run every episode with its ``learned`` ((E, N) bool) vehicles driven by ``policy`` and
+    the others by their drivers, until no vehicle runs; up to ``num_worlds`` at once (each
+    episode evolves as it would alone). ``policy`` may be None only where no vehicle is
+    learned (the all-Oracle fleet).
+
+    Raises:
+        ConfigError: for no episodes, a mask of another shape, or learned vehicles without a
+            policy.
+    """
+    if not episodes:
+        raise ConfigError("no episodes to run")
+    E, N, F = len(episodes), config.max_agents, config.num_features
+    learned = np.asarray(learned, np.bool_)
+    if learned.shape != (E, N):
+        raise ConfigError(f"learned must be an ({E}, {N}) bool array, got {learned.shape}")
+    if policy is None and learned.any():
+        raise ConfigError("learned vehicles need a policy")
+    require_episode_runs(E, config, "fleet episode runs")
+    for spec in episodes:
+        spec.validate(network, config)
+    B = max(1, min(num_worlds, E))
+    world = World(network, config, num_worlds=B)
+    outcome = np.full((E, N), K.EMPTY, np.int8)
+    partner = np.full((E, N), -1, np.int64)
+    finish = np.full((E, N), -1, np.int64)
+    steps = np.zeros(E, np.int64)
+    obs = np.zeros((B, N, N, F), np.float32)
+    mask = np.zeros((B, N, N), np.bool_)
+    observers = np.tile(np.arange(N, dtype=np.int64), (B, 1))
+    actions = np.zeros((B, N), np.int64)
+    st = world.state
+    for first in range(0, E, B):
+        batch = list(episodes[first : first + B])
+        rows = np.arange(len(batch))
+        world.reset(batch + [batch[-1]] * (B - len(batch)), validate=False)
+        controlled = np.zeros((B, N), np.bool_)
+        controlled[rows] = learned[first : first + len(batch)]
+        if len(batch) < B:  # padding worlds: over at once, never stepped
+            st.outcome[len(batch) :] = K.TIMEOUT
+        before = world.vehicle_outcome.copy()
+        while (st.outcome[rows] == K.RUNNING).any():
+            actions[:] = 0
+            driven = controlled & (world.vehicle_outcome == K.RUNNING)
+            driven[st.outcome != K.RUNNING] = False
+            if driven.any():
+                world.observe_vehicles(observers, obs, mask)
+                b, i = np.nonzero(driven)
+                beta = st.beta[b, i].astype(np.float32)
+                assert policy is not None
+                actions[b, i] = policy(obs[b, i], mask[b, i], beta)
+            world.step_vehicles(actions, controlled, every_vehicle=True)
+            changed = (world.vehicle_outcome != before) & (before == K.RUNNING)
+            b, i = np.nonzero(changed)
+            finish[first + b, i] = st.t[b]
+            before = world.vehicle_outcome.copy()
+        outcome[first + rows] = world.vehicle_outcome[rows]
+        partner[first + rows] = world.vehicle_partner[rows]
+        steps[first + rows] = st.t[rows]
+    return FleetRecords(outcome, learned.copy(), partner, finish, steps)
+
+
+def fleet_metrics(records: FleetRecords, dt: float) -> dict[str, Any]:
+    """A fleet's rates: for ``all``, ``learned`` and ``oracle`` vehicles, their count and the
+    success, collision and timeout % of each vehicle's own episode; ``finished_per_minute``,
+    vehicles that reached their goal per simulated minute of a world (``dt`` seconds a step);
+    ``collisions``, the collisions (a pair of vehicles each) by the drivers involved
+    (:data:`PAIR_KINDS`), and their count per 100 vehicles."""
+    present = records.outcome != K.EMPTY
+    out: dict[str, Any] = {}
+    for name, which in (
+        ("all", present),
+        ("learned", present & records.learned),
+        ("oracle", present & ~records.learned),
+    ):
+        o = records.outcome[which]
+        n = int(which.sum())
+        out[name] = {
+            "vehicles": n,
+            **{
+                rate: (100.0 * float(np.mean(o == code)) if n else float("nan"))
+                for rate, code in (
+                    ("success", K.SUCCESS),
+                    ("collision", K.COLLISION),
+                    ("timeout", K.TIMEOUT),
+                )
+            },
+        }
+    minutes = float(records.steps.sum()) * dt / 60.0
+    successes = int((records.outcome == K.SUCCESS).sum())
+    out["finished_per_minute"] = successes / minutes if minutes > 0 else float("nan")
+    pairs: dict[str, int] = dict.fromkeys(PAIR_KINDS, 0)
+    seen: set[tuple[int, int, int]] = set()
+    for e, i in zip(*np.nonzero(records.partner >= 0), strict=True):
+        j = int(records.partner[e, i])
+        key = (int(e), min(int(i), j), max(int(i), j))
+        if key in seen:
+            continue
+        seen.add(key)
+        kind = int(records.learned[e, i]) + int(records.learned[e, j])
+        pairs[PAIR_KINDS[2 - kind]] += 1
+    total = int(present.sum())
+    out["collisions"] = {
+        **pairs,
+        "per_100_vehicles": 100.0 * sum(pairs.values()) / total if total else float("nan"),
+    }
+    out["episodes"] = len(records.steps)
+    out["steps"] = int(records.steps.sum())
+    return out
