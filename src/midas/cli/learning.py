@@ -132,11 +132,7 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from midas.learn.acting import TrainingSets
-    from midas.learn.config import preset
-    from midas.learn.group import TrainerGroup, check_group
-    from midas.learn.trainer import Trainer, check_training_memory
-    from midas.sim.config import SimConfig
+    from midas.learn.config import preset  # no torch: a bad setting is refused at once
 
     seeds = [args.seed] if args.seeds is None else args.seeds
     if args.seeds is not None and args.name is not None:
@@ -185,6 +181,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
             )
         configs.append(config)
         run_dirs.append(run_dir)
+    from midas.learn.acting import TrainingSets
+    from midas.learn.group import TrainerGroup, check_group
+    from midas.learn.trainer import Trainer, check_training_memory
+    from midas.sim.config import SimConfig
+
     if args.seeds is not None:
         check_group(configs)  # before any run directory is made
     check_training_memory(configs, SimConfig())  # before the data sets are read

@@ -110,6 +110,7 @@ def read_last_checkpoint(
             raise CheckpointError(
                 f"{path}: has no {key!r} (written by an older release); cannot resume"
             )
+    _check_owed_updates(data["counters"], float(data["pending_updates"]), saved, str(path))
     return data
 
 
@@ -210,7 +211,7 @@ def restore_checkpoint(run: Run, data: dict[str, Any], source: str = "checkpoint
     Raises:
         CheckpointError: if a part does not fit the run (non-finite networks, the optimizer's
             parameters, the replay buffer's or the n-step windows' shapes, the worlds, the
-            random streams, more updates owed than the steps earn).
+            random streams; the owed updates are checked where it is read).
     """
     for key in ("network", "lagged", "policy"):
         if key in data:
@@ -218,7 +219,6 @@ def restore_checkpoint(run: Run, data: dict[str, Any], source: str = "checkpoint
     run.learner.load_state_dict(data, source)
     run.counters = {k: int(v) for k, v in data["counters"].items()}
     run.pending_updates = float(data["pending_updates"])
-    _check_owed_updates(run.counters, run.pending_updates, run.config, source)
     if set(data["rng"]) != set(run.rngs):
         raise CheckpointError(
             f"{source}: field 'rng' must hold the random streams {', '.join(run.rngs)}"
