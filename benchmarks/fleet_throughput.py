@@ -17,30 +17,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
-import subprocess
 import sys
 import time
 from typing import Any
 
 import numpy as np
 
+from midas.provenance import cpu_model
 from midas.roads.resolve import builtin_map
 from midas.scenarios.generic import GenericEpisodes
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
 from midas.sim.world import World
-
-
-def _cpu() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name:"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def measure(num_worlds: int, fleet: bool, pool: list[Any], seconds: float) -> dict[str, float]:
@@ -119,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     result = {
         "benchmark": "fleet_throughput",
-        "cpu": _cpu(),
+        "cpu": cpu_model(),
         "seconds": args.seconds,
         "results": rows,
     }

@@ -28,7 +28,6 @@ import hashlib
 import json
 import math
 import os
-import platform
 import shutil
 import signal
 import statistics
@@ -354,17 +353,6 @@ def _run_probe(probe: Probe, fixtures: Fixtures, work: Path, number: int) -> dic
     }
 
 
-def _cpu() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name:"):
-                return line.split(":", 1)[1].strip()
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    return platform.processor() or platform.machine()
-
-
 def _commit() -> str:
     git = ["git", "-C", str(REPO)]
     head = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True).stdout
@@ -423,7 +411,9 @@ def main() -> int:
         print(f"{kind} {s['title']:22s} {s['probes']:6d} {s['probes'] - s['failures']:8d} "
               f"{s['slow']:5d} {s['max_s']:6.2f} {s['median_s']:9.2f}", file=sys.stderr)  # fmt: skip
     load = [round(x, 2) for x in os.getloadavg()]
-    machine = {"cpu": _cpu(), "cpus": os.cpu_count(), "load_average_at_end": load}
+    from midas.provenance import cpu_model
+
+    machine = {"cpu": cpu_model(), "cpus": os.cpu_count(), "load_average_at_end": load}
     report = {
         "benchmark": "hostile_refusals",
         "machine": machine,

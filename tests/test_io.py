@@ -128,8 +128,12 @@ def test_numba_caches_kernels_in_the_user_cache_directory(tmp_path: Path) -> Non
         [sys.executable, "-c", script, str(tmp_path)], env=env, capture_output=True, text=True
     )
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == str(tmp_path / "cache" / "midas" / "numba")
-    assert list((tmp_path / "cache" / "midas" / "numba").rglob("*.nbi"))
+    from midas.io import kernel_sources_key
+
+    key = kernel_sources_key()
+    assert len(key) == 16 and key == kernel_sources_key()  # one key per set of sources
+    assert out.stdout.strip() == str(tmp_path / "cache" / "midas" / "numba" / key)
+    assert list((tmp_path / "cache" / "midas" / "numba" / key).rglob("*.nbi"))
     assert not (tmp_path / "__pycache__").exists() or not list(
         (tmp_path / "__pycache__").glob("*.nbi")
     )

@@ -9,8 +9,9 @@ The package is layered; each layer imports only the ones before it (``errors``, 
 
 Importing the package registers the Gymnasium env ids (``midas/Neighborhood-v0``) by name only:
 it imports Gymnasium, not the simulator or torch (:mod:`midas.envs`). It also points Numba's
-cache of compiled kernels at the user's cache directory (``~/.cache/midas/numba`` on Linux;
-``NUMBA_CACHE_DIR`` overrides it), never the package's own tree.
+cache of compiled kernels at the user's cache directory (``~/.cache/midas/numba/KEY`` on Linux,
+KEY a digest of the kernels' sources; ``NUMBA_CACHE_DIR`` overrides it), never the package's
+own tree.
 """
 
 from midas.io import use_user_numba_cache as _use_user_numba_cache

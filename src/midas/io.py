@@ -148,15 +148,31 @@ def user_cache_dir() -> Path:
     return Path(base) / "midas"
 
 
+def kernel_sources_key() -> str:
+    """A digest of the sources Numba compiles (``midas/sim/kernels/*.py`` and the lane geometry
+    they inline, ``midas/roads/geometry.py``). Numba's cache checks only the file of the
+    function it compiled, so a kernel could load another kernel's code compiled from an older
+    release; under a directory of this key, kernels of other sources are never loaded."""
+    import hashlib
+
+    root = Path(__file__).resolve().parent
+    files = [*sorted((root / "sim" / "kernels").glob("*.py")), root / "roads" / "geometry.py"]
+    digest = hashlib.sha256()
+    for f in files:
+        digest.update(f.name.encode() + b"\0" + f.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def use_user_numba_cache() -> None:
-    """Numba's compiled kernels go to ``user_cache_dir() / "numba"``, never into the package's
-    own tree (an installed package may be read-only, a source tree is the user's). An explicit
-    ``NUMBA_CACHE_DIR`` is kept. Sets the variable for this process and its children (the
-    workers of ``midas reproduce``) and, where Numba is imported already, its setting; Numba
-    itself is not imported here."""
+    """Numba's compiled kernels go to ``user_cache_dir() / "numba" / kernel_sources_key()``,
+    never into the package's own tree (an installed package may be read-only, a source tree is
+    the user's), and never beside kernels of other sources. An explicit ``NUMBA_CACHE_DIR`` is
+    kept. Sets the variable for this process and its children (the workers of ``midas
+    reproduce``) and, where Numba is imported already, its setting; Numba itself is not
+    imported here."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    path = str(user_cache_dir() / "numba")
+    path = str(user_cache_dir() / "numba" / kernel_sources_key())
     os.environ["NUMBA_CACHE_DIR"] = path
     numba = sys.modules.get("numba")
     if numba is not None:

@@ -18,9 +18,10 @@ each other's state, so world b of a batch evolves exactly as it would alone. Sta
 :class:`midas.sim.state.WorldState`.
 
 Numba's on-disk cache checks only the source file of the function it compiled: after editing one
-of these modules (or :mod:`midas.roads.geometry`), a kernel of another module can load code
-compiled with the old version. Delete the cache (``~/.cache/midas/numba`` on Linux,
-:func:`midas.io.use_user_numba_cache`) after such an edit.
+of these modules (or :mod:`midas.roads.geometry`), a kernel of another module could load code
+compiled with the old version. The cache therefore lives under a digest of all of them
+(:func:`midas.io.kernel_sources_key`, :func:`midas.io.use_user_numba_cache`): other sources,
+another directory.
 """
 
 from midas.sim.kernels.drivers import (

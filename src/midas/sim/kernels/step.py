@@ -214,6 +214,20 @@ def _move_vehicles(
 
 
 @njit(cache=True, inline="always")
+def _touch(c: Constants, horizon: np.ndarray, i: int, j: int) -> bool:
+    """Whether the footprints of vehicles i and j (``horizon[:, 0]``: x, y, heading) collide."""
+    return collides(
+        c,
+        horizon[i, 0, 0],
+        horizon[i, 0, 1],
+        horizon[i, 0, 2],
+        horizon[j, 0, 0],
+        horizon[j, 0, 1],
+        horizon[j, 0, 2],
+    )
+
+
+@njit(cache=True, inline="always")
 def _mark_collisions(
     c: Constants, active: np.ndarray, horizon: np.ndarray, hit: np.ndarray, spared: int
 ) -> bool:
@@ -227,15 +241,7 @@ def _mark_collisions(
         if not active[i]:
             continue
         for j in range(i + 1, n_slots):
-            if active[j] and collides(
-                c,
-                horizon[i, 0, 0],
-                horizon[i, 0, 1],
-                horizon[i, 0, 2],
-                horizon[j, 0, 0],
-                horizon[j, 0, 1],
-                horizon[j, 0, 2],
-            ):
+            if active[j] and _touch(c, horizon, i, j):
                 if i == spared or j == spared:
                     spared_collides = True
                 else:
@@ -269,19 +275,7 @@ def _record_partners(
         if not marked[i]:
             continue
         for j in range(n_slots):
-            if (
-                j != i
-                and marked[j]
-                and collides(
-                    c,
-                    horizon[i, 0, 0],
-                    horizon[i, 0, 1],
-                    horizon[i, 0, 2],
-                    horizon[j, 0, 0],
-                    horizon[j, 0, 1],
-                    horizon[j, 0, 2],
-                )
-            ):
+            if j != i and marked[j] and _touch(c, horizon, i, j):
                 partner[i] = j
                 break
 
