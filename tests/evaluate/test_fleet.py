@@ -45,9 +45,14 @@ def test_known_outcomes_of_hand_built_scenes() -> None:
     assert go.finish_step[0, 0] == go.finish_step[0, 1] == go.steps[0]
     assert go.finish_step[1, 0] == go.steps[1] > 0
     m = fleet_metrics(go, SIM.dt)
-    assert m["all"] == pytest.approx(
+    rates = {k: m["all"][k] for k in ("vehicles", "success", "collision", "timeout")}
+    assert rates == pytest.approx(
         {"vehicles": 3, "success": 100 / 3, "collision": 200 / 3, "timeout": 0.0}
     )
+    # Episodes are the clusters of the intervals: two episodes, one with both collisions.
+    low, high = m["all"]["collision_interval"]
+    assert 0.0 <= low <= 200 / 3 <= high <= 100.0
+    assert m["all"]["timeout_interval"] == [0.0, 0.0] and m["oracle"]["success_interval"] is None
     assert m["learned"]["vehicles"] == 3 and m["oracle"]["vehicles"] == 0
     assert m["collisions"]["learned-learned"] == 1 and m["collisions"]["learned-oracle"] == 0
     assert m["collisions"]["per_100_vehicles"] == pytest.approx(100 / 3)

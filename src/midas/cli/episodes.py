@@ -482,15 +482,19 @@ def _fleet_evaluation(args: argparse.Namespace) -> int:
         return 0
     print(
         f"fleet of {result['planner']} on {result['dataset']} ({result['episodes']} episodes, "
-        f"controlled {args.controlled}, action noise {args.action_noise})"
+        f"controlled {args.controlled}, action noise {args.action_noise}); per vehicle, "
+        "[95 % interval over episodes]"
     )
     for name in ("all", "learned", "oracle"):
         m = result[name]
         rates = (
             "n/a"
             if not m["vehicles"]
-            else f"success {m['success']:6.2f}%  collision {m['collision']:5.2f}%  "
-            f"timeout {m['timeout']:5.2f}%"
+            else "  ".join(
+                f"{rate} {m[rate]:6.2f}% [{m[rate + '_interval'][0]:.2f}, "
+                f"{m[rate + '_interval'][1]:.2f}]"
+                for rate in ("success", "collision", "timeout")
+            )
         )
         print(f"  {name:8s} {m['vehicles']:6d} vehicles  {rates}")
     c = result["collisions"]

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from midas.errors import ConfigError
 from midas.evaluate.runner import require_episode_runs
+from midas.evaluate.stats import bootstrap_ratio
 from midas.roads.network import RoadNetwork
 from midas.sim import kernels as K
 from midas.sim.config import SimConfig
@@ -160,9 +161,20 @@ def fleet_rollout(
     return FleetRecords(outcome, learned.copy(), partner, finish, steps)
 
 
+def vehicle_counts(
+    records: FleetRecords, which: NDArray[np.bool_], code: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(E,) per episode: how many of the vehicles of ``which`` ((E, N) bool) ended with
+    ``code``, and how many there are (the numerators and denominators of a per-vehicle rate,
+    episodes the clusters: :func:`midas.evaluate.stats.bootstrap_ratio`)."""
+    events = ((records.outcome == code) & which).sum(axis=1).astype(np.float64)
+    return events, which.sum(axis=1).astype(np.float64)
+
+
 def fleet_metrics(records: FleetRecords, dt: float) -> dict[str, Any]:
     """A fleet's rates: for ``all``, ``learned`` and ``oracle`` vehicles, their count and the
-    success, collision and timeout % of each vehicle's own episode; ``finished_per_minute``,
+    success, collision and timeout % of each vehicle's own episode, each with its 95 %
+    interval (episodes resampled, their vehicles together: ``RATE_interval``); ``finished_per_minute``,
     vehicles that reached their goal per simulated minute of a world (``dt`` seconds a step);
     ``collisions``, the collisions (a pair of vehicles each) by the drivers involved
     (:data:`PAIR_KINDS`), and their count per 100 vehicles."""
@@ -173,19 +185,21 @@ def fleet_metrics(records: FleetRecords, dt: float) -> dict[str, Any]:
         ("learned", present & records.learned),
         ("oracle", present & ~records.learned),
     ):
-        o = records.outcome[which]
         n = int(which.sum())
-        out[name] = {
-            "vehicles": n,
-            **{
-                rate: (100.0 * float(np.mean(o == code)) if n else float("nan"))
-                for rate, code in (
-                    ("success", K.SUCCESS),
-                    ("collision", K.COLLISION),
-                    ("timeout", K.TIMEOUT),
-                )
-            },
-        }
+        group: dict[str, Any] = {"vehicles": n}
+        for rate, code in (
+            ("success", K.SUCCESS),
+            ("collision", K.COLLISION),
+            ("timeout", K.TIMEOUT),
+        ):
+            events, vehicles = vehicle_counts(records, which, code)
+            if n == 0:
+                group[rate], group[f"{rate}_interval"] = float("nan"), None
+                continue
+            interval = bootstrap_ratio(events[None], vehicles[None]).scaled(100.0)
+            group[rate] = interval.estimate
+            group[f"{rate}_interval"] = [interval.low, interval.high]
+        out[name] = group
     minutes = float(records.steps.sum()) * dt / 60.0
     successes = int((records.outcome == K.SUCCESS).sum())
     out["finished_per_minute"] = successes / minutes if minutes > 0 else float("nan")
