@@ -110,7 +110,10 @@ def test_resume_refuses_more_updates_than_its_steps_earn(tmp_path: Path, suite: 
 
 
 def test_a_damaged_last_pt_is_refused_before_the_run_is_built(
-    tmp_path: Path, suite: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path,
+    suite: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     """Issue 33: the checkpoint of ``--resume`` is read and checked before the networks, the
     replay buffer and the worlds are made (a refusal then comes at once)."""
@@ -126,6 +129,11 @@ def test_a_damaged_last_pt_is_refused_before_the_run_is_built(
     monkeypatch.setattr("midas.learn.trainer.Learner", not_yet)
     with pytest.raises(CheckpointError, match="must be a multiple of"):
         _resumed(tmp_path / "run", suite)
+    # `midas train --resume` reads it before the data sets: a missing suite is not the error.
+    argv = ["train", "--model", "mlp", "--preset", "smoke", "--seed", "3", "--steps", "400"]
+    argv += ["--set", "mix=[0.0,0.0,1.0]", "--out", str(tmp_path), "--name", "run", "--resume"]
+    assert main([*argv, "--datasets-dir", str(tmp_path / "no-suite")]) == 2
+    assert "counters.env_steps" in capsys.readouterr().err
 
 
 def test_a_run_keeps_the_simulator_to_its_threads(tmp_path: Path, suite: Path) -> None:

@@ -183,12 +183,18 @@ def _cmd_train(args: argparse.Namespace) -> int:
         run_dirs.append(run_dir)
     from midas.learn.acting import TrainingSets
     from midas.learn.group import TrainerGroup, check_group
+    from midas.learn.rundir import read_last_checkpoint
     from midas.learn.trainer import Trainer, check_training_memory
     from midas.sim.config import SimConfig
 
     if args.seeds is not None:
         check_group(configs)  # before any run directory is made
     check_training_memory(configs, SimConfig())  # before the data sets are read
+    # A resumed run's last.pt is read and checked before the data sets are, too: at once.
+    checkpoints = [
+        read_last_checkpoint(run_dir, config, SimConfig()) if args.resume else None
+        for config, run_dir in zip(configs, run_dirs, strict=True)
+    ]
     sets = TrainingSets.load(args.datasets_dir, common.network(args.map))
     trainers = [
         Trainer(
@@ -198,8 +204,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
             device=args.device,
             resume=args.resume,
             progress=not args.quiet and args.seeds is None,
+            checkpoint=checkpoint,
         )
-        for config, run_dir in zip(configs, run_dirs, strict=True)
+        for config, run_dir, checkpoint in zip(configs, run_dirs, checkpoints, strict=True)
     ]
     if args.seeds is None:
         records = [trainers[0].train()]

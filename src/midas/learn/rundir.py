@@ -53,10 +53,14 @@ def remove_stale_temporaries(run_dir: Path) -> list[Path]:
 
 
 def read_last_checkpoint(
-    run_dir: Path, config: TrainConfig, sim: SimConfig, dataset_hashes: Mapping[str, str]
+    run_dir: Path,
+    config: TrainConfig,
+    sim: SimConfig,
+    dataset_hashes: Mapping[str, str] | None = None,
 ) -> dict[str, Any]:
     """The ``last.pt`` of the run in ``run_dir``, checked to be resumable by a run of ``config``
-    and ``sim`` on the data sets of ``dataset_hashes``.
+    and ``sim`` on the data sets of ``dataset_hashes`` (None: not yet known; then
+    :func:`check_run_datasets` checks them once they are).
 
     Raises:
         CheckpointError: if there is no ``last.pt``, it cannot be read, or it was written by a
@@ -101,8 +105,8 @@ def read_last_checkpoint(
             f"{path}: cannot resume with different settings ({', '.join(changed)}); only "
             f"{', '.join(RESUMABLE[:-1])} and {RESUMABLE[-1]} may change"
         )
-    if data["dataset_hashes"] != dataset_hashes:
-        raise CheckpointError(f"{path}: the training data sets differ from the run's")
+    if dataset_hashes is not None:
+        check_run_datasets(data, dataset_hashes, path)
     if "replay" not in data:
         raise CheckpointError(f"{path}: has no replay buffer (save_replay was off); cannot resume")
     for key in RESUME_KEYS:
@@ -112,6 +116,15 @@ def read_last_checkpoint(
             )
     _check_owed_updates(data["counters"], float(data["pending_updates"]), saved, str(path))
     return data
+
+
+def check_run_datasets(
+    data: Mapping[str, Any], dataset_hashes: Mapping[str, str], path: Path
+) -> None:
+    """Raise :class:`CheckpointError` unless the checkpoint ``data`` (read from ``path``) was
+    trained on the data sets of ``dataset_hashes``."""
+    if data["dataset_hashes"] != dataset_hashes:
+        raise CheckpointError(f"{path}: the training data sets differ from the run's")
 
 
 def _check_owed_updates(

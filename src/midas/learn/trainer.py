@@ -36,6 +36,7 @@ from midas.learn.planner import require_device
 from midas.learn.replay import Batch, PrioritizedReplayBuffer, ReplayBuffer, replay_bytes
 from midas.learn.rundir import (
     RunLog,
+    check_run_datasets,
     checkpoint_payload,
     diverged,
     nonfinite_parameter,
@@ -78,6 +79,7 @@ class Trainer:
         resume: bool = False,
         progress: bool = True,
         tensorboard: bool = True,
+        checkpoint: dict[str, Any] | None = None,
     ) -> None:
         if device not in DEVICES and not device.startswith("cuda:"):
             raise ConfigError(f"device must be {' or '.join(map(repr, DEVICES))}, got {device!r}")
@@ -92,12 +94,14 @@ class Trainer:
         self.progress = progress
         self.dataset_hashes = sets.hashes()
         # A resumed run's checkpoint is read and checked first: a damaged one is refused before
-        # the networks, the buffer and the worlds are built.
-        data = (
-            read_last_checkpoint(self.run_dir, config, self.sim, self.dataset_hashes)
-            if resume
-            else None
-        )
+        # the networks, the buffer and the worlds are built (``checkpoint``: read already, by
+        # read_last_checkpoint, before the data sets were).
+        data = None
+        if resume and checkpoint is not None:
+            check_run_datasets(checkpoint, self.dataset_hashes, self.run_dir / "last.pt")
+            data = checkpoint
+        elif resume:
+            data = read_last_checkpoint(self.run_dir, config, self.sim, self.dataset_hashes)
         episodes = spread_indices(len(sets.validation), config.validation_episodes)
         self.validation = Validation(
             self.road, self.sim, sets.validation.subset("validation", episodes), config
