@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -165,6 +165,41 @@ def _check_counters(counters: Mapping[str, int], config: Any, sim_config: Any) -
         )
 
 
+def optimizer_state_problem(
+    shapes: Sequence[tuple[int, ...]], saved: Any, updates: int | None = None
+) -> str | None:
+    """What in a saved Adam state over parameters of ``shapes`` (in their order) would crash
+    the resumed run, or change it silently, which ``load_state_dict`` lets through (it checks
+    the parameter groups' sizes, not the moments'): a moment whose shape is not its parameter's
+    (the next step writes out of bounds), or that is not finite; a step count that is not a
+    finite number ≥ 0; no moments at all after ``updates`` > 0 updates (Adam would start again
+    from zero moments without a word). None when there is none."""
+    if not isinstance(saved, dict) or not isinstance(saved.get("state"), dict):
+        return "not an optimizer state"
+    if isinstance(updates, int) and updates > 0 and not saved["state"]:
+        return f"no moments, after {updates} updates (the state was emptied)"
+    for index, moments in saved["state"].items():
+        if not isinstance(index, int) or not 0 <= index < len(shapes):
+            return f"a state of parameter {index!r}, which the network does not have"
+        if not isinstance(moments, dict):
+            return f"the state of parameter {index} is not an object"
+        shape = tuple(shapes[index])
+        for name in ("exp_avg", "exp_avg_sq"):
+            value = moments.get(name)
+            if value is None:
+                continue
+            if not isinstance(value, torch.Tensor) or tuple(value.shape) != shape:
+                return f"parameter {index}'s {name} is not a tensor of its shape {shape}"
+            if not bool(torch.isfinite(value).all()):
+                return f"parameter {index}'s {name} holds NaN or inf"
+        step = moments.get("step")
+        if step is not None:
+            number = float(step) if isinstance(step, torch.Tensor) and step.numel() == 1 else step
+            if not (is_finite_number(number) and number >= 0):
+                return f"parameter {index}'s step is not a finite number ≥ 0"
+    return None
+
+
 def check_training_state(data: Mapping[str, Any]) -> None:
     """Check the plain parts of a training checkpoint that resuming restores (those present):
     counters, episodes under way, logs and random states. The worlds, the replay buffer and
@@ -189,6 +224,15 @@ def check_training_state(data: Mapping[str, Any]) -> None:
     for name in ("optimizer", "replay", "nstep"):
         if name in data and not isinstance(data[name], Mapping):
             raise ValueError(f"field {name!r} must be an object")
+    if "optimizer" in data and "network" in data:
+        # Adam runs over the online network's parameters, in their order (the networks hold
+        # no buffers: their state's tensors are the parameters).
+        shapes = [tuple(t.shape) for t in data["network"].values()]
+        counters = data.get("counters")
+        updates = counters.get("updates") if isinstance(counters, Mapping) else None
+        problem = optimizer_state_problem(shapes, data["optimizer"], updates)
+        if problem is not None:
+            raise ValueError(f"field 'optimizer': {problem}")
     counters = data["counters"]
     if (
         not isinstance(counters, Mapping)

@@ -20,12 +20,12 @@ import torch
 
 from midas.errors import CheckpointError
 from midas.learn.attention_fast import EvaluationOrder
+from midas.learn.checkpoint import optimizer_state_problem
 from midas.learn.config import TrainConfig
 from midas.learn.networks import QNetwork, make_network
 from midas.learn.replay import Batch
 from midas.learn.targets import TDRule
 from midas.learn.update import Forward, dqn_update, make_optimizer, soft_update
-from midas.validate import is_finite_number
 
 
 def _frozen_copy(network: QNetwork, config: TrainConfig, shape: tuple[int, int]) -> QNetwork:
@@ -175,7 +175,8 @@ class Learner:
             ) from None
         counters = state.get("counters")
         updates = counters.get("updates") if isinstance(counters, dict) else None
-        problem = _optimizer_state_problem(self.optimizer, state["optimizer"], updates)
+        shapes = [tuple(p.shape) for group in self.optimizer.param_groups for p in group["params"]]
+        problem = optimizer_state_problem(shapes, state["optimizer"], updates)
         if problem is not None:
             raise CheckpointError(f"{source}: field 'optimizer': {problem}")
         try:
@@ -189,42 +190,6 @@ class Learner:
                 f"{source}: its optimizer state does not fit this network's parameters "
                 f"({error}); the networks load (midas eval), but the run cannot be resumed"
             ) from error
-
-
-def _optimizer_state_problem(
-    optimizer: torch.optim.Optimizer, saved: Any, updates: int | None = None
-) -> str | None:
-    """What in a saved Adam state would crash the resumed run, or change it silently, which
-    ``load_state_dict`` lets through (it checks the parameter groups' sizes, not the moments'):
-    a moment whose shape is not its parameter's (the next step writes out of bounds), or that is
-    not finite; a step count that is not a finite number ≥ 0; no moments at all after
-    ``updates`` > 0 updates (Adam would start again from zero moments without a word). None
-    when there is none."""
-    if not isinstance(saved, dict) or not isinstance(saved.get("state"), dict):
-        return "not an optimizer state"
-    if isinstance(updates, int) and updates > 0 and not saved["state"]:
-        return f"no moments, after {updates} updates (the state was emptied)"
-    params = [p for group in optimizer.param_groups for p in group["params"]]
-    for index, moments in saved["state"].items():
-        if not isinstance(index, int) or not 0 <= index < len(params):
-            return f"a state of parameter {index!r}, which the network does not have"
-        if not isinstance(moments, dict):
-            return f"the state of parameter {index} is not an object"
-        shape = tuple(params[index].shape)
-        for name in ("exp_avg", "exp_avg_sq"):
-            value = moments.get(name)
-            if value is None:
-                continue
-            if not isinstance(value, torch.Tensor) or tuple(value.shape) != shape:
-                return f"parameter {index}'s {name} is not a tensor of its shape {shape}"
-            if not bool(torch.isfinite(value).all()):
-                return f"parameter {index}'s {name} holds NaN or inf"
-        step = moments.get("step")
-        if step is not None:
-            number = float(step) if isinstance(step, torch.Tensor) and step.numel() == 1 else step
-            if not (is_finite_number(number) and number >= 0):
-                return f"parameter {index}'s step is not a finite number ≥ 0"
-    return None
 
 
 def _owned(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
