@@ -174,7 +174,8 @@ def vehicle_counts(
 def fleet_metrics(records: FleetRecords, dt: float) -> dict[str, Any]:
     """A fleet's rates: for ``all``, ``learned`` and ``oracle`` vehicles, their count and the
     success, collision and timeout % of each vehicle's own episode, each with its 95 %
-    interval (episodes resampled, their vehicles together: ``RATE_interval``); ``finished_per_minute``,
+    interval (episodes resampled, their vehicles together: ``RATE_interval``; both null where
+    there is no such vehicle); ``finished_per_minute``,
     vehicles that reached their goal per simulated minute of a world (``dt`` seconds a step);
     ``collisions``, the collisions (a pair of vehicles each) by the drivers involved
     (:data:`PAIR_KINDS`), and their count per 100 vehicles."""
@@ -193,8 +194,8 @@ def fleet_metrics(records: FleetRecords, dt: float) -> dict[str, Any]:
             ("timeout", K.TIMEOUT),
         ):
             events, vehicles = vehicle_counts(records, which, code)
-            if n == 0:
-                group[rate], group[f"{rate}_interval"] = float("nan"), None
+            if n == 0:  # no such vehicle: no rate (JSON null)
+                group[rate], group[f"{rate}_interval"] = None, None
                 continue
             interval = bootstrap_ratio(events[None], vehicles[None]).scaled(100.0)
             group[rate] = interval.estimate
@@ -202,7 +203,7 @@ def fleet_metrics(records: FleetRecords, dt: float) -> dict[str, Any]:
         out[name] = group
     minutes = float(records.steps.sum()) * dt / 60.0
     successes = int((records.outcome == K.SUCCESS).sum())
-    out["finished_per_minute"] = successes / minutes if minutes > 0 else float("nan")
+    out["finished_per_minute"] = successes / minutes if minutes > 0 else None
     pairs: dict[str, int] = dict.fromkeys(PAIR_KINDS, 0)
     seen: set[tuple[int, int, int]] = set()
     for e, i in zip(*np.nonzero(records.partner >= 0), strict=True):
@@ -216,7 +217,7 @@ def fleet_metrics(records: FleetRecords, dt: float) -> dict[str, Any]:
     total = int(present.sum())
     out["collisions"] = {
         **pairs,
-        "per_100_vehicles": 100.0 * sum(pairs.values()) / total if total else float("nan"),
+        "per_100_vehicles": 100.0 * sum(pairs.values()) / total if total else None,
     }
     out["episodes"] = len(records.steps)
     out["steps"] = int(records.steps.sum())
