@@ -169,6 +169,15 @@ def test_a_fleet_run_learns_from_every_controlled_vehicle(
     stored = len(trainer.buffer)
     assert trainer.counters["env_steps"] < stored <= 2 * trainer.counters["env_steps"]
     assert trainer.counters["episodes"] > 0
+    # It validates as a fleet: its two vehicles of each validation episode, each its own.
+    from midas.evaluate.fleet import controlled_vehicles, fleet_rollout, learned_vehicle_metrics
+    from midas.learn.planner import QNetworkPlanner
+
+    policy = QNetworkPlanner(trainer.learner.policy, action_heads=trainer.config.action_heads)
+    specs = trainer.validation.episodes.specs
+    learned = controlled_vehicles(specs, SIM.max_agents, count=2)
+    expected = learned_vehicle_metrics(fleet_rollout(NET, SIM, policy.act_on, specs, learned))
+    assert trainer.validation.history[-1]["validation"] == expected
     again = _trainer(tmp_path / "again", must_stop_suite)
     again.train()
     for x, y in zip(_params(trainer), _params(again), strict=True):

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from midas.errors import ConfigError
+from midas.evaluate.metrics import episode_metrics
 from midas.evaluate.runner import require_episode_runs
 from midas.evaluate.stats import bootstrap_ratio
 from midas.roads.network import RoadNetwork
@@ -169,6 +170,14 @@ def vehicle_counts(
     episodes the clusters: :func:`midas.evaluate.stats.bootstrap_ratio`)."""
     events = ((records.outcome == code) & which).sum(axis=1).astype(np.float64)
     return events, which.sum(axis=1).astype(np.float64)
+
+
+def learned_vehicle_metrics(records: FleetRecords) -> dict[str, float]:
+    """The paper's four metrics over the learned vehicles, each vehicle its own episode: the
+    success, collision and timeout % and the mean step at which they finished (what a fleet
+    run's validation compares, :mod:`midas.learn.validation`)."""
+    which = (records.outcome != K.EMPTY) & records.learned
+    return episode_metrics(records.outcome[which], records.finish_step[which])
 
 
 def fleet_metrics(records: FleetRecords, dt: float) -> dict[str, Any]:

@@ -131,8 +131,8 @@ class TrainConfig:
             first k vehicles of each episode: the ego and k − 1 agents, fewer where the episode
             holds fewer) or ``"all"``; each acts from its own observation with its own β and
             reward, its transitions into the one replay buffer; the others keep their drivers.
-            ``total_steps`` and the update schedule count world steps, as with one ego.
-            Validation keeps the single ego.
+            ``total_steps`` and the update schedule count world steps, as with one ego. The
+            validation drives the same k vehicles of each validation episode.
         action_noise: Probability that each other agent's action is flipped at each step of a
             training episode (the simulator's ``action_noise``), so that the ego learns beside
             drivers that do not always follow the Oracle; every training episode then draws

@@ -13,7 +13,7 @@ vehicle-episode); the world's episode ends when none of its controlled vehicles 
 a new one from the training mix takes its place. Random draws come from the run's exploration
 stream in stream order (world by world, vehicle by vehicle), so a run is reproducible and
 resumes exactly. k = 1 is the plain :class:`Actor` (:func:`make_actor`): today's recipe, bit
-for bit.
+for bit. A fleet run validates as a fleet (:class:`midas.learn.validation.Validation`).
 """
 
 from __future__ import annotations

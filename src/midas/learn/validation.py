@@ -8,9 +8,11 @@ from typing import Any
 import torch
 
 from midas.evaluate.evaluation import EvalOptions, eval_config, trial_specs
+from midas.evaluate.fleet import controlled_vehicles, fleet_rollout, learned_vehicle_metrics
 from midas.evaluate.metrics import episode_metrics
 from midas.evaluate.runner import rollout
 from midas.learn.config import TrainConfig
+from midas.learn.fleet import controlled_count
 from midas.learn.learner import Learner
 from midas.learn.planner import QNetworkPlanner
 from midas.roads.network import RoadNetwork
@@ -84,7 +86,9 @@ class Validation:
     ) -> dict[str, float]:
         """Metrics of ``learner``'s evaluated greedy policy on the validation episodes; with
         ``action_noise``, the other agents' actions flipped with that probability, as ``midas
-        eval --trials 1 --action-noise`` runs them."""
+        eval --trials 1 --action-noise`` runs them. A fleet run (``controlled`` > 1) drives its
+        k vehicles of each episode, as ``midas eval --controlled k`` does, and its metrics are
+        the learned vehicles', each its own episode."""
         planner = QNetworkPlanner(
             learner.policy,
             name="training",
@@ -95,6 +99,12 @@ class Validation:
         if action_noise:
             options = EvalOptions(trials=1, action_noise=action_noise)
             sim, specs = eval_config(sim, options), trial_specs(self.episodes, options, 0)
+        k = controlled_count(self.config, sim.max_agents)
+        if k > 1:  # a fleet validates as a fleet: its k vehicles of each episode, each its own
+            learned = controlled_vehicles(specs, sim.max_agents, count=k)
+            records = fleet_rollout(self.road, sim, planner.act_on, specs, learned, num_worlds=256)
+            learner.net.train()
+            return learned_vehicle_metrics(records)
         rec = rollout(self.road, sim, planner, specs, num_worlds=256)
         learner.net.train()
         return episode_metrics(rec.outcome, rec.steps)
