@@ -137,6 +137,9 @@ def test_replay_pages_and_the_default_map_name_are_claimed(
 def test_a_report_directory_of_other_files_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "mine"
     out.mkdir()
+    (out / ".gitkeep").write_text("")  # hidden files alone: an empty directory
+    code, err = _run(["reproduce", "--out", str(out), "--ray-address", "not a host:1"])
+    assert code == 2 and "no report" not in err, err
     (out / "index.html").write_text("the user's site")
     code, err = _run(["reproduce", "--out", str(out), "--ray-address", "not a host:1"])
     assert code == 2 and "holds files but no report of `midas reproduce`" in err, err

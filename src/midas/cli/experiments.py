@@ -156,7 +156,8 @@ def _refuse_foreign_directory(out: Path) -> None:
     from midas.io import read_input
     from midas.reproduce.docs import results_problem
 
-    if not out.is_dir() or not any(out.iterdir()) or (out / "cache").is_dir():
+    visible = [p for p in out.iterdir() if not p.name.startswith(".")] if out.is_dir() else []
+    if not visible or (out / "cache").is_dir():  # new, empty (a .gitkeep aside), or a report's
         return
     try:
         record = json.loads(read_input(out / "results.json", "results file"))
