@@ -145,8 +145,8 @@ def fleet_rollout(
             actions[:] = 0
             driven = controlled & (world.vehicle_outcome == K.RUNNING)
             driven[st.outcome != K.RUNNING] = False
-            if driven.any():
-                world.observe_vehicles(observers, obs, mask)
+            if driven.any():  # only the driven vehicles observe (−1: a row left as zeros)
+                world.observe_vehicles(np.where(driven, observers, -1), obs, mask)
                 b, i = np.nonzero(driven)
                 beta = st.beta[b, i].astype(np.float32)
                 assert policy is not None

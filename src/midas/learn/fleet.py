@@ -206,8 +206,12 @@ class FleetActor(Actor):
         self.ended_lengths = [int(self.ep_len[w]) for w in ended]
         for w in ended:
             self._start_episode(int(w))
-        if len(ended):
-            self._observe()
+        if len(ended):  # the new episodes' first observations; the other worlds' are current
+            fresh = np.full_like(self.vehicles, -1)
+            fresh[ended] = self.vehicles[ended]
+            world.observe_vehicles(fresh, self._next_obs, self._next_mask)
+            self.obs[ended] = self._next_obs[ended]
+            self.mask[ended] = self._next_mask[ended]
         return finished
 
     # ------------------------------------------------------------------ checkpoints
