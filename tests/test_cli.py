@@ -193,6 +193,8 @@ def test_eval_on_a_suite_by_name(tmp_path: Path, capsys: pytest.CaptureFixture[s
         generic_test=4,
         interaction_in_test=4,
         generic_validation=2,
+        fleet_validation_per_count=1,
+        fleet_test_per_count=1,
         interaction_counts={(1, "essential"): 4, (2, "essential"): 4},
         validation_counts={(1, "essential"): 2},
     )

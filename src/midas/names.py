@@ -72,6 +72,8 @@ SUITE_NAMES: tuple[str, ...] = (
     "validation",
     "test",
     "test-interaction",
+    "fleet-validation",
+    "fleet-test",
 )
 #: Where ``midas datasets build`` writes the standard suite, and where every command looks.
 DEFAULT_DATASETS_DIR = "datasets"

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from midas.errors import ConfigError
-from midas.evaluate.fleet import controlled_vehicles, fleet_metrics, fleet_rollout
+from midas.evaluate.fleet import (
+    controlled_vehicles,
+    fleet_metrics,
+    fleet_metrics_by_agents,
+    fleet_rollout,
+)
 from midas.scenarios.collision import collision_episodes
 from midas.scenarios.generic import GenericEpisodes
 from midas.sim import SimConfig
@@ -72,6 +77,22 @@ def test_known_outcomes_of_hand_built_scenes() -> None:
     mixed = fleet_metrics(fleet_rollout(NET, SIM, _always(1), [crossing], one), SIM.dt)
     assert mixed["learned"]["vehicles"] == 1 and mixed["oracle"]["vehicles"] == 1
     assert mixed["collisions"]["learned-learned"] == 0
+
+
+def test_rates_by_number_of_agents() -> None:
+    """The hand-built scenes grouped by their agents: the lone ego's episode (0 agents) and the
+    crossing's (1 agent), each group's rates its own episode's."""
+    crossing, alone = _crossing(), alone_record(0).spec
+    specs = [crossing, alone, crossing]
+    records = fleet_rollout(NET, SIM, _always(1), specs, controlled_vehicles(specs, N, count=2))
+    groups = fleet_metrics_by_agents(records, specs, SIM.dt)
+    assert list(groups) == ["0", "1"]
+    assert groups["0"]["episodes"] == 1 and groups["0"]["all"]["success"] == 100.0
+    assert groups["1"]["episodes"] == 2 and groups["1"]["all"]["vehicles"] == 4
+    assert groups["1"]["all"]["collision"] == 100.0
+    assert groups["1"]["collisions"]["learned-learned"] == 2
+    with pytest.raises(ConfigError, match="2 episodes for records of 3"):
+        fleet_metrics_by_agents(records, specs[:2], SIM.dt)
 
 
 def test_results_do_not_depend_on_the_batch() -> None:

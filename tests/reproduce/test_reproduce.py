@@ -76,6 +76,8 @@ def tiny_suite(tmp_path_factory: pytest.TempPathFactory) -> Path:
         generic_test=4,
         interaction_in_test=4,
         generic_validation=2,
+        fleet_validation_per_count=1,
+        fleet_test_per_count=1,
         interaction_counts={(1, "essential"): 4, (2, "essential"): 4},
         validation_counts={(1, "essential"): 2},
     )

@@ -8,15 +8,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from midas.cli import main
 from midas.errors import ConfigError, DatasetError
 from midas.names import SUITE_NAMES
 from midas.roads import builtin_map
+from midas.scenarios import suite
 from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.suite import (
     SuiteSizes,
     TrainingMix,
     _stratified_split,
     build_suite,
+    build_suite_datasets,
     load_suite_dataset,
 )
 
@@ -27,6 +30,8 @@ SMALL = SuiteSizes(
     generic_test=6,
     interaction_in_test=6,
     generic_validation=4,
+    fleet_validation_per_count=1,
+    fleet_test_per_count=2,
     interaction_counts={
         (1, "essential"): 6,
         (1, "basic"): 8,
@@ -58,6 +63,8 @@ def test_files_counts_and_manifest(suite_dir: Path) -> None:
         "validation": 4 + 8,
         "test": 6 + 6,
         "test-interaction": 12,
+        "fleet-validation": 4,
+        "fleet-test": 8,
     }
     assert manifest["datasets"]["test"]["kinds"] == {"generic": 6, "interaction": 6}
     for name in SUITE_NAMES:
@@ -82,6 +89,7 @@ def test_splits_are_disjoint(suite_dir: Path) -> None:
     assert not keys("validation") & keys("test-interaction")
     assert not keys("train-interaction") & keys("test-interaction")
     assert not keys("train-interaction") & keys("validation")
+    assert not keys("fleet-validation") & keys("fleet-test")
     interaction_in_test = {
         json.dumps(e.spec.to_dict(), sort_keys=True)
         for e in ds["test"].episodes
@@ -117,6 +125,34 @@ def test_missing_suite_and_tampered_files(suite_dir: Path, tmp_path: Path) -> No
         (copy / "manifest.json").write_text(json.dumps(manifest))
         with pytest.raises(DatasetError, match=message):
             load_suite_dataset("test", NET, copy)
+
+
+def test_an_earlier_suite_gains_the_fleet_sets(
+    suite_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A suite of an earlier release (no fleet data sets) refuses them by name, and a rebuild
+    of its seed adds them without --force, the other files byte for byte as they were."""
+    old = tmp_path / "old"
+    old.mkdir()
+    manifest = json.loads((suite_dir / "manifest.json").read_text())
+    for name in ("fleet-validation", "fleet-test"):
+        del manifest["datasets"][name]
+    for f in suite_dir.iterdir():
+        if not f.name.startswith("fleet-"):
+            (old / f.name).write_bytes(f.read_bytes())
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(DatasetError, match=r"has no data set 'fleet-test' .*midas datasets build"):
+        load_suite_dataset("fleet-test", NET, old)
+    before = {f.name: f.read_bytes() for f in old.iterdir() if f.name != "manifest.json"}
+    small = build_suite_datasets(NET, 11, sizes=SMALL)
+    monkeypatch.setattr(suite, "build_suite_datasets", lambda *args, **kwargs: small)
+    assert main(["datasets", "build", "--seed", "11", "--out", str(old), "--quiet"]) == 0
+    for name, data in before.items():
+        assert (old / name).read_bytes() == data, name
+    assert (
+        load_suite_dataset("fleet-test", NET, old).content_hash()
+        == load_suite_dataset("fleet-test", NET, suite_dir).content_hash()
+    )
 
 
 def test_training_mix_fractions(suite_dir: Path) -> None:

@@ -26,6 +26,8 @@ TINY = SuiteSizes(
     generic_test=3,
     interaction_in_test=3,
     generic_validation=2,
+    fleet_validation_per_count=1,
+    fleet_test_per_count=1,
     interaction_counts={
         (1, "essential"): 2,
         (1, "basic"): 2,

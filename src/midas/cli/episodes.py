@@ -343,7 +343,10 @@ def _cmd_datasets_build(args: argparse.Namespace) -> int:
             for name, entry in (entries.items() if isinstance(entries, dict) else ())
             if isinstance(entry, dict)
         }
-        changed = sorted(n for n, ds in datasets.items() if old.get(n) != ds.content_hash())
+        # A data set the old manifest lacks (an earlier release's suite) is added, not changed.
+        changed = sorted(
+            n for n, ds in datasets.items() if n in old and old[n] != ds.content_hash()
+        )
         if changed:
             raise MidasError(
                 f"{args.out} holds a suite of seed {args.seed} whose data sets differ from this "
@@ -422,9 +425,19 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``eval --controlled`` prints its rates by number of agents for at most this many counts (the
+#: fleet data sets' four); more go to ``--json`` only.
+MAX_PRINTED_GROUPS = 6
+
+
 def _fleet_evaluation(args: argparse.Namespace) -> int:
     """``eval --controlled``: a fleet's evaluation (:mod:`midas.evaluate.fleet`)."""
-    from midas.evaluate.fleet import controlled_vehicles, fleet_metrics, fleet_rollout
+    from midas.evaluate.fleet import (
+        controlled_vehicles,
+        fleet_metrics,
+        fleet_metrics_by_agents,
+        fleet_rollout,
+    )
     from midas.learn.config import CONTROLLED_ALL
     from midas.scenarios.suite import load_suite_dataset
     from midas.sim.config import SimConfig
@@ -476,6 +489,7 @@ def _fleet_evaluation(args: argparse.Namespace) -> int:
         "controlled_seed": args.controlled_seed,
         "action_noise": args.action_noise,
         **fleet_metrics(records, sim.dt),
+        "by_agents": fleet_metrics_by_agents(records, specs, sim.dt),
     }
     common.emit_json(args.json, result)
     if args.json == STDOUT:
@@ -504,6 +518,17 @@ def _fleet_evaluation(args: argparse.Namespace) -> int:
         f"{c['learned-oracle']}, Oracle–Oracle {c['oracle-oracle']} "
         f"({c['per_100_vehicles']:.2f} per 100 vehicles)"
     )
+    groups = result["by_agents"]
+    if len(groups) > MAX_PRINTED_GROUPS:
+        print(f"  by number of agents: {len(groups)} counts, in --json's 'by_agents'")
+        return 0
+    for n, m in groups.items():
+        a = m["all"]
+        print(
+            f"  {n:>2s} agents: {m['episodes']:4d} episodes, {a['vehicles']:5d} vehicles  "
+            f"success {a['success']:6.2f}%  collision {a['collision']:5.2f}%  timeout "
+            f"{a['timeout']:5.2f}%  finished/min {m['finished_per_minute']:.2f}"
+        )
     return 0
 
 

@@ -162,6 +162,31 @@ def fleet_rollout(
     return FleetRecords(outcome, learned.copy(), partner, finish, steps)
 
 
+def select_episodes(records: FleetRecords, episodes: NDArray[np.int64]) -> FleetRecords:
+    """The records of some episodes (indices into ``records``), in that order."""
+    return FleetRecords(
+        records.outcome[episodes],
+        records.learned[episodes],
+        records.partner[episodes],
+        records.finish_step[episodes],
+        records.steps[episodes],
+    )
+
+
+def fleet_metrics_by_agents(
+    records: FleetRecords, specs: Sequence[EpisodeSpec], dt: float
+) -> dict[str, dict[str, Any]]:
+    """:func:`fleet_metrics` of the episodes of each number of agents (keys: that number, in
+    increasing order; the fleet data sets' 10, 15, 20 and 25)."""
+    counts = np.array([len(spec.agents) for spec in specs], np.int64)
+    if len(counts) != len(records.steps):
+        raise ConfigError(f"{len(counts)} episodes for records of {len(records.steps)}")
+    return {
+        str(n): fleet_metrics(select_episodes(records, np.flatnonzero(counts == n)), dt)
+        for n in np.unique(counts).tolist()
+    }
+
+
 def vehicle_counts(
     records: FleetRecords, which: NDArray[np.bool_], code: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

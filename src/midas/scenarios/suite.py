@@ -10,6 +10,9 @@
 - ``validation``: 100 generic and 100 interaction episodes, both drawn from streams of their own,
   so validation shares no episode with test (the original's validation set was a subset of its
   test set);
+- ``fleet-validation`` and ``fleet-test`` (issue 35, for fleets: ``midas eval --controlled``):
+  25 and 64 fleet episodes (:mod:`midas.scenarios.fleet`) of each of 10, 15, 20 and 25 requested
+  agents, every goal within reach, each from a stream of its own;
 - ``manifest.json``: counts, content hashes and file hashes, the seed, the map's hash and the
   versions of the package and its numeric libraries.
 
@@ -42,6 +45,7 @@ from midas.scenarios.datasets import (
     dataset_to_bytes,
     load_dataset,
 )
+from midas.scenarios.fleet import fleet_episodes
 from midas.scenarios.generic import GenericEpisodes
 from midas.scenarios.interaction import Block, InteractionEpisodes
 from midas.sim.config import SimConfig
@@ -72,6 +76,10 @@ class SuiteSizes:
     generic_test: int = 250
     interaction_in_test: int = 250
     generic_validation: int = 100
+    #: Fleet episodes of each of :data:`~midas.scenarios.fleet.FLEET_AGENT_COUNTS` agents in ``fleet-validation`` and
+    #: ``fleet-test``.
+    fleet_validation_per_count: int = 25
+    fleet_test_per_count: int = 64
     #: Interaction episodes per (setting, variant) block (None: the paper's 1917).
     interaction_counts: Mapping[Block, int] | None = None
     #: The validation set's interaction episodes per block (None: :data:`VALIDATION_COUNTS`).
@@ -84,6 +92,8 @@ class SuiteSizes:
             "generic_test",
             "interaction_in_test",
             "generic_validation",
+            "fleet_validation_per_count",
+            "fleet_test_per_count",
         ):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 0:
@@ -140,8 +150,9 @@ def _interaction_records(episodes: Sequence[Any], prefix: str) -> list[EpisodeRe
 
 
 #: How many stages :func:`build_suite_datasets` reports: the collision episodes of each agent
-#: count, the interaction episodes, the generic ones, the validation interaction episodes.
-BUILD_STAGES = len(COLLISION_AGENT_COUNTS) + 3
+#: count, the interaction episodes, the generic ones, the validation interaction episodes, the
+#: fleet episodes.
+BUILD_STAGES = len(COLLISION_AGENT_COUNTS) + 4
 
 
 def build_suite_datasets(
@@ -157,7 +168,9 @@ def build_suite_datasets(
     sizes = sizes if sizes is not None else SuiteSizes()
     if not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(10)]
+    # Children of one SeedSequence: a stream added later leaves the earlier ones' bytes as they
+    # were (child k is the same whatever the count spawned).
+    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(12)]
     generic = GenericEpisodes(network, sim)
     interactions = InteractionEpisodes(network, sim, generic)
     map_hash = network.content_hash()
@@ -201,12 +214,24 @@ def build_suite_datasets(
     stage_done()
     inter_val = _interaction_records(interactions.build(streams[9], val_counts), "interaction-val")
     stage_done()
+    fleet = {
+        name: [
+            generic_record(network, spec, f"{prefix}-{n:02d}-{k % per_count:03d}", "generic")
+            for k, (n, spec) in enumerate(fleet_episodes(generic, stream, per_count))
+        ]
+        for name, prefix, stream, per_count in (
+            ("fleet-validation", "fleet-val", streams[10], sizes.fleet_validation_per_count),
+            ("fleet-test", "fleet-test", streams[11], sizes.fleet_test_per_count),
+        )
+    }
+    stage_done()
     return {
         "train-collision": dataset("train-collision", collision),
         "train-interaction": dataset("train-interaction", [inter_records[i] for i in train_idx]),
         "validation": dataset("validation", generic_val + inter_val),
         "test": dataset("test", generic_test + [test_interaction[i] for i in in_test]),
         "test-interaction": dataset("test-interaction", test_interaction),
+        **{name: dataset(name, records) for name, records in fleet.items()},
     }
 
 
@@ -315,7 +340,13 @@ def load_suite_dataset(
                 f"{manifest.get('format')!r}, version {manifest.get('version')!r}; expected "
                 f"{SUITE_FORMAT!r}, version {SUITE_VERSION})"
             )
-        entry = manifest["datasets"][name_or_path]
+        entries = manifest["datasets"]
+        if isinstance(entries, dict) and name_or_path not in entries:
+            raise DatasetError(
+                f"the suite in {directory} has no data set {name_or_path!r} (an earlier release "
+                f"built it): run `midas datasets build --out {directory}` to add it"
+            )
+        entry = entries[name_or_path]
         filename = entry["file"]
         if not isinstance(filename, str) or Path(filename).name != filename:
             raise DatasetError(
