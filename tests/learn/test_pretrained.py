@@ -15,7 +15,9 @@ from midas.learn import Trainer, preset
 from midas.learn.acting import TrainingSets
 from midas.learn.cards import (
     CARD_ROWS,
+    FLEET_CARD_ROWS,
     card_episode_values,
+    card_policy,
     list_policies,
     read_card,
     results_table,
@@ -34,14 +36,17 @@ from midas.scenarios.suite import write_suite
 from midas.sim import SimConfig
 from tests.learn.scenes import alone_record, collision_record
 
-SHIPPED = [(c["model"], c["seed"]) for c in list_policies()]
+#: The shipped policies by name and seed: each model's, and each fleet's (``midas-fleet``).
+SHIPPED = [(card_policy(c), c["seed"]) for c in list_policies(fleet=None)]
 
 
-@pytest.mark.parametrize(("model", "seed"), SHIPPED)
-def test_every_shipped_policy_scores_what_its_card_says(model: str, seed: int) -> None:
-    outcome, steps, card = check_policy(model, seed)
+@pytest.mark.parametrize(("policy", "seed"), SHIPPED)
+def test_every_shipped_policy_scores_what_its_card_says(policy: str, seed: int) -> None:
+    outcome, steps, card = check_policy(policy, seed)
     assert outcome == card["check"]["outcome"] and steps == card["check"]["steps"]
     assert {f"{name}@{noise}" for name, noise in CARD_ROWS} <= set(card["scores"])
+    if policy.endswith("-fleet"):
+        assert set(card["fleet_scores"]) == {f"{name}@all" for name in FLEET_CARD_ROWS}
 
 
 def test_the_shipped_set_is_consistent_and_small() -> None:
@@ -52,9 +57,9 @@ def test_the_shipped_set_is_consistent_and_small() -> None:
 
     if not SHIPPED:
         pytest.skip("no policies shipped in this tree")
-    for model in {m for m, _ in SHIPPED}:
-        assert model in MODELS
-        seeds = sorted(s for m, s in SHIPPED if m == model)
+    for policy in {m for m, _ in SHIPPED}:
+        assert policy.removesuffix("-fleet") in MODELS
+        seeds = sorted(s for m, s in SHIPPED if m == policy)
         assert seeds == list(range(len(seeds)))
     files = sorted(p.name for p in POLICY_DIR.iterdir() if p.is_file())
     expected = sorted(
@@ -71,7 +76,9 @@ def test_the_shipped_set_is_consistent_and_small() -> None:
 def test_names() -> None:
     assert parse_policy_name("midas") == ("midas", 0)
     assert parse_policy_name("social-attention/3") == ("social-attention", 3)
-    for bad in ("transformer", "midas/", "midas/x", "/2", ""):
+    assert parse_policy_name("midas-fleet") == ("midas-fleet", 0)
+    assert parse_policy_name("deepset-fleet/2") == ("deepset-fleet", 2)
+    for bad in ("transformer", "midas/", "midas/x", "/2", "", "fleet", "midas-fleet-fleet"):
         with pytest.raises(CheckpointError, match="unknown pretrained policy"):
             parse_policy_name(bad)
 
@@ -85,6 +92,8 @@ def _full_suite(out: Path) -> Path:
         "validation": [alone_record(100 + k) for k in range(12)],
         "test": [alone_record(200 + k) for k in range(8)],
         "test-interaction": [alone_record(300 + k) for k in range(6)],
+        "fleet-validation": [alone_record(400 + k) for k in range(4)],
+        "fleet-test": [alone_record(500 + k) for k in range(4)],
     }
     datasets = {
         name: Dataset(name, net.name, net.content_hash(), 0, tuple(records))
@@ -164,6 +173,59 @@ def test_export_load_and_check_round_trip(
         load_policy("mlp", 5, shipped)
     with pytest.raises(CheckpointError, match="no pretrained policy mlp/6; shipped: mlp/5"):
         load_policy("mlp", 6, shipped)
+
+
+def test_a_fleet_run_exports_as_a_fleet_policy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A run of ``controlled`` 2 exports as ``MODEL-fleet``: its card holds its single-ego rows
+    and its fleet rows (every vehicle learned); it loads and checks by that name only, and
+    beside a single-ego policy of the same model and seed neither replaces the other."""
+    suite = _full_suite(tmp_path / "suite")
+    shipped = tmp_path / "policies"
+    for controlled in (1, 2):
+        run = tmp_path / f"run{controlled}"
+        config = preset(
+            "smoke", "mlp", seed=5, mix=(0.0, 0.0, 1.0), total_steps=200, controlled=controlled
+        )
+        Trainer(config, run, TrainingSets.load(suite), progress=False, tensorboard=False).train()
+        assert (
+            main(
+                [
+                    "policies",
+                    "export",
+                    "--out",
+                    str(shipped),
+                    "--datasets-dir",
+                    str(suite),
+                    str(run),
+                ]
+            )
+            == 0
+        )
+    assert "mlp-fleet-seed5: test success" in capsys.readouterr().out
+    assert sorted(p.name for p in shipped.iterdir()) == sorted(
+        f"mlp{fleet}-seed5{suffix}"
+        for fleet in ("", "-fleet")
+        for suffix in (".pt", ".json", ".check.json.gz")
+    )
+    card = read_card(shipped / "mlp-fleet-seed5.json")
+    assert card_policy(card) == "mlp-fleet" and card["train_config"]["controlled"] == 2
+    row = card["fleet_scores"]["fleet-test@all"]
+    assert row["vehicles"] == 4 and row["success"] == 100.0  # four lone egos reach their goals
+    assert row["success_interval"] == [100.0, 100.0] and row["by_agents"]["0"]["vehicles"] == 4
+    assert "fleet_scores" not in read_card(shipped / "mlp-seed5.json")
+    _, loaded = load_policy("mlp-fleet", 5, shipped)
+    assert loaded == card
+    outcome, steps, _ = check_policy("mlp-fleet", 5, shipped)
+    assert (outcome, steps) == (card["check"]["outcome"], card["check"]["steps"])
+    assert [card_policy(c) for c in list_policies(shipped, fleet=None)] == ["mlp", "mlp-fleet"]
+    assert [card_policy(c) for c in list_policies(shipped)] == ["mlp"]
+    assert "| MLP fleet | validation | 0 | 1 |" in results_table(list_policies(shipped, fleet=None))
+    # A card under another policy's name is refused by that name.
+    (shipped / "mlp-seed5.json").write_bytes((shipped / "mlp-fleet-seed5.json").read_bytes())
+    with pytest.raises(CheckpointError, match="the card of mlp-fleet/5, not of mlp/5"):
+        load_policy("mlp", 5, shipped)
 
 
 @pytest.mark.parametrize("model", ["mlp", "midas"])

@@ -227,13 +227,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_policies_list(args: argparse.Namespace) -> int:
-    from midas.learn.cards import list_policies
+    from midas.learn.cards import card_policy, list_policies
 
-    cards = list_policies()
+    cards = list_policies(fleet=None)
     if not cards:
         print("no pretrained policies are shipped with this installation")
         return 0
-    width = max(len(f"pretrained:{c['model']}/{c['seed']}") for c in cards)
+    width = max(len(f"pretrained:{card_policy(c)}/{c['seed']}") for c in cards)
     print(f"{'policy':{width}s} {'steps':>6s}  success / collision / timeout (%), 1 trial, noise 0")
     print(f"{'':{width}s} {'':6s}  {'validation':>20s}  {'test':>20s}  {'test-interaction':>20s}")
     for c in cards:
@@ -245,13 +245,13 @@ def _cmd_policies_list(args: argparse.Namespace) -> int:
                 if row is None
                 else f"{row['success']:6.1f} /{row['collision']:5.1f} /{row['timeout']:5.1f}"
             )
-        name = f"pretrained:{c['model']}/{c['seed']}"
+        name = f"pretrained:{card_policy(c)}/{c['seed']}"
         print(f"{name:{width}s} {c['best_env_steps']:>6d}  " + "  ".join(cells))
     return 0
 
 
 def _cmd_policies_export(args: argparse.Namespace) -> int:
-    from midas.learn.cards import POLICY_DIR
+    from midas.learn.cards import POLICY_DIR, card_policy
 
     out = Path(args.out) if args.out else POLICY_DIR
     common.check_output_dir(str(out))
@@ -263,7 +263,8 @@ def _cmd_policies_export(args: argparse.Namespace) -> int:
         card = export_policy(run, datasets_dir=args.datasets_dir, directory=out)
         test = card["scores"]["test@0.0"]
         print(
-            f"{run} → {out}/{card['model']}-seed{card['seed']}: test success {test['success']:.1f}%, "
+            f"{run} → {out}/{card_policy(card)}-seed{card['seed']}: test success "
+            f"{test['success']:.1f}%, "
             f"collision {test['collision']:.1f}%, timeout {test['timeout']:.1f}%"
         )
     return 0
@@ -276,14 +277,15 @@ def _check_export_targets(runs: list[str], out: Path, force: bool) -> None:
     ``force``. A run whose record does not read is left to the export, which names its
     problem."""
     from midas.io import read_input
-    from midas.learn.cards import policy_stem, read_card
+    from midas.learn.cards import FLEET_SUFFIX, card_policy, is_fleet_config, policy_stem, read_card
 
     seen: dict[tuple[str, object], str] = {}
     for run in runs:
         try:
             config = json.loads(read_input(Path(run) / "run.json", "run record"))["config"]
-            key = (str(config["model"]), config["seed"])
-        except (MidasError, ValueError, KeyError, TypeError, RecursionError):
+            fleet = FLEET_SUFFIX if is_fleet_config(config) else ""
+            key = (str(config["model"]) + fleet, config["seed"])
+        except (MidasError, ValueError, KeyError, TypeError, RecursionError, AttributeError):
             continue
         if key in seen:
             raise MidasError(
@@ -302,7 +304,7 @@ def _check_export_targets(runs: list[str], out: Path, force: bool) -> None:
             continue
         try:
             theirs = read_card(card)
-            if (theirs["model"], theirs["seed"]) == key:
+            if (card_policy(theirs), theirs["seed"]) == key:
                 continue
         except MidasError:
             pass

@@ -25,16 +25,46 @@ CARD_FORMAT = "midas-policy-card"
 CARD_VERSION = 1
 
 
-def policy_stem(model: str, seed: int) -> str:
-    """File name stem of a shipped policy."""
-    return f"{model}-seed{seed}"
+#: A fleet policy (trained with ``controlled`` other than 1, issue 35) is named after its model
+#: with this suffix: ``pretrained:midas-fleet``, files ``midas-fleet-seed0.*``.
+FLEET_SUFFIX = "-fleet"
 
 
-def list_policies(directory: str | os.PathLike[str] = POLICY_DIR) -> list[dict[str, Any]]:
-    """The model cards of the shipped policies, by model (the paper's order) and seed."""
+def policy_stem(policy: str, seed: int) -> str:
+    """File name stem of a shipped policy (``policy``: a model, or a model and
+    :data:`FLEET_SUFFIX`)."""
+    return f"{policy}-seed{seed}"
+
+
+def is_fleet_config(train_config: dict[str, Any]) -> bool:
+    """Whether a run of this training configuration drove a fleet (``controlled`` not 1)."""
+    return bool(train_config.get("controlled", 1) != 1)
+
+
+def card_policy(card: dict[str, Any]) -> str:
+    """A card's policy name without the seed: its model, with :data:`FLEET_SUFFIX` for a
+    fleet."""
+    return str(card["model"]) + (FLEET_SUFFIX if is_fleet_config(card["train_config"]) else "")
+
+
+def list_policies(
+    directory: str | os.PathLike[str] = POLICY_DIR, fleet: bool | None = False
+) -> list[dict[str, Any]]:
+    """The model cards of the shipped policies, by model (the paper's order), then single-ego
+    before fleet, then seed: the single-ego ones (``fleet`` False, the paper's Table 1), the
+    fleet ones (True) or all (None)."""
     cards = [read_card(p) for p in sorted(Path(directory).glob("*-seed*.json"))]
+    if fleet is not None:
+        cards = [c for c in cards if is_fleet_config(c["train_config"]) == fleet]
     order = {m: k for k, m in enumerate(MODELS)}
-    return sorted(cards, key=lambda c: (order.get(c["model"], len(order)), c["seed"]))
+    return sorted(
+        cards,
+        key=lambda c: (
+            order.get(c["model"], len(order)),
+            is_fleet_config(c["train_config"]),
+            c["seed"],
+        ),
+    )
 
 
 def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -110,6 +140,13 @@ def card_problem(card: dict[str, Any]) -> str | None:
     for name, ok in checks:
         if not ok:
             return f"field {name!r} is missing or malformed ({short_repr(card.get(name))})"
+    fleet = card.get("fleet_scores", {})
+    if not isinstance(fleet, dict) or not all(
+        isinstance(row, dict)
+        and all(row.get(m) is None or rate(row[m]) for m in ("success", "collision", "timeout"))
+        for row in fleet.values()
+    ):
+        return "field 'fleet_scores' must map rows to objects of rates in [0, 100]"
     for key, row in card["scores"].items():
         if not isinstance(row, dict):
             return f"field 'scores.{key}' is not an object"
@@ -181,6 +218,52 @@ def card_scores(planner: Planner, sim: SimConfig, datasets: dict[str, Any]) -> d
     return scores
 
 
+#: The fleet rows on the card of a fleet policy: data sets driven with every vehicle learned.
+FLEET_CARD_ROWS: tuple[str, ...] = ("fleet-validation", "fleet-test", "test-interaction")
+
+
+def card_fleet_scores(planner: Any, sim: SimConfig, datasets: dict[str, Any]) -> dict[str, Any]:
+    """A fleet card's ``fleet_scores``: for each data set of :data:`FLEET_CARD_ROWS`, every
+    vehicle driven by ``planner`` (its ``act_on``), the per-vehicle success, collision and
+    timeout % with their 95 % intervals, the vehicles finished per simulated minute, the
+    collisions per 100 vehicles, and the rates of each number of agents
+    (:func:`midas.evaluate.fleet.fleet_metrics`)."""
+    from midas.evaluate.fleet import (
+        controlled_vehicles,
+        fleet_metrics,
+        fleet_metrics_by_agents,
+        fleet_rollout,
+    )
+    from midas.roads.resolve import builtin_map
+
+    road = builtin_map()
+    rates = ("success", "collision", "timeout")
+    scores: dict[str, Any] = {}
+    for name in FLEET_CARD_ROWS:
+        dataset = datasets[name]
+        specs = dataset.specs
+        learned = controlled_vehicles(specs, sim.max_agents, count=sim.max_agents)
+        records = fleet_rollout(road, sim, planner.act_on, specs, learned)
+        every = fleet_metrics(records, sim.dt)
+        scores[f"{name}@all"] = {
+            "dataset_hash": dataset.content_hash(),
+            "vehicles": every["all"]["vehicles"],
+            **{k: every["all"][k] for k in rates},
+            **{f"{k}_interval": every["all"][f"{k}_interval"] for k in rates},
+            "finished_per_minute": every["finished_per_minute"],
+            "collisions_per_100_vehicles": every["collisions"]["per_100_vehicles"],
+            "by_agents": {
+                n: {
+                    "vehicles": m["all"]["vehicles"],
+                    **{k: m["all"][k] for k in rates},
+                    "finished_per_minute": m["finished_per_minute"],
+                }
+                for n, m in fleet_metrics_by_agents(records, specs, sim.dt).items()
+            },
+        }
+    return scores
+
+
 def card_episode_values(row: dict[str, Any], where: str) -> dict[str, Any] | None:
     """The per-episode metrics of a card row ((E,) arrays, :func:`per_episode_metrics`), or
     None for a row without them (a card written before they were recorded).
@@ -240,10 +323,11 @@ def results_table(cards: list[dict[str, Any]], datasets: tuple[str, ...] | None 
         text = f"{statistics.fmean(known):.2f} ± {std:.2f}"
         return text + (f" [{interval.low:.2f}, {interval.high:.2f}]" if interval else "")
 
-    for model in MODELS:
-        group = [c for c in cards if c["model"] == model]
-        if not group:
-            continue
+    for model, fleet in ((m, f) for m in MODELS for f in (False, True)):
+        group = [
+            c for c in cards if c["model"] == model and is_fleet_config(c["train_config"]) == fleet
+        ]
+        label = MODEL_DISPLAY_NAMES[model] + (" fleet" if fleet else "")
         for name, noise in CARD_ROWS:
             if datasets is not None and name not in datasets:
                 continue
@@ -253,7 +337,8 @@ def results_table(cards: list[dict[str, Any]], datasets: tuple[str, ...] | None 
                 continue
             rows = [c["scores"][key] for c in found]
             per_seed = [
-                card_episode_values(c["scores"][key], f"{model}/{c['seed']} {key}") for c in found
+                card_episode_values(c["scores"][key], f"{card_policy(c)}/{c['seed']} {key}")
+                for c in found
             ]
             intervals: dict[str, Any] = {}
             if (
@@ -263,7 +348,5 @@ def results_table(cards: list[dict[str, Any]], datasets: tuple[str, ...] | None 
                 stacked = {m: np.stack([v[m] for v in per_seed if v is not None]) for m in metrics}
                 intervals = metric_intervals(stacked)
             cells = " | ".join(cell([r.get(m) for r in rows], intervals.get(m)) for m in metrics)
-            lines.append(
-                f"| {MODEL_DISPLAY_NAMES[model]} | {name} | {noise:g} | {len(rows)} | {cells} |"
-            )
+            lines.append(f"| {label} | {name} | {noise:g} | {len(rows)} | {cells} |")
     return "\n".join(lines)

@@ -37,9 +37,14 @@ from midas.learn.cards import (
     CARD_METRICS,
     CARD_ROWS,
     CARD_VERSION,
+    FLEET_CARD_ROWS,
+    FLEET_SUFFIX,
     POLICY_DIR,
     card_action_heads,
+    card_fleet_scores,
+    card_policy,
     card_scores,
+    is_fleet_config,
     list_policies,
     policy_stem,
     read_card,
@@ -52,18 +57,21 @@ from midas.planners.base import Planner, make_planner
 from midas.sim.config import SimConfig
 from midas.validate import is_finite_number
 
-_NAME = re.compile(r"^(?P<model>[a-z-]+)(?:/(?P<seed>\d+))?$")
+_NAME = re.compile(r"^(?P<policy>[a-z-]+)(?:/(?P<seed>\d+))?$")
+#: The names a shipped policy may have before its seed: each model, and each model's fleet.
+POLICY_NAMES: tuple[str, ...] = (*MODELS, *(m + FLEET_SUFFIX for m in MODELS))
 
 
 def parse_policy_name(text: str) -> tuple[str, int]:
-    """``midas`` → ("midas", 0); ``midas/2`` → ("midas", 2)."""
+    """``midas`` → ("midas", 0); ``midas/2`` → ("midas", 2); ``midas-fleet`` → ("midas-fleet",
+    0): the policy (a model, or a model's fleet) and the seed."""
     match = _NAME.match(text)
-    if match is None or match["model"] not in MODELS:
+    if match is None or match["policy"] not in POLICY_NAMES:
         raise CheckpointError(
-            f"unknown pretrained policy {text!r}: expected MODEL or MODEL/SEED with MODEL one of "
-            f"{', '.join(MODELS)}"
+            f"unknown pretrained policy {text!r}: expected NAME or NAME/SEED with NAME a model "
+            f"({', '.join(MODELS)}) or a model's fleet (MODEL{FLEET_SUFFIX})"
         )
-    return match["model"], int(match["seed"] or 0)
+    return match["policy"], int(match["seed"] or 0)
 
 
 def _sha256(data: bytes) -> str:
@@ -71,20 +79,28 @@ def _sha256(data: bytes) -> str:
 
 
 def load_policy(
-    model: str, seed: int = 0, directory: str | os.PathLike[str] = POLICY_DIR
+    policy: str, seed: int = 0, directory: str | os.PathLike[str] = POLICY_DIR
 ) -> tuple[QNetwork, dict[str, Any]]:
-    """The shipped policy ``model``/``seed`` and its card.
+    """The shipped policy ``policy``/``seed`` (``policy`` a model, or a model's fleet) and its
+    card.
 
     Raises:
-        CheckpointError: if it is not shipped, or its weights do not match the card's hash or the
-            network.
+        CheckpointError: if it is not shipped, its card is of another policy, or its weights do
+            not match the card's hash or the network.
     """
-    stem = Path(directory) / policy_stem(model, seed)
+    stem = Path(directory) / policy_stem(policy, seed)
     card_path, weights_path = stem.with_suffix(".json"), stem.with_suffix(".pt")
     if not card_path.is_file() or not weights_path.is_file():
-        shipped = ", ".join(f"{c['model']}/{c['seed']}" for c in list_policies(directory))
-        raise CheckpointError(f"no pretrained policy {model}/{seed}; shipped: {shipped or 'none'}")
+        shipped = ", ".join(
+            f"{card_policy(c)}/{c['seed']}" for c in list_policies(directory, fleet=None)
+        )
+        raise CheckpointError(f"no pretrained policy {policy}/{seed}; shipped: {shipped or 'none'}")
     card = read_card(card_path)
+    if (card_policy(card), card["seed"]) != (policy, seed):
+        raise CheckpointError(
+            f"{card_path}: the card of {card_policy(card)}/{card['seed']}, not of {policy}/{seed}"
+        )
+    model = str(card["model"])
     data = weights_path.read_bytes()
     if _sha256(data) != card.get("weights_sha256"):
         raise CheckpointError(f"{weights_path}: its contents do not match the card's SHA-256")
@@ -107,8 +123,8 @@ def pretrained_planner(name: str, sim: SimConfig, device: str = "cpu") -> QNetwo
             shape than ``sim`` gives.
     """
     require_device(device)
-    model, seed = parse_policy_name(name)
-    network, card = load_policy(model, seed)
+    policy, seed = parse_policy_name(name)
+    network, card = load_policy(policy, seed)
     shape = (int(card["num_rows"]), int(card["num_features"]))
     if shape != (sim.max_agents, sim.num_features):
         raise CheckpointError(
@@ -117,7 +133,7 @@ def pretrained_planner(name: str, sim: SimConfig, device: str = "cpu") -> QNetwo
         )
     return QNetworkPlanner(
         network.to(device),
-        name=f"pretrained:{model}/{seed}",
+        name=f"pretrained:{policy}/{seed}",
         device=device,
         action_heads=card_action_heads(card),
     )
@@ -168,20 +184,20 @@ def rescore_policies(
     from midas.scenarios.suite import load_suite_dataset
 
     changed = []
-    for card in list_policies(directory):
+    for card in list_policies(directory, fleet=None):
         if all("outcomes" in row for row in card["scores"].values()):
             continue
-        network, _ = load_policy(card["model"], card["seed"], directory)
+        network, _ = load_policy(card_policy(card), card["seed"], directory)
         sim = SimConfig.from_dict(card["sim_config"])
         planner = QNetworkPlanner(
             network,
-            name=f"pretrained:{card['model']}/{card['seed']}",
+            name=f"pretrained:{card_policy(card)}/{card['seed']}",
             action_heads=card_action_heads(card),
         )
         road = builtin_map()
         datasets = {n: load_suite_dataset(n, road, datasets_dir, sim) for n, _ in CARD_ROWS}
         scores = card_scores(planner, sim, datasets)
-        stem = Path(directory) / policy_stem(card["model"], card["seed"])
+        stem = Path(directory) / policy_stem(card_policy(card), card["seed"])
         for key, row in scores.items():
             old = card["scores"].get(key, {})
             if any(old.get(k) != row[k] for k in ("dataset_hash", *CARD_METRICS)):
@@ -223,8 +239,10 @@ def export_policy(
     """Evaluate the best policy of a training run and write it as a shipped policy.
 
     Reads ``run_dir/best.pt`` and ``run_dir/run.json``; evaluates the policy (1 trial) on every
-    row of :data:`~midas.learn.cards.CARD_ROWS` and on its check episodes; writes the weights, the
-    card and the check episodes into ``directory``; returns the card.
+    row of :data:`~midas.learn.cards.CARD_ROWS` and on its check episodes (as the single ego),
+    a fleet run's policy also as a fleet on :data:`~midas.learn.cards.FLEET_CARD_ROWS` (the card's
+    ``fleet_scores``; its files named ``MODEL-fleet-seedS``); writes the weights, the card and the
+    check episodes into ``directory``; returns the card.
     """
     from midas.evaluate.runner import rollout
     from midas.learn.trainer import spread_indices
@@ -255,8 +273,11 @@ def export_policy(
     )
     sim = SimConfig.from_dict(data["sim_config"])
     road = builtin_map()
-    datasets = {name: load_suite_dataset(name, road, datasets_dir, sim) for name, _ in CARD_ROWS}
+    fleet = is_fleet_config(config)
+    names = {name for name, _ in CARD_ROWS} | (set(FLEET_CARD_ROWS) if fleet else set())
+    datasets = {name: load_suite_dataset(name, road, datasets_dir, sim) for name in sorted(names)}
     scores = card_scores(planner, sim, datasets)
+    fleet_scores = card_fleet_scores(planner, sim, datasets) if fleet else None
     validation = datasets["validation"]
     check = validation.subset("check", spread_indices(len(validation), CHECK_EPISODES))
     rec = rollout(road, sim, planner, check.specs)
@@ -266,7 +287,7 @@ def export_policy(
     weights = buffer.getvalue()
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
-    stem = out / policy_stem(model, seed)
+    stem = out / policy_stem(model + (FLEET_SUFFIX if fleet else ""), seed)
     card = {
         "format": CARD_FORMAT,
         "version": CARD_VERSION,
@@ -285,6 +306,7 @@ def export_policy(
         "train_wall_s": sum(record["timing"][k] for k in ("acting_s", "updates_s", "validation_s")),
         "dataset_hashes": data.get("dataset_hashes", {}),
         "scores": scores,
+        **({"fleet_scores": fleet_scores} if fleet_scores is not None else {}),
         "history": record["history"],
         "check": {
             "outcome": [int(v) for v in rec.outcome],
@@ -300,19 +322,19 @@ def export_policy(
 
 
 def check_policy(
-    model: str, seed: int = 0, directory: str | os.PathLike[str] = POLICY_DIR
+    policy: str, seed: int = 0, directory: str | os.PathLike[str] = POLICY_DIR
 ) -> tuple[list[int], list[int], dict[str, Any]]:
-    """Re-evaluate a shipped policy on its check episodes: (outcomes, lengths, card); a policy is
-    intact when they equal the card's ``check``."""
+    """Re-evaluate a shipped policy on its check episodes (as the single ego, a fleet policy
+    too): (outcomes, lengths, card); a policy is intact when they equal the card's ``check``."""
     from midas.evaluate.runner import rollout
     from midas.roads.resolve import builtin_map
     from midas.scenarios.datasets import load_dataset
     from midas.sim.config import SimConfig
 
-    network, card = load_policy(model, seed, directory)
+    network, card = load_policy(policy, seed, directory)
     sim = SimConfig.from_dict(card["sim_config"])
     road = builtin_map()
-    stem = Path(directory) / policy_stem(model, seed)
+    stem = Path(directory) / policy_stem(policy, seed)
     episodes = load_dataset(Path(f"{stem}.check.json.gz"), road, sim)
     rec = rollout(
         road, sim, QNetworkPlanner(network, action_heads=card_action_heads(card)), episodes.specs
