@@ -194,6 +194,11 @@ class Buffers(NamedTuple):
         near: (B, N) bool, scratch: the vehicles whose boxes meet the one of the pair scan.
         order: (B, N) int64, scratch: the observed vehicles, nearest first.
         dist: (B, N) float64, metres, scratch: their distances.
+        waypoints: (B, N, K, 2) float64, metres, scratch: each vehicle's K route waypoints in
+            the map's frame, as the observations of one scene computed them (K =
+            ``num_waypoints``; shared by the observers of a fleet).
+        waypoints_ready: (B, N) bool, scratch: which vehicles' ``waypoints`` are those of the
+            scene being observed.
     """
 
     obs: NDArray[np.float32]
@@ -213,6 +218,8 @@ class Buffers(NamedTuple):
     near: NDArray[np.bool_]
     order: NDArray[np.int64]
     dist: NDArray[np.float64]
+    waypoints: NDArray[np.float64]
+    waypoints_ready: NDArray[np.bool_]
 
     @classmethod
     def empty(cls, num_worlds: int, config: SimConfig) -> Buffers:
@@ -236,6 +243,8 @@ class Buffers(NamedTuple):
             near=np.zeros((B, N), np.bool_),
             order=np.zeros((B, N), np.int64),
             dist=np.zeros((B, N), np.float64),
+            waypoints=np.zeros((B, N, config.num_waypoints, 2), np.float64),
+            waypoints_ready=np.zeros((B, N), np.bool_),
         )
 
 

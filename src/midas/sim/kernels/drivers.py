@@ -16,9 +16,16 @@ from numba import njit, prange
 
 from midas.sim.kernels.layout import RUNNING
 from midas.sim.kernels.load import load_world
-from midas.sim.kernels.observe import observe_world
+from midas.sim.kernels.observe import new_scene, observe_world
 from midas.sim.kernels.predict import fill_horizon_world, predict_world
 from midas.sim.kernels.step import step_vehicles_world, step_world
+
+
+@njit(cache=True)
+def observe_ego(st, buf, c, b):
+    """The ego's observation of world b into ``buf.obs[b]`` and ``buf.mask[b]``, afresh."""
+    new_scene(buf, b)
+    observe_world(st, buf, c, b, 0, buf.obs[b], buf.mask[b])
 
 
 def _make_drivers(parallel: bool):
@@ -33,7 +40,7 @@ def _make_drivers(parallel: bool):
                 fill_horizon_world(st, c, b)
                 predict_world(st, buf, c, b)
                 if observe:
-                    observe_world(st, buf, c, b, 0, buf.obs[b], buf.mask[b])
+                    observe_ego(st, buf, c, b)
 
     def load_batch(st, buf, c, worlds, episodes, pack):
         """Episode ``episodes[m]`` of ``pack`` into world ``worlds[m]`` ((M,) int64 each, the
@@ -43,7 +50,7 @@ def _make_drivers(parallel: bool):
             load_world(st, buf, b, pack, episodes[m])
             fill_horizon_world(st, c, b)
             predict_world(st, buf, c, b)
-            observe_world(st, buf, c, b, 0, buf.obs[b], buf.mask[b])
+            observe_ego(st, buf, c, b)
 
     def step_batch(st, buf, c, ego_action, observe):
         """The single-agent step of every world, the ego taking ``ego_action`` ((B,) int64); then,
@@ -55,13 +62,13 @@ def _make_drivers(parallel: bool):
             if running:
                 predict_world(st, buf, c, b)
                 if observe:
-                    observe_world(st, buf, c, b, 0, buf.obs[b], buf.mask[b])
+                    observe_ego(st, buf, c, b)
 
     def observe_batch(st, buf, c, which):
         """The ego's observation into ``buf.obs`` and ``buf.mask`` for the worlds of ``which``."""
         for b in loop(which.shape[0]):
             if which[b]:
-                observe_world(st, buf, c, b, 0, buf.obs[b], buf.mask[b])
+                observe_ego(st, buf, c, b)
 
     def step_vehicles_batch(st, buf, c, actions, controlled, every_vehicle):
         """The multi-agent step of every world (``actions`` (B, N) int64 for the vehicles of
@@ -75,8 +82,10 @@ def _make_drivers(parallel: bool):
 
     def observe_vehicles_batch(st, buf, c, observers, obs, mask):
         """Observations from vehicles ``observers`` ((B, M) int64, −1: none) into ``obs``
-        ((B, M, N, F) float32) and ``mask`` ((B, M, N) bool)."""
+        ((B, M, N, F) float32) and ``mask`` ((B, M, N) bool); the observers of a world share its
+        vehicles' waypoints."""
         for b in loop(observers.shape[0]):
+            new_scene(buf, b)
             for m in range(observers.shape[1]):
                 e = observers[b, m]
                 if e < 0:

@@ -31,6 +31,11 @@ def observe_world(
     multi-agent env) into ``obs`` ((N, F) float32) and ``mask`` ((N,) bool): rows of that vehicle
     (row 0) and the other vehicles in its range, nearest first.
 
+    Each observed vehicle's route waypoints are computed in the map's frame once per scene
+    (``buf.waypoints``) and then turned into the observer's frame: the caller clears
+    ``buf.waypoints_ready[b]`` (:func:`new_scene`) whenever world b has changed since its last
+    observation; the many observers of one scene (a fleet's) share them.
+
     Features are in that vehicle's frame (x forward, y left), scaled and clipped to [−1, 1]; their
     groups are :data:`midas.sim.config.FEATURE_GROUPS` (the columns of each:
     ``World.feature_slices``).
@@ -41,6 +46,7 @@ def observe_world(
     s, lane_slot, speed = st.s[b], st.lane_slot[b], st.speed[b]
     active, moving, horizon, ttc = st.active[b], st.moving[b], st.horizon[b], st.ttc[b]
     order, dist = buf.order[b], buf.dist[b]
+    waypoints, ready = buf.waypoints[b], buf.waypoints_ready[b]
     n_slots = active.shape[0]
     n_feat = obs.shape[1]
     for r in range(n_slots):
@@ -93,13 +99,20 @@ def observe_world(
             obs[r, feat_off[F_HEAD]] = math.cos(hj - he)
             obs[r, feat_off[F_HEAD] + 1] = math.sin(hj - he)
         if feat_off[F_WP] >= 0:
-            n = route_n[j]
-            goal = route_start[j, n]
-            slot = lane_slot[j]
+            if not ready[j]:
+                n = route_n[j]
+                goal = route_start[j, n]
+                slot = lane_slot[j]
+                for k in range(num_waypoints):
+                    sk = min(s[j] + (k + 1) * spacing, goal)
+                    x, y, _h, slot = route_pose(
+                        lane_params, route_lane[j], route_start[j], n, slot, sk
+                    )
+                    waypoints[j, k, 0] = x
+                    waypoints[j, k, 1] = y
+                ready[j] = True
             for k in range(num_waypoints):
-                sk = min(s[j] + (k + 1) * spacing, goal)
-                x, y, _h, slot = route_pose(lane_params, route_lane[j], route_start[j], n, slot, sk)
-                dx, dy = x - xe, y - ye
+                dx, dy = waypoints[j, k, 0] - xe, waypoints[j, k, 1] - ye
                 obs[r, feat_off[F_WP] + 2 * k] = _clip1((ce * dx + se * dy) / pscale)
                 obs[r, feat_off[F_WP] + 2 * k + 1] = _clip1((-se * dx + ce * dy) / pscale)
         if feat_off[F_TTC] >= 0:
@@ -108,6 +121,12 @@ def observe_world(
                 obs[r, feat_off[F_TTC] + q] = 1.0 if tau == np.inf else math.tanh(tau / 2.0)
         if feat_off[F_GAP] >= 0 and j != ego:
             obs[r, feat_off[F_GAP]] = math.tanh((dist[r - 1] - 2.0 * radius) / 2.0)
+
+
+@njit(cache=True)
+def new_scene(buf: Buffers, b: int) -> None:
+    """Forget the waypoints that observations of world b computed (it has changed since)."""
+    buf.waypoints_ready[b] = False
 
 
 @njit(cache=True, inline="always")
