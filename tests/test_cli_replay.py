@@ -215,3 +215,65 @@ def test_eval_replay_flags_are_checked_before_the_work(
             main([*argv, "--replay", str(replays), *extra])
         assert exc.value.code == 2
         assert message in capsys.readouterr().err
+
+
+def test_eval_controlled_writes_replays_of_a_fleet(
+    tmp_path: Path, suite: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from midas.roads import builtin_map
+    from midas.scenarios.datasets import load_dataset
+
+    dataset = load_dataset(suite / "fleet-validation.json.gz", builtin_map())
+    argv = ["eval", "--dataset", "fleet-validation", "--datasets-dir", str(suite)]
+    replays = tmp_path / "fleet"
+    fleet = [*argv, "--controlled", "all", "--replay", str(replays), "--replay-count", "2"]
+    assert main([*fleet, "--planner", "pretrained:deepset"]) == 0
+    assert f"wrote 2 replay page(s) to {replays}" in capsys.readouterr().out
+    chosen = dataset.episodes[:2]
+    names = sorted(p.name for p in replays.iterdir())
+    assert names == sorted([f"{ep.id}.html" for ep in chosen] + ["index.html"])
+    for ep in chosen:
+        data = _data(replays / f"{ep.id}.html")
+        vehicles = len(ep.spec.vehicles)
+        # Every vehicle learned; slot 0 the followed one, in every frame.
+        assert data["learned"][:vehicles] == [True] * vehicles and not any(
+            data["learned"][vehicles:]
+        )
+        assert "learned" in data["colours"] and len(data["poses"]) == data["steps"] + 1
+        assert all(frame[0] is not None for frame in data["poses"])
+        info = dict(data["info"])
+        assert info["followed"] == (
+            f"vehicle id {data['agent_id'][0]}, the last to finish (learned)"
+        )
+        assert info["learned"] == f"{vehicles} of {vehicles}" and info["controlled"] == "all"
+        assert data["outcome"] in info["outcome"] and data["q_values"] is None
+    index = (replays / "index.html").read_text(encoding="utf-8")
+    assert all(f'href="{ep.id}.html"' in index for ep in chosen)
+    # The all-Oracle fleet: no learned vehicle; the first episode by default.
+    oracle = tmp_path / "oracle"
+    assert main([*argv, "--planner", "oracle", "--controlled", "all", "--replay", str(oracle)]) == 0
+    capsys.readouterr()
+    (page,) = [p for p in oracle.iterdir() if p.name != "index.html"]
+    data = _data(page)
+    assert page.name == f"{chosen[0].id}.html" and not any(data["learned"])
+    assert dict(data["info"])["followed"].endswith("the last to finish (Oracle)")
+
+
+def test_eval_controlled_refuses_a_replay_trial_in_one_line(
+    tmp_path: Path, suite: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["eval", "--planner", "oracle", "--dataset", "fleet-validation", "--controlled", "all"]
+    argv += ["--datasets-dir", str(suite)]
+    replays = tmp_path / "replays"
+    for extra, message in (
+        (
+            ["--replay", str(replays), "--replay-trial", "0"],
+            "--replay-trial: not with --controlled",
+        ),
+        (["--replay-count", "2"], "--replay-count: give --replay DIR too"),
+        (["--replay", str(replays), "--replay-episodes", "nope"], "no episode 'nope'"),
+    ):
+        assert main([*argv, *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, (extra, err)
+    assert not replays.exists()  # refused before any work

@@ -16,6 +16,7 @@ from midas.scenarios.collision import collision_episodes
 from midas.scenarios.generic import GenericEpisodes
 from midas.sim import SimConfig
 from midas.sim import kernels as K
+from midas.sim.world import World
 from tests.learn.scenes import NET, alone_record
 
 SIM = SimConfig()
@@ -103,6 +104,38 @@ def test_results_do_not_depend_on_the_batch() -> None:
     for name in ("outcome", "partner", "finish_step", "steps"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert (a.outcome != K.RUNNING).all()
+
+
+def test_a_hook_sees_every_step_and_changes_nothing() -> None:
+    """A recorder beside the rollout: each batch's steps before and after, in order, and the
+    records bit for bit those of a rollout without one."""
+    specs = [GenericEpisodes(NET).draw(np.random.default_rng(k), 6) for k in range(3)]
+    learned = controlled_vehicles(specs, N, share=0.5, seed=3)
+
+    class Steps:
+        def __init__(self) -> None:
+            self.calls: list[tuple[str, int, int]] = []
+
+        def before_step(
+            self, world: World, first: int, actions: np.ndarray, controlled: np.ndarray
+        ) -> None:
+            assert actions.shape == controlled.shape == (world.num_worlds, N)
+            rows = min(world.num_worlds, len(specs) - first)
+            np.testing.assert_array_equal(controlled[:rows], learned[first : first + rows])
+            self.calls.append(("before", first, int(world.state.t.max())))
+
+        def after_step(self, world: World, first: int) -> None:
+            self.calls.append(("after", first, int(world.state.t.max())))
+
+    hook = Steps()
+    seen = fleet_rollout(NET, SIM, _always(1), specs, learned, num_worlds=2, hook=hook)
+    plain = fleet_rollout(NET, SIM, _always(1), specs, learned, num_worlds=2)
+    for name in ("outcome", "learned", "partner", "finish_step", "steps"):
+        np.testing.assert_array_equal(getattr(seen, name), getattr(plain, name))
+    first_batch = int(plain.steps[:2].max())
+    assert len(hook.calls) == 2 * (first_batch + int(plain.steps[2]))
+    assert hook.calls[:2] == [("before", 0, 0), ("after", 0, 1)]
+    assert hook.calls[2 * first_batch] == ("before", 2, 0)
 
 
 def test_controlled_vehicles_by_count_and_share() -> None:

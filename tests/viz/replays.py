@@ -47,3 +47,17 @@ def q_network_replay() -> Replay:
     return generic_replay(
         network(), SIM, QNetworkPlanner(net, name="mlp (untrained)"), spec(), SEED
     )
+
+
+@cache
+def fleet_replay() -> Replay:
+    """The same episode as a fleet's: half its vehicles always go, the Oracle drives the rest."""
+    from midas.evaluate.fleet import controlled_vehicles
+    from midas.evaluate.fleet_replay import fleet_replays
+
+    def always_go(obs: np.ndarray, mask: np.ndarray, beta: np.ndarray) -> np.ndarray:
+        return np.ones(len(obs), np.int64)
+
+    learned = controlled_vehicles([spec()], SIM.max_agents, share=0.5, seed=0)
+    title = "always go · fleet of the generic episode"
+    return fleet_replays(network(), SIM, always_go, [spec()], learned, [title], [()])[0]

@@ -12,9 +12,9 @@ import pytest
 from numpy.typing import NDArray
 
 from midas.viz.html import Replay, save_replay
-from midas.viz.style import BACKGROUND_RGB, EGO_RGB, LANE_RGB, ROAD_RGB
+from midas.viz.style import AGENT_RGB, BACKGROUND_RGB, EGO_RGB, LANE_RGB, LEARNED_RGB, ROAD_RGB
 from tests.viz.browser import Chromium, find_chromium
-from tests.viz.replays import SIM, network, oracle_replay, q_network_replay
+from tests.viz.replays import SIM, fleet_replay, network, oracle_replay, q_network_replay
 
 WIDTH, HEIGHT = 1280, 960
 
@@ -175,6 +175,31 @@ def test_the_ttc_and_q_value_panels_follow_the_frame(browser: Chromium, tmp_path
     # A rule-based planner's page says it has no Q-values.
     _open(browser, _page(tmp_path, oracle_replay(), "oracle.html"))
     assert "rule-based" in browser.evaluate("document.getElementById('qvalues').innerText")
+    assert browser.errors() == []
+
+
+def test_a_fleet_page_draws_its_learned_vehicles_and_follows_one(
+    browser: Chromium, tmp_path: Path
+) -> None:
+    replay = fleet_replay()
+    assert replay.learned is not None and replay.learned[1:].any() and (~replay.learned).any()
+    _open(browser, _page(tmp_path, replay, "fleet.html"))
+    assert browser.errors() == []
+    area = _map_area(browser, browser.screenshot())
+    assert _pixels_near(area, LEARNED_RGB, 20) > 20 and _pixels_near(area, AGENT_RGB, 20) > 20
+    legend = browser.evaluate("document.getElementById('legend').innerText")
+    assert "followed" in legend and "learned" in legend and "Oracle" in legend
+    assert "followed's action" in browser.evaluate("document.getElementById('step').innerText")
+    assert "fleet" in browser.evaluate("document.getElementById('qvalues').innerText")
+    follow = browser.evaluate("document.getElementById('follow').parentElement.innerText")
+    assert follow.strip() == "follow the followed vehicle"
+    browser.click("#last")
+    assert _frame(browser) == replay.num_steps
+    # A single ego's page keeps its words and colours.
+    _open(browser, _page(tmp_path, oracle_replay(), "single.html"))
+    legend = browser.evaluate("document.getElementById('legend').innerText")
+    assert "ego" in legend and "learned" not in legend and "followed" not in legend
+    assert _pixels_near(_map_area(browser, browser.screenshot()), LEARNED_RGB, 20) == 0
     assert browser.errors() == []
 
 

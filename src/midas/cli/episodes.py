@@ -170,7 +170,8 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         default=None,
         metavar="DIR",
         help="also write an HTML replay page of chosen episodes (--replay-episodes or "
-        "--replay-count; default: the first) into DIR, with an index.html",
+        "--replay-count; default: the first) into DIR, with an index.html; with --controlled, "
+        "each page follows the episode's last vehicle to finish",
     )
     chosen = p.add_mutually_exclusive_group()
     chosen.add_argument(
@@ -193,7 +194,8 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         type=non_negative_int,
         default=None,
         metavar="T",
-        help="the trial replayed (default: 0), as the evaluation ran it",
+        help="the trial replayed (default: 0), as the evaluation ran it (not with "
+        "--controlled: a fleet runs one trial)",
     )
     p.add_argument(
         "--controlled",
@@ -374,35 +376,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         return _fleet_evaluation(args)
     if args.trials is None:
         args.trials = 4 if args.action_noise > 0 or args.epsilon > 0 else 1
-    replay_flags = [
-        flag
-        for flag, value in (
-            ("--replay-episodes", args.replay_episodes),
-            ("--replay-count", args.replay_count),
-            ("--replay-trial", args.replay_trial),
+    _check_replay_flags(args)
+    if args.replay is not None and (args.replay_trial or 0) >= args.trials:
+        raise MidasError(
+            f"--replay-trial {args.replay_trial}: the evaluation runs trials 0–"
+            f"{args.trials - 1} (--trials {args.trials})"
         )
-        if value is not None
-    ]
-    if args.replay is None and replay_flags:
-        raise MidasError(f"{', '.join(replay_flags)}: give --replay DIR too (where to write)")
-    if args.replay is not None:
-        common.check_output_dir(args.replay)
-        if (args.replay_trial or 0) >= args.trials:
-            raise MidasError(
-                f"--replay-trial {args.replay_trial}: the evaluation runs trials 0–"
-                f"{args.trials - 1} (--trials {args.trials})"
-            )
     network = common.network(args.map)
     sim = SimConfig()
     dataset = load_suite_dataset(args.dataset, network, args.datasets_dir, sim)
     dataset = dataset.with_tie_break(args.tie_break)
-    replayed: list[int] = []
-    if args.replay is not None:
-        from midas.evaluate.replay import select_episodes
-
-        replayed = select_episodes(dataset, args.replay_episodes, args.replay_count)
-        for name in replay_file_names(dataset, replayed, args.replay_trial or 0):
-            args.outputs.claim(Path(args.replay) / name)  # the directory is checked above
+    replayed = _claim_replays(args, dataset, args.replay_trial or 0)
     options = EvalOptions(
         trials=args.trials,
         action_noise=args.action_noise,
@@ -449,7 +433,7 @@ def _fleet_evaluation(args: argparse.Namespace) -> int:
             ("--ego-beta", args.ego_beta is not None),
             ("--epsilon", args.epsilon > 0),
             ("--records", args.records is not None),
-            ("--replay", args.replay is not None),
+            ("--replay-trial", args.replay_trial is not None),
         )
         if given
     ]
@@ -458,10 +442,12 @@ def _fleet_evaluation(args: argparse.Namespace) -> int:
             f"{', '.join(lone)}: not with --controlled (a fleet runs each episode once, every "
             "vehicle with its own β, greedy)"
         )
+    _check_replay_flags(args)
     network = common.network(args.map)
     sim = SimConfig(action_noise=args.action_noise)
     dataset = load_suite_dataset(args.dataset, network, args.datasets_dir, SimConfig())
     dataset = dataset.with_tie_break(args.tie_break)
+    replayed = _claim_replays(args, dataset, 0)
     planner = named_planner(args.planner, sim, args.device)
     policy = getattr(planner, "act_on", None)
     if policy is None and args.planner != "oracle":
@@ -481,8 +467,9 @@ def _fleet_evaluation(args: argparse.Namespace) -> int:
         count = sim.max_agents if args.controlled == CONTROLLED_ALL else int(args.controlled)
         learned = controlled_vehicles(specs, sim.max_agents, count=count)
     records = fleet_rollout(network, sim, policy, specs, learned, num_worlds=args.worlds)
+    name = planner.name if policy is not None else "oracle"
     result = {
-        "planner": planner.name if policy is not None else "oracle",
+        "planner": name,
         "dataset": dataset.name,
         "dataset_hash": dataset.content_hash(),
         "controlled": args.controlled,
@@ -492,6 +479,8 @@ def _fleet_evaluation(args: argparse.Namespace) -> int:
         "by_agents": fleet_metrics_by_agents(records, specs, sim.dt),
     }
     common.emit_json(args.json, result)
+    if args.replay is not None:
+        _write_fleet_replays(args, network, sim, policy, name, dataset, replayed, learned)
     if args.json == STDOUT:
         return 0
     print(
@@ -555,6 +544,36 @@ def _print_evaluation(result: dict[str, Any]) -> None:
         print(row(kind, m))
 
 
+def _check_replay_flags(args: argparse.Namespace) -> None:
+    """Refuse a choice of replays without ``--replay DIR``, or a DIR that cannot be one."""
+    replay_flags = [
+        flag
+        for flag, value in (
+            ("--replay-episodes", args.replay_episodes),
+            ("--replay-count", args.replay_count),
+            ("--replay-trial", args.replay_trial),
+        )
+        if value is not None
+    ]
+    if args.replay is None and replay_flags:
+        raise MidasError(f"{', '.join(replay_flags)}: give --replay DIR too (where to write)")
+    if args.replay is not None:
+        common.check_output_dir(args.replay)
+
+
+def _claim_replays(args: argparse.Namespace, dataset: Any, trial: int) -> list[int]:
+    """The positions of the episodes ``--replay`` writes (none without it), their pages claimed
+    as outputs (refused if they exist, without ``--force``) before any work."""
+    if args.replay is None:
+        return []
+    from midas.evaluate.replay import select_episodes
+
+    replayed = select_episodes(dataset, args.replay_episodes, args.replay_count)
+    for name in replay_file_names(dataset, replayed, trial):
+        args.outputs.claim(Path(args.replay) / name)  # the directory is checked before
+    return replayed
+
+
 def replay_file_names(dataset: Any, indices: list[int], trial: int) -> list[str]:
     """The files ``eval --replay`` writes: one page per chosen episode, then the index."""
     from midas.viz.html import page_name
@@ -576,17 +595,58 @@ def _write_replays(
     """``eval --replay``: one HTML replay page per chosen episode, and an index page."""
     from midas.evaluate.evaluation import eval_config
     from midas.evaluate.replay import dataset_replays
-    from midas.viz.html import save_replay, save_replay_index
 
     trial = args.replay_trial or 0
     replays = dataset_replays(network, sim, planner, dataset, indices, options, trial)
+    names = replay_file_names(dataset, indices, trial)[:-1]
+    config = eval_config(sim, options)
+    _save_replays(directory, network, config, f"{planner.name} on {dataset.name}", replays, names)
+
+
+def _write_fleet_replays(
+    args: argparse.Namespace,
+    network: Any,
+    sim: Any,
+    policy: Any,
+    name: str,
+    dataset: Any,
+    indices: list[int],
+    learned: Any,
+) -> None:
+    """``eval --controlled ... --replay``: one HTML replay page per chosen episode of the fleet
+    (:mod:`midas.evaluate.fleet_replay`), and an index page."""
+    from midas.evaluate.fleet_replay import fleet_dataset_replays
+
+    if policy is None:
+        controlled = "none (the all-Oracle fleet)"
+    elif isinstance(args.controlled, float):
+        controlled = f"{100 * args.controlled:g}% (seed {args.controlled_seed})"
+    else:
+        controlled = str(args.controlled)
+    replays = fleet_dataset_replays(
+        network, sim, policy, name, dataset, indices, learned, controlled
+    )
+    names = replay_file_names(dataset, indices, 0)[:-1]
+    _save_replays(args.replay, network, sim, f"fleet of {name} on {dataset.name}", replays, names)
+
+
+def _save_replays(
+    directory: str,
+    network: Any,
+    config: Any,
+    title: str,
+    replays: list[Any],
+    names: list[str],
+) -> None:
+    """Write each replay's page as ``names`` says into ``directory`` (made if missing) and an
+    index page listing them."""
+    from midas.viz.html import save_replay, save_replay_index
+
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
-    config = eval_config(sim, options)
-    names = replay_file_names(dataset, indices, trial)[:-1]
     pages = []
     for name, replay in zip(names, replays, strict=True):
         save_replay(out / name, network, config, replay)
         pages.append((name, replay))
-    index = save_replay_index(out, f"{planner.name} on {dataset.name}: replays", pages)
+    index = save_replay_index(out, f"{title}: replays", pages)
     print(f"wrote {len(pages)} replay page(s) to {out} ({index.name} lists them)")

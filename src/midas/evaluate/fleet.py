@@ -9,14 +9,16 @@ vehicle's success, collision or, at the limit, timeout). :func:`fleet_metrics` g
 per-vehicle rates of the learned vehicles, the Oracle ones and all, the vehicles finished per
 simulated minute, and the collisions by the pair of drivers involved. Which vehicles are
 controlled is :func:`controlled_vehicles`: the first K of an episode (as a fleet is trained), or
-a share drawn per episode from a seed (the mixed-autonomy sweep).
+a share drawn per episode from a seed (the mixed-autonomy sweep). A :class:`FleetStepHook` given
+to :func:`fleet_rollout` sees every step without changing it (the replays of
+:mod:`midas.evaluate.fleet_replay`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +41,27 @@ FleetPolicy = Callable[
 
 #: The pairs of drivers a collision can involve.
 PAIR_KINDS: tuple[str, ...] = ("learned-learned", "learned-oracle", "oracle-oracle")
+
+
+class FleetStepHook(Protocol):
+    """What :func:`fleet_rollout` shows a recorder of each step (the recorder changes nothing).
+    The world's rows 0, 1, … hold the batch's episodes ``first``, ``first`` + 1, … in order (the
+    rows after the batch's last episode are padding, never stepped); a row's episode is over
+    once ``world.state.outcome`` is no longer running."""
+
+    def before_step(
+        self,
+        world: World,
+        first: int,
+        actions: NDArray[np.int64],
+        controlled: NDArray[np.bool_],
+    ) -> None:
+        """The worlds before the step, ``actions`` ((B, N): the policy's for the driven vehicles,
+        0 elsewhere) and ``controlled`` ((B, N) bool: the learned vehicles)."""
+
+    def after_step(self, world: World, first: int) -> None:
+        """The worlds after the step (its executed actions in ``world.action_taken``, the learned
+        vehicles' rewards in ``world.vehicle_reward_terms``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,11 +123,12 @@ def fleet_rollout(
     episodes: Sequence[EpisodeSpec],
     learned: NDArray[np.bool_],
     num_worlds: int = 64,
+    hook: FleetStepHook | None = None,
 ) -> FleetRecords:
     """Run every episode with its ``learned`` ((E, N) bool) vehicles driven by ``policy`` and
     the others by their drivers, until no vehicle runs; up to ``num_worlds`` at once (each
     episode evolves as it would alone). ``policy`` may be None only where no vehicle is
-    learned (the all-Oracle fleet).
+    learned (the all-Oracle fleet). ``hook``, if given, sees each step before and after it.
 
     Raises:
         ConfigError: for no episodes, a mask of another shape, or learned vehicles without a
@@ -151,7 +175,11 @@ def fleet_rollout(
                 beta = st.beta[b, i].astype(np.float32)
                 assert policy is not None
                 actions[b, i] = policy(obs[b, i], mask[b, i], beta)
+            if hook is not None:
+                hook.before_step(world, first, actions, controlled)
             world.step_vehicles(actions, controlled, every_vehicle=True)
+            if hook is not None:
+                hook.after_step(world, first)
             changed = (world.vehicle_outcome != before) & (before == K.RUNNING)
             b, i = np.nonzero(changed)
             finish[first + b, i] = st.t[b]

@@ -50,9 +50,19 @@ class EpisodeRecords:
 def agents_in_range(st: WorldState, worlds: NDArray[np.intp], reach: float) -> NDArray[np.bool_]:
     """(W, N − 1) bool: the agents of ``worlds`` whose centre lies within ``reach`` metres of the
     ego's (the ego's observation range, widened by two footprint radii)."""
-    poses = st.horizon[worlds, :, 0, :2]
-    d = np.hypot(*(poses[:, 1:] - poses[:, :1]).transpose(2, 0, 1))
-    in_range: NDArray[np.bool_] = (d <= reach) & st.active[worlds, 1:]
+    return vehicles_in_range(st.horizon[worlds, :, 0, :2], st.active[worlds], 0, reach)[:, 1:]
+
+
+def vehicles_in_range(
+    positions: NDArray[np.float64], active: NDArray[np.bool_], vehicle: int, reach: float
+) -> NDArray[np.bool_]:
+    """(W, N) bool: the active slots whose centre lies within ``reach`` metres of slot
+    ``vehicle``'s (its observation range, widened by two footprint radii: see
+    :func:`observation_reach`), from ``positions`` ((W, N, 2) x, y, metres) and ``active``
+    ((W, N) bool); ``vehicle`` itself is never in range."""
+    d = np.hypot(*(positions - positions[:, vehicle : vehicle + 1]).transpose(2, 0, 1))
+    in_range: NDArray[np.bool_] = (d <= reach) & active
+    in_range[:, vehicle] = False
     return in_range
 
 

@@ -32,7 +32,8 @@ from midas.sim.world import World
 
 #: The TTC hypotheses a scene records, in this order: (current, current), (go, stop), (go, go).
 SCENE_HYPOTHESES: tuple[str, ...] = ("current", "go-stop", "go-go")
-_SCENE_HYPOTHESIS_INDEX = np.array([K.HYP_CURRENT, K.HYP_GO_STOP, K.HYP_GO_GO])
+#: The rows of the world's TTC table (``WorldState.ttc``) that hold them.
+SCENE_HYPOTHESIS_INDEX = np.array([K.HYP_CURRENT, K.HYP_GO_STOP, K.HYP_GO_GO])
 
 _Scalar = TypeVar("_Scalar", bound=np.generic)
 
@@ -254,7 +255,7 @@ class _SceneRecorder:
         active = st.active[running]
         others = active.copy()
         others[:, 0] = False
-        ttc = st.ttc[running[:, None], _SCENE_HYPOTHESIS_INDEX[None, :], 0]
+        ttc = st.ttc[running[:, None], SCENE_HYPOTHESIS_INDEX[None, :], 0]
         self.poses.append(st.horizon[running, :, 0, :])
         self.active.append(active)
         self.ttc.append(np.where(others[:, None, :], ttc, np.inf))

@@ -11,6 +11,9 @@ Q(stop) of each head. Beside the map: the episode's facts, the step (actions, re
 Q-values per head and the TTC table. Play, pause, step, scrub (slider or timeline), speed and
 follow-the-ego controls; keys: space, ← →, Home, End.
 
+A fleet's page (:attr:`Replay.learned` given) draws the vehicles a policy drove in a colour of
+their own and calls slot 0, the vehicle the page follows, "followed" instead of "ego".
+
 Frame t (0 ≤ t ≤ T) shows the scene before step t; its actions, TTCs and Q-values are those of
 step t. Frame T is the scene after the last step, with the outcome.
 """
@@ -77,6 +80,9 @@ class Replay:
             None for a planner without them (rule-based).
         ego_route: Lane ids of the ego's route.
         ego_start_s: Where the ego starts on ``ego_route[0]``, metres of arc length.
+        learned: (N,) bool: in a fleet's replay, the slots a learned policy drove (slot 0 the
+            vehicle followed, in the ego's place); None for a single ego's (its page holds no
+            such field).
     """
 
     title: str
@@ -93,6 +99,7 @@ class Replay:
     q_values: NDArray[np.float32] | None
     ego_route: tuple[str, ...]
     ego_start_s: float
+    learned: NDArray[np.bool_] | None = None
 
     @property
     def num_steps(self) -> int:
@@ -126,6 +133,12 @@ class Replay:
         for name, (got, want) in shapes.items():
             if tuple(got) != want:
                 raise ConfigError(f"replay field {name!r} must have shape {want}, got {got}")
+        learned = self.learned
+        if learned is not None and (learned.shape != (N,) or learned.dtype != np.bool_):
+            raise ConfigError(
+                f"replay field 'learned' must be an ({N},) bool array, got {learned.dtype} "
+                f"{learned.shape}"
+            )
         q = self.q_values
         if q is not None and (q.ndim != 3 or q.shape[0] != T or q.shape[1] < 1 or q.shape[2] != 2):
             raise ConfigError(
@@ -215,7 +228,8 @@ def replay_data(
     fps: float = 10.0,
     follow_ego: bool = False,
 ) -> dict[str, Any]:
-    """The JSON document a replay page holds (see ``viewer.html`` for its use).
+    """The JSON document a replay page holds (see ``viewer.html`` for its use); a fleet's
+    (:attr:`Replay.learned` given) also holds ``learned`` and its colour, a single ego's not.
 
     Args:
         network: The map the episode ran on.
@@ -257,6 +271,24 @@ def replay_data(
             ]
         )
     q = replay.q_values
+    colours = {
+        "background": _colour(style.BACKGROUND_RGB),
+        "road": _colour(style.ROAD_RGB),
+        "intersection": _colour(style.INTERSECTION_RGB),
+        "lane": _colour(style.LANE_RGB),
+        "intersection_lane": _colour(style.INTERSECTION_LANE_RGB),
+        "ego": _colour(style.EGO_RGB),
+        "agent": _colour(style.AGENT_RGB),
+        "go": _colour(style.GO_RGB),
+        "stop": _colour(style.STOP_RGB),
+        "no_action": _colour(style.NO_ACTION_RGB),
+        "text": _colour(style.TEXT_RGB),
+        "outcome": {k: _colour(v) for k, v in style.OUTCOME_RGB.items()},
+    }
+    fleet: dict[str, Any] = {}
+    if replay.learned is not None:  # a single ego's page stays as it was
+        colours["learned"] = _colour(style.LEARNED_RGB)
+        fleet["learned"] = [bool(v) for v in replay.learned]
     return {
         "format": REPLAY_FORMAT,
         "version": REPLAY_VERSION,
@@ -274,23 +306,11 @@ def replay_data(
         "observation_reach": config.observation_range + 2.0 * config.footprint_radius,
         "ego_view_m": EGO_VIEW_M,
         "ttc_hypotheses": list(TTC_HYPOTHESES),
-        "colours": {
-            "background": _colour(style.BACKGROUND_RGB),
-            "road": _colour(style.ROAD_RGB),
-            "intersection": _colour(style.INTERSECTION_RGB),
-            "lane": _colour(style.LANE_RGB),
-            "intersection_lane": _colour(style.INTERSECTION_LANE_RGB),
-            "ego": _colour(style.EGO_RGB),
-            "agent": _colour(style.AGENT_RGB),
-            "go": _colour(style.GO_RGB),
-            "stop": _colour(style.STOP_RGB),
-            "no_action": _colour(style.NO_ACTION_RGB),
-            "text": _colour(style.TEXT_RGB),
-            "outcome": {k: _colour(v) for k, v in style.OUTCOME_RGB.items()},
-        },
+        "colours": colours,
         "map": map_data(network),
         "ego_route": _flat_points(_ego_route_points(network, replay)),
         "agent_id": [int(i) for i in replay.agent_id],
+        **fleet,
         "poses": frames,
         "executed": replay.executed.astype(int).tolist(),
         "ego_action": replay.ego_action.astype(int).tolist(),

@@ -11,6 +11,8 @@ LANE_RGB = (150, 150, 150)
 INTERSECTION_LANE_RGB = (100, 100, 106)
 EGO_RGB = (0, 210, 235)
 AGENT_RGB = (52, 101, 214)
+#: A vehicle a learned policy drives, in a fleet's replay (the Oracle's are ``AGENT_RGB``).
+LEARNED_RGB = (150, 70, 190)
 GO_RGB = (24, 170, 60)
 STOP_RGB = (224, 40, 40)
 NO_ACTION_RGB = (60, 60, 60)
