@@ -4,8 +4,9 @@ agent-steps/s), both measured in the same run on the same episodes.
 Single ego: ``World.step`` with the Oracle's decision as the ego's action and the ego's
 observation (what ``midas eval`` and single-ego training do each step). Fleet: every vehicle
 controlled, ``World.step_vehicles`` with each vehicle taking its Oracle decision, then
-``World.observe_vehicles`` for every vehicle (what a fleet of k = all needs each step before
-its policy runs). Both step B worlds of 25-agent generic episodes; a finished world takes the
+``World.observe_vehicles`` for every running vehicle (−1 for the other slots, as
+``midas.evaluate.fleet.fleet_rollout`` and the fleet's training observe: what a fleet of k = all
+needs each step before its policy runs). Both step B worlds of 25-agent generic episodes; a finished world takes the
 next episode of a pool (``World.load``, timed in both). Agent-steps count the vehicles present
 at each step. The policy's forward pass is not part of either: it is the network's cost, not
 the simulator's.
@@ -56,7 +57,8 @@ def measure(num_worlds: int, fleet: bool, pool: list[Any], seconds: float) -> di
             controlled = world.vehicle_outcome == K.RUNNING
             actions = (~st.oracle_stop).astype(np.int64)
             world.step_vehicles(actions, controlled)
-            world.observe_vehicles(observers, obs, mask)
+            running = world.vehicle_outcome == K.RUNNING
+            world.observe_vehicles(np.where(running, observers, -1), obs, mask)
         else:
             world.step((~st.oracle_stop[:, 0]).astype(np.int64))
         reload(np.flatnonzero(st.outcome != K.RUNNING))

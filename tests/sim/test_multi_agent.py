@@ -48,7 +48,7 @@ def test_observing_from_the_ego_is_the_ego_observation(num_worlds: int) -> None:
         running = ~world.done
         np.testing.assert_array_equal(obs[running, 0], world.obs[running])
         np.testing.assert_array_equal(mask[running, 0], world.mask[running])
-        assert not obs[:, 1].any() and not mask[:, 1].any()  # −1: no vehicle, zeros
+        assert (obs[:, 1] == 7.0).all() and mask[:, 1].all()  # −1: no vehicle, row left as it was
         world.step(rng.integers(0, 2, num_worlds))
 
 

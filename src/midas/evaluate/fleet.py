@@ -169,7 +169,7 @@ def fleet_rollout(
             actions[:] = 0
             driven = controlled & (world.vehicle_outcome == K.RUNNING)
             driven[st.outcome != K.RUNNING] = False
-            if driven.any():  # only the driven vehicles observe (−1: a row left as zeros)
+            if driven.any():  # only the driven vehicles observe (−1: a row not written)
                 world.observe_vehicles(np.where(driven, observers, -1), obs, mask)
                 b, i = np.nonzero(driven)
                 beta = st.beta[b, i].astype(np.float32)

@@ -322,7 +322,8 @@ class World:
         Vehicle ``vehicles[b, m]`` of world b observes as the ego does in :attr:`obs` (itself in
         row 0, then the vehicles in its range, nearest first; the same features, scales and TTC
         hypotheses, with itself in the ego's place) into ``obs[b, m]`` and ``mask[b, m]``. A vehicle
-        that has left the world observes from where it left; −1 writes zeros.
+        that has left the world observes from where it left; −1 leaves its row as it is (a fleet's
+        empty slots cost nothing).
 
         Args:
             vehicles: (B, M) integer slots in [−1, N).

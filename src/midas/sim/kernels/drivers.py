@@ -81,18 +81,15 @@ def _make_drivers(parallel: bool):
                 predict_world(st, buf, c, b)
 
     def observe_vehicles_batch(st, buf, c, observers, obs, mask):
-        """Observations from vehicles ``observers`` ((B, M) int64, −1: none) into ``obs``
-        ((B, M, N, F) float32) and ``mask`` ((B, M, N) bool); the observers of a world share its
-        vehicles' waypoints."""
+        """Observations from vehicles ``observers`` ((B, M) int64; −1: none, its row not
+        written) into ``obs`` ((B, M, N, F) float32) and ``mask`` ((B, M, N) bool); the observers
+        of a world share its vehicles' waypoints."""
         for b in loop(observers.shape[0]):
             new_scene(buf, b)
             for m in range(observers.shape[1]):
                 e = observers[b, m]
-                if e < 0:
-                    obs[b, m] = 0.0
-                    mask[b, m] = False
-                    continue
-                observe_world(st, buf, c, b, e, obs[b, m], mask[b, m])
+                if e >= 0:  # −1: the row is left as it is
+                    observe_world(st, buf, c, b, e, obs[b, m], mask[b, m])
 
     def jit(fn: Any) -> Any:
         return njit(cache=True, parallel=parallel)(fn)
