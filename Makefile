@@ -15,7 +15,7 @@ TORCH_INDEX ?=
 UV_VERSION := 0.13.15
 LOCK_VENV := .venv-lock
 
-.PHONY: setup run learned test test-setup test-latest test-lowest lint lock upgrade check-lock bench docs clean
+.PHONY: setup run learned fleet test test-setup test-latest test-lowest lint lock upgrade check-lock bench docs clean
 
 check-lock:
 	@$(PYTHON) tools/lock.py check
@@ -95,6 +95,22 @@ learned: $(STAMP)
 	$(VENV)/bin/midas plot curves --force --out out/curves \
 	  $(foreach m,$(MODELS),$(foreach s,$(SEEDS),$(RUNS)/$(m)-cpu-seed$(s)))
 	cat out/learned.md
+
+# The shipped fleet policy (issue 35, `pretrained:midas-fleet`): MIDAS trained with the cpu preset
+# driving FLEET_CONTROLLED vehicles of every world (one thread; a run stopped half-way resumes
+# from its last.pt, a finished one is kept), then exported with its fleet rows. Rebuilds the suite
+# first (a suite of an earlier release gains the fleet data sets; the others stay as they are).
+FLEET_CONTROLLED ?= all
+FLEET_RUN := midas-cpu-fleet$(FLEET_CONTROLLED)-seed0
+fleet: $(STAMP)
+	mkdir -p $(RUNS) $(POLICIES)
+	$(VENV)/bin/midas datasets build --seed 0 --out datasets --quiet
+	if [ ! -f $(RUNS)/$(FLEET_RUN)/run.json ]; then \
+	  resume=; [ -f $(RUNS)/$(FLEET_RUN)/last.pt ] && resume=--resume; \
+	  $(VENV)/bin/midas train --model midas --preset cpu --controlled $(FLEET_CONTROLLED) --seed 0 \
+	    --threads 1 --quiet --out $(RUNS) $$resume || exit 1; \
+	fi
+	$(VENV)/bin/midas policies export --threads 1 --out $(POLICIES) $(RUNS)/$(FLEET_RUN)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks tools

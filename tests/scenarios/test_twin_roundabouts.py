@@ -86,6 +86,8 @@ def test_the_suite_builds_and_loads(twin: RoadNetwork, tmp_path: Path) -> None:
         "validation": 2 + 2,
         "test": 3 + 3,
         "test-interaction": 6,
+        "fleet-validation": 4,
+        "fleet-test": 4,
     }
     names = {it.id for it in twin.intersections}
     for name in SUITE_NAMES:
