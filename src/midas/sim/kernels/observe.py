@@ -49,10 +49,6 @@ def observe_world(
     waypoints, ready = buf.waypoints[b], buf.waypoints_ready[b]
     n_slots = active.shape[0]
     n_feat = obs.shape[1]
-    for r in range(n_slots):
-        mask[r] = False
-        for f in range(n_feat):
-            obs[r, f] = 0.0
     radius = c.radius
     xe, ye, he = horizon[ego, 0, 0], horizon[ego, 0, 1], horizon[ego, 0, 2]
     ce, se = math.cos(he), math.sin(he)
@@ -76,6 +72,13 @@ def observe_world(
             dist[pos] = d
             order[pos] = j
             count += 1
+    # Rows 1 … count are written whole below, row 0 but for its gap; the rest are zeros.
+    for r in range(count + 1, n_slots):
+        mask[r] = False
+        for f in range(n_feat):
+            obs[r, f] = 0.0
+    if feat_off[F_GAP] >= 0:
+        obs[0, feat_off[F_GAP]] = 0.0
     pscale = c.position_scale
     vscale = c.velocity_scale
     spacing = c.waypoint_spacing
