@@ -76,8 +76,8 @@ class SuiteSizes:
     generic_test: int = 250
     interaction_in_test: int = 250
     generic_validation: int = 100
-    #: Fleet episodes of each of :data:`~midas.scenarios.fleet.FLEET_AGENT_COUNTS` agents in ``fleet-validation`` and
-    #: ``fleet-test``.
+    #: Fleet episodes of each agent count of :data:`~midas.scenarios.fleet.FLEET_AGENT_COUNTS`
+    #: in ``fleet-validation`` and ``fleet-test``.
     fleet_validation_per_count: int = 25
     fleet_test_per_count: int = 64
     #: Interaction episodes per (setting, variant) block (None: the paper's 1917).
