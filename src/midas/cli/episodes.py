@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from midas.cli import common
+from midas.cli.fleet import fleet_evaluation
 from midas.cli.options import (
     STDOUT,
     action_noise_option,
@@ -31,6 +32,7 @@ from midas.cli.options import (
     threads_option,
     worlds_option,
 )
+from midas.cli.replays import check_replay_flags, claim_replays, write_replays
 from midas.errors import MidasError
 from midas.names import (
     DEFAULT_DATASETS_DIR,
@@ -373,10 +375,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     common.check_output(args.json, ".json", args.outputs)
     common.check_output(args.records, ".csv", args.outputs)
     if args.controlled is not None:
-        return _fleet_evaluation(args)
+        return fleet_evaluation(args)
     if args.trials is None:
         args.trials = 4 if args.action_noise > 0 or args.epsilon > 0 else 1
-    _check_replay_flags(args)
+    check_replay_flags(args)
     if args.replay is not None and (args.replay_trial or 0) >= args.trials:
         raise MidasError(
             f"--replay-trial {args.replay_trial}: the evaluation runs trials 0–"
@@ -386,7 +388,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     sim = SimConfig()
     dataset = load_suite_dataset(args.dataset, network, args.datasets_dir, sim)
     dataset = dataset.with_tie_break(args.tie_break)
-    replayed = _claim_replays(args, dataset, args.replay_trial or 0)
+    replayed = claim_replays(args, dataset, args.replay_trial or 0)
     options = EvalOptions(
         trials=args.trials,
         action_noise=args.action_noise,
@@ -403,121 +405,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.records:
         evaluation.save_records(args.records)
     if args.replay is not None:
-        _write_replays(args.replay, network, sim, planner, dataset, replayed, options, args)
+        write_replays(args.replay, network, sim, planner, dataset, replayed, options, args)
     if args.json != STDOUT:
         _print_evaluation(result)
-    return 0
-
-
-#: ``eval --controlled`` prints its rates by number of agents for at most this many counts (the
-#: fleet data sets' four); more go to ``--json`` only.
-MAX_PRINTED_GROUPS = 6
-
-
-def _fleet_evaluation(args: argparse.Namespace) -> int:
-    """``eval --controlled``: a fleet's evaluation (:mod:`midas.evaluate.fleet`)."""
-    from midas.evaluate.fleet import (
-        controlled_vehicles,
-        fleet_metrics,
-        fleet_metrics_by_agents,
-        fleet_rollout,
-    )
-    from midas.learn.config import CONTROLLED_ALL
-    from midas.scenarios.suite import load_suite_dataset
-    from midas.sim.config import SimConfig
-
-    lone = [
-        flag
-        for flag, given in (
-            ("--trials", args.trials not in (None, 1)),
-            ("--ego-beta", args.ego_beta is not None),
-            ("--epsilon", args.epsilon > 0),
-            ("--records", args.records is not None),
-            ("--replay-trial", args.replay_trial is not None),
-        )
-        if given
-    ]
-    if lone:
-        raise MidasError(
-            f"{', '.join(lone)}: not with --controlled (a fleet runs each episode once, every "
-            "vehicle with its own β, greedy)"
-        )
-    _check_replay_flags(args)
-    network = common.network(args.map)
-    sim = SimConfig(action_noise=args.action_noise)
-    dataset = load_suite_dataset(args.dataset, network, args.datasets_dir, SimConfig())
-    dataset = dataset.with_tie_break(args.tie_break)
-    replayed = _claim_replays(args, dataset, 0)
-    planner = named_planner(args.planner, sim, args.device)
-    policy = getattr(planner, "act_on", None)
-    if policy is None and args.planner != "oracle":
-        raise MidasError(
-            f"--planner {args.planner}: a fleet is driven by a Q-network (checkpoint:, "
-            "pretrained:) or, for the all-Oracle fleet, by the Oracle"
-        )
-    common.apply_threads(args.threads)
-    specs = dataset.specs
-    if policy is None:  # the Oracle drives every vehicle
-        learned = controlled_vehicles(specs, sim.max_agents, count=0)
-    elif isinstance(args.controlled, float):
-        learned = controlled_vehicles(
-            specs, sim.max_agents, share=args.controlled, seed=args.controlled_seed
-        )
-    else:
-        count = sim.max_agents if args.controlled == CONTROLLED_ALL else int(args.controlled)
-        learned = controlled_vehicles(specs, sim.max_agents, count=count)
-    records = fleet_rollout(network, sim, policy, specs, learned, num_worlds=args.worlds)
-    name = planner.name if policy is not None else "oracle"
-    result = {
-        "planner": name,
-        "dataset": dataset.name,
-        "dataset_hash": dataset.content_hash(),
-        "controlled": args.controlled,
-        "controlled_seed": args.controlled_seed,
-        "action_noise": args.action_noise,
-        **fleet_metrics(records, sim.dt),
-        "by_agents": fleet_metrics_by_agents(records, specs, sim.dt),
-    }
-    common.emit_json(args.json, result)
-    if args.replay is not None:
-        _write_fleet_replays(args, network, sim, policy, name, dataset, replayed, learned)
-    if args.json == STDOUT:
-        return 0
-    print(
-        f"fleet of {result['planner']} on {result['dataset']} ({result['episodes']} episodes, "
-        f"controlled {args.controlled}, action noise {args.action_noise}); per vehicle, "
-        "[95 % interval over episodes]"
-    )
-    for name in ("all", "learned", "oracle"):
-        m = result[name]
-        rates = (
-            "n/a"
-            if not m["vehicles"]
-            else "  ".join(
-                f"{rate} {m[rate]:6.2f}% [{m[rate + '_interval'][0]:.2f}, "
-                f"{m[rate + '_interval'][1]:.2f}]"
-                for rate in ("success", "collision", "timeout")
-            )
-        )
-        print(f"  {name:8s} {m['vehicles']:6d} vehicles  {rates}")
-    c = result["collisions"]
-    print(
-        f"  vehicles finished per simulated minute: {result['finished_per_minute']:.2f}; "
-        f"collisions: learned–learned {c['learned-learned']}, learned–Oracle "
-        f"{c['learned-oracle']}, Oracle–Oracle {c['oracle-oracle']} "
-        f"({c['per_100_vehicles']:.2f} per 100 vehicles)"
-    )
-    groups = result["by_agents"]
-    if len(groups) > MAX_PRINTED_GROUPS:
-        print(f"  by number of agents: {len(groups)} counts, in --json's 'by_agents'")
-        return 0
-    for n, m in groups.items():
-        a = m["all"]
-        print(
-            f"  {n:>2s} agents: {m['episodes']:4d} episodes, {a['vehicles']:5d} vehicles  "
-            f"success {a['success']:6.2f}%  collision {a['collision']:5.2f}%  timeout "
-            f"{a['timeout']:5.2f}%  finished/min {m['finished_per_minute']:.2f}"
-        )
     return 0
 
 
@@ -542,111 +432,3 @@ def _print_evaluation(result: dict[str, Any]) -> None:
     print(row("all", result))
     for kind, m in result["by_intersection"].items():
         print(row(kind, m))
-
-
-def _check_replay_flags(args: argparse.Namespace) -> None:
-    """Refuse a choice of replays without ``--replay DIR``, or a DIR that cannot be one."""
-    replay_flags = [
-        flag
-        for flag, value in (
-            ("--replay-episodes", args.replay_episodes),
-            ("--replay-count", args.replay_count),
-            ("--replay-trial", args.replay_trial),
-        )
-        if value is not None
-    ]
-    if args.replay is None and replay_flags:
-        raise MidasError(f"{', '.join(replay_flags)}: give --replay DIR too (where to write)")
-    if args.replay is not None:
-        common.check_output_dir(args.replay)
-
-
-def _claim_replays(args: argparse.Namespace, dataset: Any, trial: int) -> list[int]:
-    """The positions of the episodes ``--replay`` writes (none without it), their pages claimed
-    as outputs (refused if they exist, without ``--force``) before any work."""
-    if args.replay is None:
-        return []
-    from midas.evaluate.replay import select_episodes
-
-    replayed = select_episodes(dataset, args.replay_episodes, args.replay_count)
-    for name in replay_file_names(dataset, replayed, trial):
-        args.outputs.claim(Path(args.replay) / name)  # the directory is checked before
-    return replayed
-
-
-def replay_file_names(dataset: Any, indices: list[int], trial: int) -> list[str]:
-    """The files ``eval --replay`` writes: one page per chosen episode, then the index."""
-    from midas.viz.html import page_name
-
-    suffix = f"-trial{trial}" if trial else ""
-    return [page_name(dataset.episodes[k].id, suffix) for k in indices] + ["index.html"]
-
-
-def _write_replays(
-    directory: str,
-    network: Any,
-    sim: Any,
-    planner: Any,
-    dataset: Any,
-    indices: list[int],
-    options: Any,
-    args: argparse.Namespace,
-) -> None:
-    """``eval --replay``: one HTML replay page per chosen episode, and an index page."""
-    from midas.evaluate.evaluation import eval_config
-    from midas.evaluate.replay import dataset_replays
-
-    trial = args.replay_trial or 0
-    replays = dataset_replays(network, sim, planner, dataset, indices, options, trial)
-    names = replay_file_names(dataset, indices, trial)[:-1]
-    config = eval_config(sim, options)
-    _save_replays(directory, network, config, f"{planner.name} on {dataset.name}", replays, names)
-
-
-def _write_fleet_replays(
-    args: argparse.Namespace,
-    network: Any,
-    sim: Any,
-    policy: Any,
-    name: str,
-    dataset: Any,
-    indices: list[int],
-    learned: Any,
-) -> None:
-    """``eval --controlled ... --replay``: one HTML replay page per chosen episode of the fleet
-    (:mod:`midas.evaluate.fleet_replay`), and an index page."""
-    from midas.evaluate.fleet_replay import fleet_dataset_replays
-
-    if policy is None:
-        controlled = "none (the all-Oracle fleet)"
-    elif isinstance(args.controlled, float):
-        controlled = f"{100 * args.controlled:g}% (seed {args.controlled_seed})"
-    else:
-        controlled = str(args.controlled)
-    replays = fleet_dataset_replays(
-        network, sim, policy, name, dataset, indices, learned, controlled
-    )
-    names = replay_file_names(dataset, indices, 0)[:-1]
-    _save_replays(args.replay, network, sim, f"fleet of {name} on {dataset.name}", replays, names)
-
-
-def _save_replays(
-    directory: str,
-    network: Any,
-    config: Any,
-    title: str,
-    replays: list[Any],
-    names: list[str],
-) -> None:
-    """Write each replay's page as ``names`` says into ``directory`` (made if missing) and an
-    index page listing them."""
-    from midas.viz.html import save_replay, save_replay_index
-
-    out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
-    pages = []
-    for name, replay in zip(names, replays, strict=True):
-        save_replay(out / name, network, config, replay)
-        pages.append((name, replay))
-    index = save_replay_index(out, f"{title}: replays", pages)
-    print(f"wrote {len(pages)} replay page(s) to {out} ({index.name} lists them)")
